@@ -1,0 +1,265 @@
+//! The two builders of the packed format: from the pointer octree, and straight from voxels in
+//! Morton order without building a pointer tree. Both feed the same [`GridWriter`], so equal
+//! voxel sets give bit-identical buffers.
+
+use crate::error::SvoError;
+use crate::format::encode_voxel;
+use crate::morton;
+use crate::octree::{Node, Octree, check_depth};
+use crate::packed::PackedOctree;
+use crate::voxel::Voxel;
+use crate::writer::{GridWriter, PackOptions, Written};
+
+impl PackedOctree {
+    /// Packs a pointer octree with the default options.
+    pub fn from_octree(tree: &Octree) -> Result<Self, SvoError> {
+        Self::from_octree_with(tree, PackOptions::default())
+    }
+
+    /// Packs a pointer octree.
+    pub fn from_octree_with(tree: &Octree, opts: PackOptions) -> Result<Self, SvoError> {
+        let mut w = GridWriter::new(tree.depth(), opts);
+        let root = match tree.root() {
+            Some(r) => Some(emit(tree, &mut w, r, 0)?),
+            None => None,
+        };
+        w.finish(root)
+    }
+
+    /// Packs voxels given as `(Morton code, voxel)` in strictly increasing code order
+    /// ([`crate::morton::encode`]), streaming: memory is the output plus one pending grid per
+    /// level.
+    pub fn from_morton_sorted<I>(depth: u32, voxels: I, opts: PackOptions) -> Result<Self, SvoError>
+    where
+        I: IntoIterator<Item = (u64, Voxel)>,
+    {
+        check_depth(depth)?;
+        let mut b = MortonBuilder::new(depth, opts);
+        for (code, v) in voxels {
+            b.push(code, v)?;
+        }
+        b.finish()
+    }
+
+    /// Packs voxels in any order (sorted here by Morton code; a later duplicate replaces an
+    /// earlier one), without building a pointer tree.
+    pub fn from_voxels<I>(depth: u32, voxels: I, opts: PackOptions) -> Result<Self, SvoError>
+    where
+        I: IntoIterator<Item = ([u32; 3], Voxel)>,
+    {
+        check_depth(depth)?;
+        let side = 1u64 << depth;
+        let mut coded = Vec::new();
+        for ([x, y, z], v) in voxels {
+            if u64::from(x) >= side || u64::from(y) >= side || u64::from(z) >= side {
+                return Err(SvoError::OutOfBounds { x, y, z, side });
+            }
+            v.check()?;
+            coded.push((morton::encode(x, y, z), v));
+        }
+        // Stable sort keeps insertion order among duplicates; keep the last of each run.
+        coded.sort_by_key(|&(m, _)| m);
+        let mut deduped: Vec<(u64, Voxel)> = Vec::with_capacity(coded.len());
+        for (m, v) in coded {
+            match deduped.last_mut() {
+                Some(last) if last.0 == m => last.1 = v,
+                _ => deduped.push((m, v)),
+            }
+        }
+        Self::from_morton_sorted(depth, deduped, opts)
+    }
+}
+
+/// Post-order emission of a pointer-tree node.
+fn emit(tree: &Octree, w: &mut GridWriter, node: u32, level: u32) -> Result<Written, SvoError> {
+    match tree.node(node) {
+        Node::Leaf(cells) => w.push_leaf(cells),
+        Node::Branch(children) => {
+            let mut written = [None; 8];
+            for (o, &c) in children.iter().enumerate() {
+                if c != u32::MAX {
+                    written[o] = Some(emit(tree, w, c, level + 1)?);
+                }
+            }
+            w.push_branch(level, &written)
+        }
+        Node::Free => unreachable!("a live node points at a freed node"),
+    }
+}
+
+/// Streaming bottom-up builder over Morton-sorted voxels.
+struct MortonBuilder {
+    depth: u32,
+    w: GridWriter,
+    /// Encoded voxels of the open leaf grid.
+    leaf: [u32; 8],
+    /// Written children of the open grid at each interior level `0..depth-1`.
+    open: Vec<[Option<Written>; 8]>,
+    /// Morton code of the last voxel.
+    last: Option<u64>,
+}
+
+impl MortonBuilder {
+    fn new(depth: u32, opts: PackOptions) -> Self {
+        MortonBuilder {
+            depth,
+            w: GridWriter::new(depth, opts),
+            leaf: [0; 8],
+            open: vec![[None; 8]; depth as usize - 1],
+            last: None,
+        }
+    }
+
+    fn push(&mut self, code: u64, v: Voxel) -> Result<(), SvoError> {
+        v.check()?;
+        if code >> (3 * self.depth) != 0 {
+            return Err(SvoError::MortonOutOfRange { code, depth: self.depth });
+        }
+        if let Some(prev) = self.last {
+            if code <= prev {
+                return Err(SvoError::NotMortonSorted { previous: prev, code });
+            }
+            if prev >> 3 != code >> 3 {
+                self.close(prev >> 3, Some(code >> 3))?;
+            }
+        }
+        self.leaf[(code & 7) as usize] = encode_voxel(v);
+        self.last = Some(code);
+        Ok(())
+    }
+
+    /// Writes the open leaf grid `leaf_prefix` and every open ancestor that `next` (the next
+    /// leaf's prefix, `None` at the end) no longer falls in. Returns the root when `next` is `None`.
+    fn close(&mut self, leaf_prefix: u64, next: Option<u64>) -> Result<Option<Written>, SvoError> {
+        let mut child = self.w.push_leaf(&std::mem::take(&mut self.leaf))?;
+        let (mut cur, mut nxt) = (leaf_prefix, next);
+        for level in (0..self.depth - 1).rev() {
+            self.open[level as usize][(cur & 7) as usize] = Some(child);
+            cur >>= 3;
+            nxt = nxt.map(|n| n >> 3);
+            if nxt == Some(cur) {
+                return Ok(None);
+            }
+            let children = std::mem::take(&mut self.open[level as usize]);
+            child = self.w.push_branch(level, &children)?;
+        }
+        Ok(Some(child))
+    }
+
+    fn finish(mut self) -> Result<PackedOctree, SvoError> {
+        let root = match self.last {
+            Some(last) => self.close(last >> 3, None)?,
+            None => None,
+        };
+        self.w.finish(root)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::format::{MAX_NEAR_OFFSET, decode_mip};
+
+    fn two_voxel_tree() -> Octree {
+        let mut t = Octree::new(2).unwrap();
+        t.insert(0, 0, 0, Voxel::rgb(255, 0, 0)).unwrap();
+        t.insert(3, 3, 3, Voxel::rgb(0, 0, 255)).unwrap();
+        t
+    }
+
+    #[test]
+    fn golden_bytes_of_a_tiny_tree() {
+        let p = PackedOctree::from_octree(&two_voxel_tree()).unwrap();
+        #[rustfmt::skip]
+        let expected = [
+            // root: mip (coverage 8/255 of 64 slots, linear average of red and blue), octant 0
+            // two grids on, octant 7 one grid on.
+            0x08bc_00bc, 0x0100_0002, 0, 0, 0, 0, 0, 0, 0x0100_0001,
+            // leaf of octant 7: the blue voxel in its octant 7.
+            0x2000_00ff, 0, 0, 0, 0, 0, 0, 0, 0x0300_00ff,
+            // leaf of octant 0: the red voxel in its octant 0.
+            0x20ff_0000, 0x03ff_0000, 0, 0, 0, 0, 0, 0, 0,
+        ];
+        assert_eq!(p.cells(), &expected);
+        assert_eq!(p.voxel_count(), 2);
+        let s = p.stats();
+        assert_eq!((s.grids, s.bytes, s.far_pointers), (3, 108, 0));
+        assert_eq!(s.bytes_per_voxel, 54.0);
+    }
+
+    #[test]
+    fn builders_agree_and_far_pointers_work_at_a_small_threshold() {
+        let mut t = Octree::new(5).unwrap();
+        let mut s = 7u64;
+        for _ in 0..3000 {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let (x, y, z) = ((s >> 33) as u32 % 32, (s >> 43) as u32 % 32, (s >> 53) as u32 % 32);
+            t.insert(x, y, z, Voxel::new([x as u8 * 8, y as u8 * 8, z as u8 * 8], (s % 253) as u8).unwrap()).unwrap();
+        }
+        for max_near_offset in [1, 2, 5, 40, MAX_NEAR_OFFSET] {
+            let opts = PackOptions { max_near_offset };
+            let a = PackedOctree::from_octree_with(&t, opts).unwrap();
+            let b = PackedOctree::from_voxels(5, t.voxels(), opts).unwrap();
+            assert_eq!(a, b, "builders disagree at max_near_offset {max_near_offset}");
+            a.validate().unwrap();
+            assert_eq!(a.voxel_count(), t.len());
+            if max_near_offset < 40 {
+                assert!(a.stats().far_pointers > 0);
+            }
+            for ([x, y, z], v) in t.voxels() {
+                assert_eq!(a.get(x, y, z), Some(v));
+            }
+            assert_eq!(PackedOctree::from_bytes(&a.to_bytes()).unwrap(), a);
+        }
+    }
+
+    #[test]
+    fn empty_and_full_trees() {
+        let empty = PackedOctree::from_octree(&Octree::new(3).unwrap()).unwrap();
+        assert_eq!(empty.cells(), &[0; 9]);
+        assert_eq!(PackedOctree::from_voxels(3, [], PackOptions::default()).unwrap(), empty);
+        let full: Vec<_> = (0..64u64).map(|m| (crate::morton::decode(m), Voxel::rgb(9, 9, 9))).collect();
+        let p = PackedOctree::from_voxels(2, full, PackOptions::default()).unwrap();
+        assert_eq!(decode_mip(p.cells()[0]).coverage, 255);
+        assert_eq!(p.grid_count(), 9);
+    }
+
+    #[test]
+    fn morton_builder_rejects_bad_input() {
+        let v = Voxel::rgb(1, 1, 1);
+        let o = PackOptions::default();
+        assert!(matches!(
+            PackedOctree::from_morton_sorted(2, [(5, v), (5, v)], o),
+            Err(SvoError::NotMortonSorted { .. })
+        ));
+        assert!(matches!(PackedOctree::from_morton_sorted(2, [(64, v)], o), Err(SvoError::MortonOutOfRange { .. })));
+        assert!(matches!(PackedOctree::from_voxels(2, [([4, 0, 0], v)], o), Err(SvoError::OutOfBounds { .. })));
+        assert!(matches!(PackedOctree::from_voxels(0, [], o), Err(SvoError::UnsupportedDepth { .. })));
+    }
+
+    #[test]
+    fn validation_rejects_corrupt_buffers() {
+        let good = PackedOctree::from_octree(&two_voxel_tree()).unwrap();
+        let mut cells = good.cells().to_vec();
+        assert!(PackedOctree::from_cells(2, cells.clone()).is_ok());
+        cells[1] = crate::format::encode_branch(9); // past the end
+        assert!(PackedOctree::from_cells(2, cells.clone()).is_err());
+        let mut cells = good.cells().to_vec();
+        cells[8] = 0x0300_00ff; // a voxel above the leaf level is fine at level 0 only for depth 1
+        assert!(PackedOctree::from_cells(2, cells).is_err());
+        assert!(PackedOctree::from_cells(2, vec![0; 10]).is_err());
+        assert!(PackedOctree::from_bytes(b"nope").is_err());
+        let mut bytes = good.to_bytes();
+        bytes.pop();
+        assert!(PackedOctree::from_bytes(&bytes).is_err());
+    }
+
+    #[test]
+    fn mip_cells_summarise_their_subtree() {
+        let p = PackedOctree::from_octree(&two_voxel_tree()).unwrap();
+        let leaf = p.mip_at(3, 3, 3, 1).unwrap();
+        assert_eq!((leaf.color, leaf.coverage), ([0, 0, 255], 32));
+        assert_eq!(p.mip_at(0, 3, 0, 1), None, "no grid there");
+        assert_eq!(p.root_mip().color, [188, 0, 188]);
+    }
+}

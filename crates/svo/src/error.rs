@@ -1,0 +1,74 @@
+//! The one error type of the octree crate.
+
+use thiserror::Error;
+
+/// Everything that can go wrong when building, packing or reading an octree.
+#[derive(Debug, Error, Clone, PartialEq, Eq)]
+pub enum SvoError {
+    /// The requested depth is outside `1..=MAX_DEPTH`.
+    #[error("octree depth {depth} is not supported (supported: 1 to {max})")]
+    UnsupportedDepth {
+        /// The depth asked for.
+        depth: u32,
+        /// The largest depth supported.
+        max: u32,
+    },
+    /// A voxel coordinate lies outside the cube of side `2^depth`.
+    #[error("voxel ({x}, {y}, {z}) is outside the octree's cube of side {side}")]
+    OutOfBounds {
+        /// X coordinate.
+        x: u32,
+        /// Y coordinate.
+        y: u32,
+        /// Z coordinate.
+        z: u32,
+        /// Side of the cube, `2^depth`.
+        side: u64,
+    },
+    /// A material id that the packed format cannot store.
+    #[error(
+        "material id {material} does not fit in a packed cell (at most {} materials)",
+        crate::format::MAX_MATERIALS
+    )]
+    MaterialOutOfRange {
+        /// The id given.
+        material: u8,
+    },
+    /// Voxels handed to the Morton-order builder were not strictly increasing in Morton code.
+    #[error("voxels are not in strictly increasing Morton order (code {code:#x} after {previous:#x})")]
+    NotMortonSorted {
+        /// The code before.
+        previous: u64,
+        /// The offending code.
+        code: u64,
+    },
+    /// A Morton code names a voxel outside the cube.
+    #[error("Morton code {code:#x} is outside an octree of depth {depth}")]
+    MortonOutOfRange {
+        /// The code.
+        code: u64,
+        /// The octree's depth.
+        depth: u32,
+    },
+    /// The packed octree would have more grids than 32-bit cell indices can address.
+    #[error("the packed octree would need {grids} grids; at most {max} fit 32-bit cell indices")]
+    TooLarge {
+        /// Grids needed.
+        grids: u64,
+        /// Grids allowed.
+        max: u64,
+    },
+    /// A packed buffer failed validation.
+    #[error("invalid packed octree: grid {grid}, cell {cell}: {problem}")]
+    InvalidPacked {
+        /// Grid index.
+        grid: u64,
+        /// Cell index within the grid (0..9).
+        cell: u32,
+        /// What is wrong.
+        problem: &'static str,
+    },
+    /// A serialized octree is malformed.
+    #[error("invalid serialized octree: {0}")]
+    InvalidBytes(&'static str),
+}

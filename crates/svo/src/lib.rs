@@ -1,0 +1,40 @@
+//! # svo — the sparse voxel octree
+//!
+//! Owns the octree and nothing else: no rendering, no file I/O.
+//!
+//! - [`Octree`]: the editable pointer-based octree (insert, get, remove voxels).
+//! - [`PackedOctree`]: the runtime format, a flat `u32` array of 9-cell grids (bits in
+//!   [`format`], drawn in `docs/FORMAT.md`), built from an [`Octree`] or straight from voxels in
+//!   Morton order; it uploads unchanged to a GPU storage buffer.
+//! - Traversal of the packed octree: [`PackedOctree::trace`] (first hit),
+//!   [`PackedOctree::occluded`] (any hit, for shadows), [`PackedOctree::trace_exit`] (where a ray
+//!   inside solid voxels leaves them), in 32-bit fixed point ([`traverse`]), and
+//!   [`PackedOctree::trace_float`], the float-coordinate variant kept for comparison.
+//! - [`reference`]: a dense grid and an Amanatides–Woo DDA, the oracle for the tests.
+//!
+//! Coordinates: voxel `(i, j, k)` fills `[i, i+1] x [j, j+1] x [k, k+1]` of a cube of side
+//! `2^depth`, `depth` in `1..=MAX_DEPTH`.
+
+mod build;
+mod error;
+pub mod format;
+mod mip;
+pub mod morton;
+mod octree;
+mod packed;
+mod ray;
+pub mod reference;
+pub mod traverse;
+mod traverse_float;
+mod voxel;
+mod writer;
+
+pub use error::SvoError;
+pub use format::{MAX_DEPTH, MAX_MATERIALS, Mip};
+pub use glam;
+pub use mip::ColorSum;
+pub use octree::Octree;
+pub use packed::{PackStats, PackedOctree};
+pub use ray::{Exit, Hit, Ray, Span};
+pub use voxel::Voxel;
+pub use writer::{MAX_GRIDS, PackOptions};

@@ -1,0 +1,255 @@
+//! The packed octree: the flat `u32` buffer that the CPU and GPU renderers trace.
+//!
+//! See [`crate::format`] for the bits. The buffer uploads unchanged to a std430 storage buffer
+//! (`array<u32>`): the root grid is at index 0 and every child grid lies later in the array.
+
+use crate::error::SvoError;
+use crate::format::{
+    CELLS_PER_GRID, Cell, MAX_DEPTH, Mip, TYPE_BRANCH, TYPE_FAR, cell_payload, cell_type, decode, decode_mip, is_voxel,
+    octant_cell,
+};
+use crate::octree::check_depth;
+use crate::voxel::Voxel;
+
+/// A packed sparse voxel octree over the cube `[0, 2^depth)^3`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PackedOctree {
+    depth: u32,
+    cells: Vec<u32>,
+    voxels: u64,
+    far_pointers: u64,
+}
+
+/// Size figures of a packed octree.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PackStats {
+    /// Levels of grids; the cube's side is `2^depth` voxels.
+    pub depth: u32,
+    /// Grids in the buffer, far blocks included.
+    pub grids: u64,
+    /// Far blocks among them.
+    pub far_blocks: u64,
+    /// Far pointers (octant cells of type FAR).
+    pub far_pointers: u64,
+    /// Solid voxels.
+    pub voxels: u64,
+    /// Size of the buffer in bytes.
+    pub bytes: u64,
+    /// Bytes per solid voxel (0 for an empty octree).
+    pub bytes_per_voxel: f64,
+}
+
+/// The magic number that opens a serialized octree (`"SVO1"`, little-endian).
+const MAGIC: u32 = u32::from_le_bytes(*b"SVO1");
+
+impl PackedOctree {
+    pub(crate) fn from_parts(depth: u32, cells: Vec<u32>, voxels: u64, far_pointers: u64) -> Self {
+        PackedOctree { depth, cells, voxels, far_pointers }
+    }
+
+    /// Wraps an existing buffer after checking every cell ([`PackedOctree::validate`]'s rules).
+    pub fn from_cells(depth: u32, cells: Vec<u32>) -> Result<Self, SvoError> {
+        check_depth(depth)?;
+        let (voxels, far_pointers) = validate(depth, &cells)?;
+        Ok(PackedOctree { depth, cells, voxels, far_pointers })
+    }
+
+    /// Levels of grids; the cube's side is `2^depth` voxels.
+    pub fn depth(&self) -> u32 {
+        self.depth
+    }
+
+    /// Side of the cube in voxels.
+    pub fn side(&self) -> u64 {
+        1u64 << self.depth
+    }
+
+    /// The buffer, ready to upload as `array<u32>`.
+    pub fn cells(&self) -> &[u32] {
+        &self.cells
+    }
+
+    /// Number of grids.
+    pub fn grid_count(&self) -> u64 {
+        (self.cells.len() / CELLS_PER_GRID) as u64
+    }
+
+    /// Number of solid voxels.
+    pub fn voxel_count(&self) -> u64 {
+        self.voxels
+    }
+
+    /// The root's mip cell: average colour and coverage of the whole scene.
+    pub fn root_mip(&self) -> Mip {
+        decode_mip(self.cells[0])
+    }
+
+    /// Size figures.
+    pub fn stats(&self) -> PackStats {
+        let bytes = (self.cells.len() * 4) as u64;
+        PackStats {
+            depth: self.depth,
+            grids: self.grid_count(),
+            far_blocks: if self.far_pointers == 0 { 0 } else { self.count_far_blocks() },
+            far_pointers: self.far_pointers,
+            voxels: self.voxels,
+            bytes,
+            bytes_per_voxel: if self.voxels == 0 { 0.0 } else { bytes as f64 / self.voxels as f64 },
+        }
+    }
+
+    fn count_far_blocks(&self) -> u64 {
+        let mut blocks = std::collections::HashSet::new();
+        for g in 0..self.grid_count() as usize {
+            for o in 0..8 {
+                let c = self.cells[g * CELLS_PER_GRID + octant_cell(o)];
+                if cell_type(c) == TYPE_FAR {
+                    blocks.insert(g + cell_payload(c) as usize);
+                }
+            }
+        }
+        blocks.len() as u64
+    }
+
+    /// The grid that octant cell `cell` of grid `grid` points to, following a far pointer if needed.
+    /// `cell` must hold a branch or a far branch.
+    #[inline]
+    pub fn child_grid(&self, grid: u32, octant: u32, cell: u32) -> u32 {
+        child_of(&self.cells, grid, octant, cell)
+    }
+
+    /// The voxel at `(x, y, z)`, found by descending from the root. `None` outside the cube.
+    pub fn get(&self, x: u32, y: u32, z: u32) -> Option<Voxel> {
+        let side = self.side();
+        if u64::from(x) >= side || u64::from(y) >= side || u64::from(z) >= side {
+            return None;
+        }
+        let mut grid = 0u32;
+        for level in 0..self.depth {
+            let b = self.depth - 1 - level;
+            let o = ((x >> b) & 1) | ((y >> b) & 1) << 1 | ((z >> b) & 1) << 2;
+            let c = self.cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
+            match decode(c) {
+                Cell::Empty => return None,
+                Cell::Voxel(v) => return Some(v),
+                Cell::Branch { .. } | Cell::Far { .. } => grid = self.child_grid(grid, o, c),
+            }
+        }
+        None
+    }
+
+    /// The mip cell of the grid at tree level `level` holding voxel `(x, y, z)`, if that grid exists.
+    pub fn mip_at(&self, x: u32, y: u32, z: u32, level: u32) -> Option<Mip> {
+        if level >= self.depth || u64::from(x.max(y).max(z)) >= self.side() {
+            return None;
+        }
+        self.get_grid(x, y, z, level).map(|g| decode_mip(self.cells[g as usize * CELLS_PER_GRID]))
+    }
+
+    fn get_grid(&self, x: u32, y: u32, z: u32, level: u32) -> Option<u32> {
+        let mut grid = 0u32;
+        for l in 0..level {
+            let b = self.depth - 1 - l;
+            let o = ((x >> b) & 1) | ((y >> b) & 1) << 1 | ((z >> b) & 1) << 2;
+            let c = self.cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
+            match decode(c) {
+                Cell::Branch { .. } | Cell::Far { .. } => grid = self.child_grid(grid, o, c),
+                _ => return None,
+            }
+        }
+        Some(grid)
+    }
+
+    /// Re-checks every cell; a buffer that passes can be traced without out-of-range reads.
+    pub fn validate(&self) -> Result<(), SvoError> {
+        validate(self.depth, &self.cells).map(|_| ())
+    }
+
+    /// Serializes: magic `"SVO1"`, depth, cell count (three little-endian u32), then the cells.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(12 + self.cells.len() * 4);
+        for w in [MAGIC, self.depth, self.cells.len() as u32] {
+            out.extend_from_slice(&w.to_le_bytes());
+        }
+        for c in &self.cells {
+            out.extend_from_slice(&c.to_le_bytes());
+        }
+        out
+    }
+
+    /// Reads what [`PackedOctree::to_bytes`] wrote, validating it.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, SvoError> {
+        let word = |i: usize| -> Option<u32> {
+            bytes.get(i * 4..i * 4 + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        };
+        if word(0) != Some(MAGIC) {
+            return Err(SvoError::InvalidBytes("missing SVO1 magic"));
+        }
+        let depth = word(1).ok_or(SvoError::InvalidBytes("truncated header"))?;
+        let n = word(2).ok_or(SvoError::InvalidBytes("truncated header"))? as usize;
+        if bytes.len() != 12 + n * 4 {
+            return Err(SvoError::InvalidBytes("length does not match the cell count"));
+        }
+        let cells = bytes[12..].chunks_exact(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        Self::from_cells(depth, cells)
+    }
+}
+
+/// The child grid of octant `octant` of `grid`, whose cell is `cell` (a branch or far branch).
+#[inline]
+pub(crate) fn child_of(cells: &[u32], grid: u32, octant: u32, cell: u32) -> u32 {
+    let target = grid + cell_payload(cell);
+    if cell_type(cell) == TYPE_FAR { cells[target as usize * CELLS_PER_GRID + octant_cell(octant)] } else { target }
+}
+
+/// Checks the structure of a buffer; returns (voxels, far pointers).
+fn validate(depth: u32, cells: &[u32]) -> Result<(u64, u64), SvoError> {
+    debug_assert!((1..=MAX_DEPTH).contains(&depth));
+    let bad = |grid: u64, cell: u32, problem| Err(SvoError::InvalidPacked { grid, cell, problem });
+    if cells.is_empty() || cells.len() % CELLS_PER_GRID != 0 {
+        return bad(0, 0, "the buffer is not a whole number of 9-cell grids");
+    }
+    let grids = (cells.len() / CELLS_PER_GRID) as u64;
+    if grids > crate::writer::MAX_GRIDS {
+        return bad(0, 0, "more grids than 32-bit cell indices can address");
+    }
+    let (mut voxels, mut far) = (0u64, 0u64);
+    // Depth-first walk from the root; every grid is reached through a chain of later grids,
+    // so the walk ends.
+    let mut todo = vec![(0u32, 0u32)];
+    while let Some((g, level)) = todo.pop() {
+        for o in 0..8u32 {
+            let ci = o + 1;
+            let c = cells[g as usize * CELLS_PER_GRID + octant_cell(o)];
+            let t = cell_type(c);
+            if is_voxel(c) {
+                if level + 1 != depth {
+                    return bad(g.into(), ci, "a voxel above the leaf level");
+                }
+                voxels += 1;
+            } else if t == TYPE_BRANCH || t == TYPE_FAR {
+                if level + 1 == depth {
+                    return bad(g.into(), ci, "a branch at the leaf level");
+                }
+                let off = u64::from(cell_payload(c));
+                if off == 0 || u64::from(g) + off >= grids {
+                    return bad(g.into(), ci, "a branch offset outside the buffer or not forward");
+                }
+                let child = if t == TYPE_FAR {
+                    far += 1;
+                    let slot = cells[(u64::from(g) + off) as usize * CELLS_PER_GRID + octant_cell(o)];
+                    if slot <= g || u64::from(slot) >= grids {
+                        return bad(g.into(), ci, "a far pointer to a grid outside the buffer or not forward");
+                    }
+                    slot
+                } else {
+                    g + off as u32
+                };
+                todo.push((child, level + 1));
+            } else if c != 0 {
+                return bad(g.into(), ci, "an empty cell with a non-zero payload");
+            }
+        }
+    }
+    Ok((voxels, far))
+}

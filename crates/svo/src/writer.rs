@@ -1,0 +1,155 @@
+//! Emits packed grids in post-order and lays them out parent-first: the one place that decides
+//! the packed layout, shared by both builders so that they produce identical buffers.
+//!
+//! Children are written before their parent, so when a parent is written every child's
+//! position is known and each offset can be checked against the 24-bit payload. Reversing the
+//! grid order at the end turns "child before parent" into "child later than parent" without
+//! changing any relative offset. The final order is a depth-first pre-order that visits octants
+//! 7 down to 0: a parent, its far block if it needs one, then its children's subtrees.
+
+use crate::error::SvoError;
+use crate::format::{CELLS_PER_GRID, MAX_NEAR_OFFSET, PAYLOAD_MASK, encode_branch, encode_far, octant_cell};
+use crate::mip::ColorSum;
+use crate::packed::PackedOctree;
+
+/// Most grids a packed octree may hold: every cell index must fit in a `u32`.
+pub const MAX_GRIDS: u64 = (u32::MAX as u64) / CELLS_PER_GRID as u64;
+
+/// Marks an unused far-block slot until the final layout is known.
+const UNUSED_SLOT: u32 = u32::MAX;
+
+/// Options of the packer.
+#[derive(Clone, Copy, Debug)]
+pub struct PackOptions {
+    /// Largest offset (in grids) written as a near branch; farther children get far pointers.
+    /// The format allows up to [`MAX_NEAR_OFFSET`]; smaller values exist to exercise far
+    /// pointers on small scenes (tests, or a renderer that wants them).
+    pub max_near_offset: u32,
+}
+
+impl Default for PackOptions {
+    fn default() -> Self {
+        PackOptions { max_near_offset: MAX_NEAR_OFFSET }
+    }
+}
+
+/// A grid already written: its post-order index and what lies below it.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Written {
+    index: u32,
+    sum: ColorSum,
+}
+
+/// Writes grids in post-order.
+pub(crate) struct GridWriter {
+    depth: u32,
+    max_near: u32,
+    cells: Vec<u32>,
+    far_blocks: Vec<u32>,
+    far_pointers: u64,
+    voxels: u64,
+}
+
+impl GridWriter {
+    pub(crate) fn new(depth: u32, opts: PackOptions) -> Self {
+        GridWriter {
+            depth,
+            max_near: opts.max_near_offset.clamp(1, MAX_NEAR_OFFSET),
+            cells: Vec::new(),
+            far_blocks: Vec::new(),
+            far_pointers: 0,
+            voxels: 0,
+        }
+    }
+
+    fn grids(&self) -> u64 {
+        (self.cells.len() / CELLS_PER_GRID) as u64
+    }
+
+    /// Appends a grid, checking the size limit.
+    fn push_grid(&mut self, grid: [u32; CELLS_PER_GRID]) -> Result<u32, SvoError> {
+        let index = self.grids();
+        if index >= MAX_GRIDS {
+            return Err(SvoError::TooLarge { grids: index + 1, max: MAX_GRIDS });
+        }
+        self.cells.extend_from_slice(&grid);
+        Ok(index as u32)
+    }
+
+    /// Writes a leaf grid (level `depth - 1`) of encoded voxel cells, 0 where empty.
+    pub(crate) fn push_leaf(&mut self, voxels: &[u32; 8]) -> Result<Written, SvoError> {
+        let mut sum = ColorSum::default();
+        let mut grid = [0u32; CELLS_PER_GRID];
+        for (o, &c) in voxels.iter().enumerate() {
+            if c != 0 {
+                sum.add(&ColorSum::of([(c >> 16) as u8, (c >> 8) as u8, c as u8]));
+                grid[octant_cell(o as u32)] = c;
+            }
+        }
+        self.voxels += sum.count;
+        grid[0] = sum.mip_cell(1);
+        Ok(Written { index: self.push_grid(grid)?, sum })
+    }
+
+    /// Writes an interior grid at tree level `level` over children already written.
+    pub(crate) fn push_branch(&mut self, level: u32, children: &[Option<Written>; 8]) -> Result<Written, SvoError> {
+        let here = self.grids();
+        let max_near = u64::from(self.max_near);
+        let too_far = |parent: u64, c: &Written| parent - u64::from(c.index) > max_near;
+        let needs_far = children.iter().flatten().any(|c| too_far(here, c));
+        let mut far_block = None;
+        if needs_far {
+            let mut block = [UNUSED_SLOT; CELLS_PER_GRID];
+            block[0] = 0;
+            far_block = Some(self.push_grid(block)?);
+            self.far_blocks.push(far_block.unwrap());
+        }
+        let parent = self.grids();
+        let mut grid = [0u32; CELLS_PER_GRID];
+        let mut sum = ColorSum::default();
+        for (o, c) in children.iter().enumerate() {
+            let Some(c) = c else { continue };
+            sum.add(&c.sum);
+            let cell = octant_cell(o as u32);
+            if too_far(parent, c) {
+                let block = far_block.expect("a far child implies a far block") as usize;
+                self.cells[block * CELLS_PER_GRID + cell] = c.index;
+                // In the final layout the far block directly follows its parent.
+                grid[cell] = encode_far(1);
+                self.far_pointers += 1;
+            } else {
+                let offset = (parent - u64::from(c.index)) as u32;
+                debug_assert!(offset <= PAYLOAD_MASK);
+                grid[cell] = encode_branch(offset);
+            }
+        }
+        grid[0] = sum.mip_cell(self.depth - level);
+        Ok(Written { index: self.push_grid(grid)?, sum })
+    }
+
+    /// Writes an empty root (for an octree with no voxels).
+    fn push_empty_root(&mut self) -> Result<Written, SvoError> {
+        Ok(Written { index: self.push_grid([0; CELLS_PER_GRID])?, sum: ColorSum::default() })
+    }
+
+    /// Lays the grids out parent-first, the root at index 0.
+    pub(crate) fn finish(mut self, root: Option<Written>) -> Result<PackedOctree, SvoError> {
+        let root = match root {
+            Some(r) => r,
+            None => self.push_empty_root()?,
+        };
+        let n = self.grids() as u32;
+        debug_assert_eq!(root.index, n - 1, "the root is written last");
+        let mut out = Vec::with_capacity(self.cells.len());
+        for grid in self.cells.chunks_exact(CELLS_PER_GRID).rev() {
+            out.extend_from_slice(grid);
+        }
+        for &f in &self.far_blocks {
+            let at = (n - 1 - f) as usize * CELLS_PER_GRID;
+            for slot in &mut out[at + 1..at + CELLS_PER_GRID] {
+                *slot = if *slot == UNUSED_SLOT { 0 } else { n - 1 - *slot };
+            }
+        }
+        Ok(PackedOctree::from_parts(self.depth, out, self.voxels, self.far_pointers))
+    }
+}
