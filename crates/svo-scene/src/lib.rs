@@ -1,1 +1,43 @@
-//! placeholder
+//! # svo-scene — where octrees come from, and where they are seen from
+//!
+//! - [`SceneSpec`]: what the user names on the command line (`perlin:N[:seed]`,
+//!   `terrain:N[:seed]`, or a file), parsed with clear errors.
+//! - [`procedural`]: the design's 3D Perlin-noise test scene and a terrain with caves,
+//!   generated in parallel straight into Morton order and packed without a pointer tree.
+//! - [`Camera`]: a pinhole camera, with the orbit default shared with `../shared/peers`.
+//!
+//! A [`Scene`] is a packed octree plus the extent it was declared with (which default cameras
+//! frame), in voxel units: voxel `(i, j, k)` fills `[i, i+1] x [j, j+1] x [k, k+1]`, z up.
+
+mod camera;
+pub mod procedural;
+mod spec;
+
+pub use camera::{Camera, CameraBasis, CameraError, Orbit};
+pub use spec::{SceneSpec, load};
+
+use glam::UVec3;
+use svo::PackedOctree;
+use thiserror::Error;
+
+/// A scene ready to render.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// A short description (`perlin:256:1`, a file name).
+    pub name: String,
+    /// The voxels.
+    pub octree: PackedOctree,
+    /// The declared extent in voxels (at most the octree's side on each axis); cameras frame it.
+    pub extent: UVec3,
+}
+
+/// What can go wrong making a scene.
+#[derive(Debug, Error)]
+pub enum SceneError {
+    /// The scene spec could not be understood.
+    #[error("{0}")]
+    BadSpec(String),
+    /// The octree refused the scene.
+    #[error(transparent)]
+    Octree(#[from] svo::SvoError),
+}

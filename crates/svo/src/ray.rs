@@ -64,6 +64,22 @@ pub struct Hit {
     pub steps: u32,
 }
 
+impl Hit {
+    /// The hit point on the entered face, with the face's coordinate exact (so that a ray
+    /// started from it, offset along the normal, cannot start inside the voxel).
+    pub fn point(&self, ray: &Ray) -> Vec3 {
+        let mut p = ray.at(self.t);
+        for a in 0..3 {
+            match self.normal[a] {
+                1 => p[a] = (self.coord[a] + 1) as f32,
+                -1 => p[a] = self.coord[a] as f32,
+                _ => p[a] = p[a].clamp(self.coord[a] as f32, (self.coord[a] + 1) as f32),
+            }
+        }
+        p
+    }
+}
+
 /// Where a ray that starts inside solid voxels leaves them ([`crate::PackedOctree::trace_exit`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Exit {

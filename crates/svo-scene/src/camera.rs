@@ -1,0 +1,184 @@
+//! The pinhole camera, with the conventions of `../shared/peers` (so images compare pixel for
+//! pixel with that baseline): the ray goes through the pixel's centre, row 0 is the top, the
+//! vertical field of view is given in degrees, and all arithmetic is `f32` in the same order.
+
+use glam::{UVec3, Vec3};
+// The baseline writes 3.14159265f, which is this f32 exactly.
+use std::f32::consts::PI;
+use svo::Ray;
+
+/// A pinhole camera in scene voxel units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    /// Eye position.
+    pub eye: Vec3,
+    /// Point looked at.
+    pub target: Vec3,
+    /// Up direction (need not be orthogonal to the view).
+    pub up: Vec3,
+    /// Vertical field of view, degrees.
+    pub fov_deg: f32,
+}
+
+/// The default orbit: around the extent's centre `c`, `eye = c + dist * m * (cos p cos y,
+/// cos p sin y, sin p)`, `m` the largest extent, up +z.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Orbit {
+    /// Yaw, degrees.
+    pub yaw_deg: f32,
+    /// Pitch, degrees.
+    pub pitch_deg: f32,
+    /// Distance in multiples of the largest extent.
+    pub dist: f32,
+}
+
+impl Default for Orbit {
+    fn default() -> Self {
+        Orbit { yaw_deg: 35.0, pitch_deg: 30.0, dist: 1.6 }
+    }
+}
+
+/// The camera's frame for one image size: ray directions per pixel.
+#[derive(Clone, Copy, Debug)]
+pub struct CameraBasis {
+    eye: Vec3,
+    forward: Vec3,
+    right: Vec3,
+    up: Vec3,
+    tan_half: f32,
+    aspect: f32,
+    width: u32,
+    height: u32,
+}
+
+/// Why a camera cannot be used.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum CameraError {
+    /// Eye and target coincide.
+    #[error("the camera's eye and target are the same point")]
+    EyeIsTarget,
+    /// The up vector is parallel to the view direction.
+    #[error("the camera's up vector is parallel to its view direction")]
+    UpParallel,
+    /// The field of view is not in (0, 180).
+    #[error("the field of view must be between 0 and 180 degrees (exclusive)")]
+    BadFov,
+    /// Non-finite numbers.
+    #[error("the camera has non-finite coordinates")]
+    NotFinite,
+}
+
+impl Camera {
+    /// The orbit camera around an extent, with a 45° field of view.
+    pub fn orbit(extent: UVec3, orbit: Orbit) -> Self {
+        let m = extent.max_element() as f32;
+        let target = extent.as_vec3() * 0.5;
+        let (yw, pt) = (orbit.yaw_deg * PI / 180.0, orbit.pitch_deg * PI / 180.0);
+        let eye = Vec3::new(
+            target.x + orbit.dist * m * pt.cos() * yw.cos(),
+            target.y + orbit.dist * m * pt.cos() * yw.sin(),
+            target.z + orbit.dist * m * pt.sin(),
+        );
+        Camera { eye, target, up: Vec3::Z, fov_deg: 45.0 }
+    }
+
+    /// The frame for a `width x height` image.
+    pub fn basis(&self, width: u32, height: u32) -> Result<CameraBasis, CameraError> {
+        if ![self.eye, self.target, self.up].iter().all(|v| v.is_finite()) || !self.fov_deg.is_finite() {
+            return Err(CameraError::NotFinite);
+        }
+        let f = self.target - self.eye;
+        if f.length() == 0.0 {
+            return Err(CameraError::EyeIsTarget);
+        }
+        if !(self.fov_deg > 0.0 && self.fov_deg < 180.0) {
+            return Err(CameraError::BadFov);
+        }
+        let forward = f / f.length();
+        let r = forward.cross(self.up);
+        if r.length() < 1e-6 * self.up.length() {
+            return Err(CameraError::UpParallel);
+        }
+        let right = r / r.length();
+        let up = right.cross(forward);
+        Ok(CameraBasis {
+            eye: self.eye,
+            forward,
+            right,
+            up,
+            tan_half: (self.fov_deg * 0.5 * PI / 180.0).tan(),
+            aspect: width as f32 / height as f32,
+            width,
+            height,
+        })
+    }
+}
+
+impl CameraBasis {
+    /// The ray through the centre of pixel `(px, py)`, row 0 at the top; unit direction.
+    #[inline]
+    pub fn ray(&self, px: u32, py: u32) -> Ray {
+        self.ray_at(px as f32 + 0.5, py as f32 + 0.5)
+    }
+
+    /// The ray through image position `(x, y)` in pixels (`(0, 0)` the top-left corner).
+    #[inline]
+    pub fn ray_at(&self, x: f32, y: f32) -> Ray {
+        let sx = (2.0 * x / self.width as f32 - 1.0) * self.tan_half * self.aspect;
+        let sy = (1.0 - 2.0 * y / self.height as f32) * self.tan_half;
+        let d = self.forward + self.right * sx + self.up * sy;
+        Ray::new(self.eye, d * (1.0 / d.length()))
+    }
+
+    /// Image width.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    /// Image height.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    /// The eye.
+    pub fn eye(&self) -> Vec3 {
+        self.eye
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn orbit_matches_the_baseline_formula() {
+        let c = Camera::orbit(UVec3::new(100, 50, 20), Orbit::default());
+        assert_eq!(c.target, Vec3::new(50.0, 25.0, 10.0));
+        let (y, p) = (35f32.to_radians(), 30f32.to_radians());
+        let want = c.target + 160.0 * Vec3::new(p.cos() * y.cos(), p.cos() * y.sin(), p.sin());
+        assert!(c.eye.distance(want) < 1e-3);
+    }
+
+    #[test]
+    fn centre_pixel_looks_at_the_target_and_row_zero_is_up() {
+        let c = Camera { eye: Vec3::new(0.0, -10.0, 0.0), target: Vec3::ZERO, up: Vec3::Z, fov_deg: 90.0 };
+        let b = c.basis(101, 51).unwrap();
+        let mid = b.ray(50, 25);
+        assert!(mid.dir.distance(Vec3::Y) < 1e-6);
+        assert!(b.ray(50, 0).dir.z > 0.0, "row 0 looks up");
+        assert!(b.ray(0, 25).dir.x < 0.0, "column 0 looks left");
+        // The top edge of a 90° view is 45° up.
+        let top = b.ray_at(50.5, 0.0);
+        assert!((top.dir.z - top.dir.y).abs() < 1e-5);
+    }
+
+    #[test]
+    fn degenerate_cameras_are_errors() {
+        let c = Camera { eye: Vec3::ONE, target: Vec3::ONE, up: Vec3::Z, fov_deg: 45.0 };
+        assert_eq!(c.basis(4, 4).unwrap_err(), CameraError::EyeIsTarget);
+        let c = Camera { eye: Vec3::ZERO, target: Vec3::Z, up: Vec3::Z, fov_deg: 45.0 };
+        assert_eq!(c.basis(4, 4).unwrap_err(), CameraError::UpParallel);
+        let c = Camera { eye: Vec3::ZERO, target: Vec3::X, up: Vec3::Z, fov_deg: 180.0 };
+        assert_eq!(c.basis(4, 4).unwrap_err(), CameraError::BadFov);
+    }
+}

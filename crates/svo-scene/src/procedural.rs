@@ -1,0 +1,258 @@
+//! Procedural scenes: the design's 3D Perlin-noise test scene, and a terrain with caves.
+//!
+//! Both are generated brick by brick (16^3 voxels), bricks in Morton order and voxels within a
+//! brick in Morton order, so the stream is globally Morton-sorted and goes straight into the
+//! streaming packer: no pointer tree, no dense grid, memory bounded by the output. Bricks of a
+//! batch are evaluated in parallel (rayon). Each brick samples its field with a one-voxel apron
+//! so colours can use the field's gradient (the surface's slope).
+
+use crate::{Scene, SceneError};
+use glam::{UVec3, Vec3};
+use noise::{NoiseFn, Perlin};
+use rayon::prelude::*;
+use svo::{PackOptions, PackedOctree, Voxel, morton};
+
+/// Largest side a procedural scene may have (2048^3 is already billions of voxel slots).
+pub const MAX_PROCEDURAL_SIZE: u32 = 2048;
+/// Side of a generation brick.
+const BRICK: u32 = 16;
+/// Bricks evaluated per parallel batch.
+const BATCH: usize = 512;
+
+/// Generates and packs a scene of the given extent from a brick function, which returns the
+/// voxels of the brick at `origin` (side `side`) as (Morton code within the brick, voxel) in
+/// increasing code order.
+fn generate<F>(name: String, extent: UVec3, brick: F) -> Result<Scene, SceneError>
+where
+    F: Fn(UVec3, u32) -> Vec<(u64, Voxel)> + Sync,
+{
+    let side = extent.max_element().next_power_of_two().max(2);
+    let depth = side.trailing_zeros();
+    let b = BRICK.min(side);
+    let per_axis = u64::from(side / b);
+    let bricks: Vec<u64> = (0..per_axis.pow(3))
+        .filter(|&c| {
+            let o = UVec3::from(morton::decode(c)) * b;
+            o.x < extent.x && o.y < extent.y && o.z < extent.z
+        })
+        .collect();
+    let shift = 3 * b.trailing_zeros();
+    let stream = bricks.chunks(BATCH).flat_map(|batch| {
+        let done: Vec<Vec<(u64, Voxel)>> = batch
+            .par_iter()
+            .map(|&c| {
+                let origin = UVec3::from(morton::decode(c)) * b;
+                brick(origin, b).into_iter().map(|(local, v)| ((c << shift) | local, v)).collect()
+            })
+            .collect();
+        done.into_iter().flatten()
+    });
+    let octree = PackedOctree::from_morton_sorted(depth, stream, PackOptions::default())?;
+    Ok(Scene { name, octree, extent })
+}
+
+/// Samples `f` on the brick at `origin` with a one-voxel apron: index `(x+1, y+1, z+1)` holds
+/// voxel `origin + (x, y, z)`'s centre.
+struct Apron {
+    n: usize,
+    v: Vec<f32>,
+}
+
+impl Apron {
+    fn sample(origin: UVec3, side: u32, f: impl Fn(Vec3) -> f32) -> Self {
+        let n = side as usize + 2;
+        let mut v = Vec::with_capacity(n * n * n);
+        for z in 0..n {
+            for y in 0..n {
+                for x in 0..n {
+                    let p = origin.as_vec3() + Vec3::new(x as f32, y as f32, z as f32) - Vec3::splat(0.5);
+                    v.push(f(p));
+                }
+            }
+        }
+        Apron { n, v }
+    }
+
+    fn at(&self, x: usize, y: usize, z: usize) -> f32 {
+        self.v[(z * self.n + y) * self.n + x]
+    }
+
+    /// Central-difference gradient at local voxel `l` (0-based, inside the apron).
+    fn gradient(&self, l: [usize; 3]) -> Vec3 {
+        let [x, y, z] = l.map(|c| c + 1);
+        Vec3::new(
+            self.at(x + 1, y, z) - self.at(x - 1, y, z),
+            self.at(x, y + 1, z) - self.at(x, y - 1, z),
+            self.at(x, y, z + 1) - self.at(x, y, z - 1),
+        ) * 0.5
+    }
+}
+
+/// A small per-voxel hash for colour variation.
+fn jitter(p: UVec3) -> f32 {
+    let mut h = p.x.wrapping_mul(0x8da6_b343) ^ p.y.wrapping_mul(0xd816_3841) ^ p.z.wrapping_mul(0xcb1a_b31f);
+    h ^= h >> 13;
+    h = h.wrapping_mul(0x5bd1_e995);
+    h ^= h >> 15;
+    (h & 0xffff) as f32 / 65535.0 - 0.5
+}
+
+fn mix(a: Vec3, b: Vec3, t: f32) -> Vec3 {
+    a + (b - a) * t.clamp(0.0, 1.0)
+}
+
+fn to_voxel(c: Vec3, material: u8) -> Voxel {
+    let c = (c.clamp(Vec3::ZERO, Vec3::ONE) * 255.0).round();
+    Voxel { color: [c.x as u8, c.y as u8, c.z as u8], material }
+}
+
+/// Colour by height (0 bottom .. 1 top) and slope (0 flat .. 1 vertical): sand, grass, rock, snow.
+fn landscape_color(height: f32, slope: f32, j: f32) -> Vec3 {
+    let sand = Vec3::new(0.86, 0.78, 0.55);
+    let grass = Vec3::new(0.30, 0.55, 0.20);
+    let dry = Vec3::new(0.55, 0.60, 0.28);
+    let rock = Vec3::new(0.50, 0.46, 0.42);
+    let snow = Vec3::new(0.95, 0.96, 0.98);
+    let mut c = mix(sand, grass, (height - 0.12) * 12.0);
+    c = mix(c, dry, (height - 0.45) * 5.0);
+    c = mix(c, snow, (height - 0.78) * 10.0);
+    c = mix(c, rock, (slope - 0.45) * 4.0);
+    c * (1.0 + 0.12 * j)
+}
+
+/// The design's test scene: 3D Perlin noise sampled on an `size^3` grid, a voxel wherever the
+/// (two-octave) density passes a threshold; coloured by height and slope.
+pub fn perlin(size: u32, seed: u32) -> Result<Scene, SceneError> {
+    let noise = Perlin::new(seed);
+    // A fixed number of features across the grid, whatever its resolution.
+    let freq = 3.0 / size as f64;
+    let density = |p: Vec3| -> f32 {
+        let q = [p.x as f64 * freq, p.y as f64 * freq, p.z as f64 * freq];
+        let q2 = q.map(|c| c * 2.13 + 17.0);
+        (noise.get(q) + 0.5 * noise.get(q2)) as f32 - 0.18
+    };
+    let extent = UVec3::splat(size);
+    generate(format!("perlin:{size}:{seed}"), extent, |origin, side| {
+        let field = Apron::sample(origin, side, density);
+        let mut out = Vec::new();
+        for local in 0..u64::from(side).pow(3) {
+            let [x, y, z] = morton::decode(local).map(|c| c as usize);
+            let p = origin + UVec3::new(x as u32, y as u32, z as u32);
+            if p.cmpge(extent).any() || field.at(x + 1, y + 1, z + 1) <= 0.0 {
+                continue;
+            }
+            // The surface normal points down the density gradient.
+            let n = (-field.gradient([x, y, z])).normalize_or(Vec3::Z);
+            let c = landscape_color(p.z as f32 / size as f32, 1.0 - n.z.abs(), jitter(p));
+            out.push((local, to_voxel(c, 0)));
+        }
+        out
+    })
+}
+
+/// A terrain: a two-octave Perlin height field over `size x size`, at most `size/2` high, with
+/// caves carved by 3D noise; grass, rock and snow on top, dirt and stone below.
+pub fn terrain(size: u32, seed: u32) -> Result<Scene, SceneError> {
+    let height_noise = Perlin::new(seed);
+    let cave_noise = Perlin::new(seed.wrapping_add(101));
+    let f = 2.5 / size as f64;
+    let top = (size / 2).max(1);
+    let height = move |x: f32, y: f32| -> f32 {
+        let q = [x as f64 * f, y as f64 * f];
+        let h = height_noise.get(q) + 0.45 * height_noise.get([q[0] * 2.7 + 5.0, q[1] * 2.7 - 3.0]);
+        (top as f32 * (0.42 + 0.38 * h as f32).min(1.0)).max(1.0)
+    };
+    let fc = 6.0 / size as f64;
+    let cave = move |p: Vec3| -> f32 {
+        let q = [p.x as f64 * fc, p.y as f64 * fc, p.z as f64 * fc * 1.6];
+        cave_noise.get(q).abs() as f32
+    };
+    let extent = UVec3::new(size, size, top);
+    generate(format!("terrain:{size}:{seed}"), extent, |origin, side| {
+        // Solid where below the height field and outside a cave; positive is solid.
+        let field = Apron::sample(origin, side, |p| {
+            let h = height(p.x, p.y) - p.z;
+            if h > 3.0 && p.z > 1.0 && cave(p) < 0.07 { -1.0 } else { h }
+        });
+        let mut out = Vec::new();
+        for local in 0..u64::from(side).pow(3) {
+            let [x, y, z] = morton::decode(local).map(|c| c as usize);
+            let p = origin + UVec3::new(x as u32, y as u32, z as u32);
+            if p.cmpge(extent).any() || field.at(x + 1, y + 1, z + 1) <= 0.0 {
+                continue;
+            }
+            let c = p.as_vec3() + Vec3::splat(0.5);
+            let h = height(c.x, c.y);
+            let depth_below = h - c.z;
+            let j = jitter(p);
+            let color = if depth_below < 1.5 {
+                let gx = height(c.x + 1.0, c.y) - height(c.x - 1.0, c.y);
+                let gy = height(c.x, c.y + 1.0) - height(c.x, c.y - 1.0);
+                let slope = 1.0 - 1.0 / (1.0 + 0.25 * (gx * gx + gy * gy)).sqrt();
+                landscape_color(c.z / top as f32, slope, j)
+            } else if depth_below < 5.0 {
+                Vec3::new(0.45, 0.32, 0.20) * (1.0 + 0.15 * j)
+            } else {
+                Vec3::new(0.42, 0.41, 0.43) * (1.0 + 0.2 * j)
+            };
+            out.push((local, to_voxel(color, 0)));
+        }
+        out
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn perlin_is_seeded_and_deterministic() {
+        let a = perlin(48, 3).unwrap();
+        let b = perlin(48, 3).unwrap();
+        let c = perlin(48, 4).unwrap();
+        assert_eq!(a.octree, b.octree);
+        assert_ne!(a.octree, c.octree);
+        let n = a.octree.voxel_count();
+        let cells = 48u64.pow(3);
+        assert!(n > cells / 10 && n < cells * 6 / 10, "solid fraction {n}/{cells}");
+        assert_eq!(a.extent, UVec3::splat(48));
+        assert_eq!(a.octree.depth(), 6);
+    }
+
+    #[test]
+    fn voxels_stay_inside_the_extent() {
+        let t = terrain(40, 1).unwrap();
+        assert_eq!(t.extent, UVec3::new(40, 40, 20));
+        for z in 0..64 {
+            for y in 0..64 {
+                for x in 0..64 {
+                    if x >= 40 || y >= 40 || z >= 20 {
+                        assert_eq!(t.octree.get(x, y, z), None);
+                    }
+                }
+            }
+        }
+        // The ground floor is solid everywhere (caves stop above it).
+        for y in 0..40 {
+            for x in 0..40 {
+                assert!(t.octree.get(x, y, 0).is_some());
+            }
+        }
+    }
+
+    #[test]
+    fn generation_matches_a_pointer_tree_of_the_same_voxels() {
+        let s = perlin(32, 9).unwrap();
+        let mut tree = svo::Octree::new(s.octree.depth()).unwrap();
+        for z in 0..32 {
+            for y in 0..32 {
+                for x in 0..32 {
+                    if let Some(v) = s.octree.get(x, y, z) {
+                        tree.insert(x, y, z, v).unwrap();
+                    }
+                }
+            }
+        }
+        assert_eq!(PackedOctree::from_octree(&tree).unwrap(), s.octree);
+    }
+}

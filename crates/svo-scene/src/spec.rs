@@ -1,0 +1,102 @@
+//! Scene specs as typed on the command line.
+
+use crate::procedural::{self, MAX_PROCEDURAL_SIZE};
+use crate::{Scene, SceneError};
+use std::path::PathBuf;
+
+/// A scene the user named.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SceneSpec {
+    /// `perlin:N[:seed]`: 3D Perlin noise on an N^3 grid.
+    Perlin {
+        /// Grid side.
+        size: u32,
+        /// Noise seed.
+        seed: u32,
+    },
+    /// `terrain:N[:seed]`: a height field with caves on an N x N x N/2 grid.
+    Terrain {
+        /// Grid side.
+        size: u32,
+        /// Noise seed.
+        seed: u32,
+    },
+    /// A file.
+    File(PathBuf),
+}
+
+impl SceneSpec {
+    /// The scene `svoray render` shows when none is named.
+    pub fn default_scene() -> Self {
+        SceneSpec::Terrain { size: 256, seed: 7 }
+    }
+
+    /// Parses `perlin:N[:seed]`, `terrain:N[:seed]` or a path.
+    pub fn parse(s: &str) -> Result<Self, SceneError> {
+        let generator = |name: &str, rest: &str| -> Result<(u32, u32), SceneError> {
+            let usage = || format!("{name}:N[:seed] expects a size N from 2 to {MAX_PROCEDURAL_SIZE}, got '{s}'");
+            let mut parts = rest.split(':');
+            let size: u32 = parts.next().and_then(|p| p.parse().ok()).ok_or_else(|| SceneError::BadSpec(usage()))?;
+            if !(2..=MAX_PROCEDURAL_SIZE).contains(&size) {
+                return Err(SceneError::BadSpec(usage()));
+            }
+            let seed = match parts.next() {
+                None => 1,
+                Some(p) => p.parse().map_err(|_| SceneError::BadSpec(format!("{name}: seed '{p}' is not a number")))?,
+            };
+            if parts.next().is_some() {
+                return Err(SceneError::BadSpec(usage()));
+            }
+            Ok((size, seed))
+        };
+        if let Some(rest) = s.strip_prefix("perlin:") {
+            let (size, seed) = generator("perlin", rest)?;
+            Ok(SceneSpec::Perlin { size, seed })
+        } else if let Some(rest) = s.strip_prefix("terrain:") {
+            let (size, seed) = generator("terrain", rest)?;
+            Ok(SceneSpec::Terrain { size, seed })
+        } else if s.is_empty() {
+            Err(SceneError::BadSpec("empty scene name".into()))
+        } else {
+            Ok(SceneSpec::File(PathBuf::from(s)))
+        }
+    }
+}
+
+impl std::fmt::Display for SceneSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SceneSpec::Perlin { size, seed } => write!(f, "perlin:{size}:{seed}"),
+            SceneSpec::Terrain { size, seed } => write!(f, "terrain:{size}:{seed}"),
+            SceneSpec::File(p) => write!(f, "{}", p.display()),
+        }
+    }
+}
+
+/// Makes the scene a spec names.
+pub fn load(spec: &SceneSpec) -> Result<Scene, SceneError> {
+    match spec {
+        SceneSpec::Perlin { size, seed } => procedural::perlin(*size, *seed),
+        SceneSpec::Terrain { size, seed } => procedural::terrain(*size, *seed),
+        SceneSpec::File(p) => Err(SceneError::BadSpec(format!(
+            "{}: scene files are not supported yet (use perlin:N or terrain:N)",
+            p.display()
+        ))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_generators_and_paths() {
+        assert_eq!(SceneSpec::parse("perlin:64").unwrap(), SceneSpec::Perlin { size: 64, seed: 1 });
+        assert_eq!(SceneSpec::parse("terrain:128:9").unwrap(), SceneSpec::Terrain { size: 128, seed: 9 });
+        assert_eq!(SceneSpec::parse("a/b.vox").unwrap(), SceneSpec::File("a/b.vox".into()));
+        for bad in ["perlin:", "perlin:0", "perlin:x", "perlin:64:y", "perlin:64:1:2", "terrain:99999999", ""] {
+            assert!(SceneSpec::parse(bad).is_err(), "{bad} should be rejected");
+        }
+        assert_eq!(SceneSpec::parse("perlin:64:3").unwrap().to_string(), "perlin:64:3");
+    }
+}
