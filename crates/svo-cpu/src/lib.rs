@@ -1,1 +1,103 @@
-//! placeholder
+//! # svo-cpu — the CPU renderer
+//!
+//! Renders a [`svo_scene::Scene`] through a [`svo_scene::Camera`] by tracing the packed octree
+//! with [`svo::PackedOctree::trace`], one primary ray per pixel, in 16x16 tiles spread over
+//! rayon's thread pool (install a pool of N threads around [`render`] to choose the count).
+//!
+//! - [`Mode`]: what a pixel shows (the modes are in [`shade`]).
+//! - [`RenderOptions`]: image size, mode, sun and sky.
+//! - [`Frame`]: the 8-bit sRGB image and what the frame cost (rays, hits, traversal steps).
+
+mod color;
+mod frame;
+pub mod shade;
+
+pub use frame::{Frame, FrameStats};
+pub use shade::{Mode, Sky};
+
+use glam::UVec3;
+use rayon::prelude::*;
+use svo_scene::{Camera, CameraError, Scene};
+use thiserror::Error;
+
+/// Tile side in pixels.
+pub const TILE: u32 = 16;
+/// Largest image, in pixels, that a render accepts (1 GiB of 8-bit RGB would be far past it).
+pub const MAX_PIXELS: u64 = 1 << 28;
+
+/// How to render.
+#[derive(Clone, Copy, Debug)]
+pub struct RenderOptions {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// What each pixel shows.
+    pub mode: Mode,
+    /// Sun and sky, for the `shaded` mode.
+    pub sky: Sky,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        RenderOptions { width: 1280, height: 720, mode: Mode::Shaded, sky: Sky::default() }
+    }
+}
+
+/// Why a render could not start.
+#[derive(Debug, Error, PartialEq)]
+pub enum RenderError {
+    /// Zero or too many pixels.
+    #[error(
+        "image size {width}x{height} is not renderable: each side must be at least 1 and the image at most {max} pixels"
+    )]
+    BadSize {
+        /// Width asked for.
+        width: u32,
+        /// Height asked for.
+        height: u32,
+        /// Largest pixel count.
+        max: u64,
+    },
+    /// The camera is degenerate.
+    #[error(transparent)]
+    Camera(#[from] CameraError),
+}
+
+/// Checks an image size.
+pub fn check_size(width: u32, height: u32) -> Result<(), RenderError> {
+    if width == 0 || height == 0 || u64::from(width) * u64::from(height) > MAX_PIXELS {
+        return Err(RenderError::BadSize { width, height, max: MAX_PIXELS });
+    }
+    Ok(())
+}
+
+/// Renders one frame.
+pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Frame, RenderError> {
+    check_size(opts.width, opts.height)?;
+    let basis = camera.basis(opts.width, opts.height)?;
+    let ctx = shade::Context::new(scene, &basis, opts);
+    let tiles_x = opts.width.div_ceil(TILE);
+    let tiles_y = opts.height.div_ceil(TILE);
+    let tiles: Vec<(UVec3, Vec<u8>, FrameStats)> = (0..tiles_x * tiles_y)
+        .into_par_iter()
+        .map(|i| {
+            let (x0, y0) = ((i % tiles_x) * TILE, (i / tiles_x) * TILE);
+            let (x1, y1) = ((x0 + TILE).min(opts.width), (y0 + TILE).min(opts.height));
+            let mut rgb = Vec::with_capacity(((x1 - x0) * (y1 - y0) * 3) as usize);
+            let mut stats = FrameStats::default();
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    rgb.extend_from_slice(&ctx.pixel(x, y, &mut stats));
+                }
+            }
+            (UVec3::new(x0, y0, x1 - x0), rgb, stats)
+        })
+        .collect();
+    let mut frame = Frame::new(opts.width, opts.height);
+    for (at, rgb, stats) in tiles {
+        frame.blit(at.x, at.y, at.z, &rgb);
+        frame.stats.add(&stats);
+    }
+    Ok(frame)
+}

@@ -1,0 +1,55 @@
+//! Colour conversions and ramps.
+
+use glam::Vec3;
+
+/// sRGB byte to linear.
+pub fn srgb_to_linear(c: u8) -> f32 {
+    let c = c as f32 / 255.0;
+    if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
+}
+
+/// Linear (clamped to [0, 1]) to an sRGB byte.
+pub fn linear_to_srgb(l: f32) -> u8 {
+    let l = l.clamp(0.0, 1.0);
+    let c = if l <= 0.003_130_8 { l * 12.92 } else { 1.055 * l.powf(1.0 / 2.4) - 0.055 };
+    (c * 255.0 + 0.5) as u8
+}
+
+/// An sRGB colour to linear.
+pub fn rgb_to_linear(c: [u8; 3]) -> Vec3 {
+    Vec3::new(srgb_to_linear(c[0]), srgb_to_linear(c[1]), srgb_to_linear(c[2]))
+}
+
+/// A linear colour to sRGB bytes.
+pub fn linear_to_rgb(c: Vec3) -> [u8; 3] {
+    [linear_to_srgb(c.x), linear_to_srgb(c.y), linear_to_srgb(c.z)]
+}
+
+/// The Turbo colour map (Google, 2019; polynomial fit), `t` in [0, 1]: blue, green, yellow, red.
+pub fn turbo(t: f32) -> [u8; 3] {
+    let t = t.clamp(0.0, 1.0);
+    let r = 0.135_721_38 + t * (4.615_392_6 + t * (-42.660_32 + t * (132.131_08 + t * (-152.942_4 + t * 59.286_38))));
+    let g =
+        0.091_402_61 + t * (2.194_188_4 + t * (4.842_966_6 + t * (-14.185_033 + t * (4.277_298_6 + t * 2.829_566))));
+    let b = 0.106_673_3 + t * (12.641_946 + t * (-60.582_05 + t * (110.362_77 + t * (-89.903_11 + t * 27.348_25))));
+    [r, g, b].map(|c| (c.clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn srgb_round_trip() {
+        for i in 0..=255u8 {
+            assert_eq!(linear_to_srgb(srgb_to_linear(i)), i);
+        }
+    }
+
+    #[test]
+    fn turbo_runs_blue_to_red() {
+        let lo = turbo(0.15);
+        let hi = turbo(1.0);
+        assert!(lo[2] > lo[0] && hi[0] > hi[2]);
+    }
+}

@@ -1,0 +1,59 @@
+//! A rendered frame: 8-bit sRGB pixels, row 0 at the top, and what it cost.
+
+/// Counters of one frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FrameStats {
+    /// Rays traced (primary and shadow).
+    pub rays: u64,
+    /// Primary rays that hit a voxel.
+    pub hits: u64,
+    /// Traversal steps of the primary rays.
+    pub steps: u64,
+    /// Most steps one primary ray took.
+    pub max_steps: u32,
+}
+
+impl FrameStats {
+    /// Adds another tile's counters.
+    pub fn add(&mut self, o: &FrameStats) {
+        self.rays += o.rays;
+        self.hits += o.hits;
+        self.steps += o.steps;
+        self.max_steps = self.max_steps.max(o.max_steps);
+    }
+}
+
+/// An RGB8 image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width * height * 3` bytes, row-major from the top.
+    pub rgb: Vec<u8>,
+    /// What the frame cost.
+    pub stats: FrameStats,
+}
+
+impl Frame {
+    /// A black frame.
+    pub fn new(width: u32, height: u32) -> Self {
+        Frame { width, height, rgb: vec![0; width as usize * height as usize * 3], stats: FrameStats::default() }
+    }
+
+    /// The pixel at `(x, y)`.
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
+        let i = (y as usize * self.width as usize + x as usize) * 3;
+        [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
+    }
+
+    /// Copies a tile of width `w` (rows of `w * 3` bytes) to `(x0, y0)`.
+    pub(crate) fn blit(&mut self, x0: u32, y0: u32, w: u32, rgb: &[u8]) {
+        let row = w as usize * 3;
+        for (j, src) in rgb.chunks_exact(row).enumerate() {
+            let at = ((y0 as usize + j) * self.width as usize + x0 as usize) * 3;
+            self.rgb[at..at + row].copy_from_slice(src);
+        }
+    }
+}

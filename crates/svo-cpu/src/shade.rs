@@ -1,0 +1,202 @@
+//! What a pixel shows: one function per [`Mode`], all from the first hit of the pixel's ray.
+
+use crate::RenderOptions;
+use crate::color::{linear_to_rgb, rgb_to_linear, turbo};
+use crate::frame::FrameStats;
+use glam::Vec3;
+use svo::{Hit, PackedOctree, Ray, Span};
+use svo_scene::{CameraBasis, Scene};
+
+/// A render mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Sun (N·L, one shadow ray) plus sky light on the voxel's colour.
+    Shaded,
+    /// The baseline's flat shading: colour x (0.35 + 0.65 |N·L|), L = (0.4, 0.3, 0.866), no
+    /// shadow, background (40, 40, 50). The benchmark mode.
+    Primary,
+    /// Face normals, `(n + 1) / 2`.
+    Normals,
+    /// Distance from the eye, white near, black far (over the scene's bounding sphere).
+    Depth,
+    /// The voxel's colour, unlit.
+    Albedo,
+    /// White where a ray hits, black where it misses.
+    Mask,
+    /// Traversal steps per pixel as a heat map (blue few, red many).
+    Steps,
+}
+
+impl Mode {
+    /// Every mode with its command-line name.
+    pub const ALL: [(&'static str, Mode); 7] = [
+        ("shaded", Mode::Shaded),
+        ("primary", Mode::Primary),
+        ("normals", Mode::Normals),
+        ("depth", Mode::Depth),
+        ("albedo", Mode::Albedo),
+        ("mask", Mode::Mask),
+        ("steps", Mode::Steps),
+    ];
+
+    /// The mode of a name.
+    pub fn from_name(name: &str) -> Option<Mode> {
+        Self::ALL.iter().find(|(n, _)| *n == name).map(|&(_, m)| m)
+    }
+
+    /// The mode's name.
+    pub fn name(self) -> &'static str {
+        Self::ALL.iter().find(|(_, m)| *m == self).map(|&(n, _)| n).unwrap_or("?")
+    }
+}
+
+/// Sun and sky of the `shaded` mode, linear RGB.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sky {
+    /// Direction towards the sun (normalised when used).
+    pub sun_dir: Vec3,
+    /// Sun radiance times its solid angle: the irradiance on a surface facing it.
+    pub sun: Vec3,
+    /// Sky colour at the zenith: ambient light from above and the background.
+    pub zenith: Vec3,
+    /// Sky colour at the horizon.
+    pub horizon: Vec3,
+}
+
+impl Default for Sky {
+    fn default() -> Self {
+        Sky {
+            sun_dir: Vec3::new(0.45, 0.25, 0.85),
+            sun: Vec3::new(2.6, 2.4, 2.1),
+            zenith: Vec3::new(0.22, 0.38, 0.78),
+            horizon: Vec3::new(0.62, 0.72, 0.86),
+        }
+    }
+}
+
+impl Sky {
+    /// The background seen along a direction.
+    pub fn background(&self, dir: Vec3) -> Vec3 {
+        let t = dir.normalize_or_zero().z.clamp(0.0, 1.0).sqrt();
+        self.horizon + (self.zenith - self.horizon) * t
+    }
+}
+
+/// Per-frame constants.
+pub(crate) struct Context<'a> {
+    octree: &'a PackedOctree,
+    basis: &'a CameraBasis,
+    mode: Mode,
+    sky: Sky,
+    sun_dir: Vec3,
+    /// Depth mode's range.
+    near: f32,
+    far: f32,
+    /// Steps that map to the top of the heat map.
+    steps_scale: f32,
+}
+
+/// The baseline's light direction, as given (not normalised).
+const PRIMARY_LIGHT: Vec3 = Vec3::new(0.4, 0.3, 0.866);
+/// The baseline's background.
+const PRIMARY_BACKGROUND: [u8; 3] = [40, 40, 50];
+
+impl<'a> Context<'a> {
+    pub(crate) fn new(scene: &'a Scene, basis: &'a CameraBasis, opts: &RenderOptions) -> Self {
+        let centre = scene.extent.as_vec3() * 0.5;
+        let radius = centre.length();
+        let d = basis.eye().distance(centre);
+        Context {
+            octree: &scene.octree,
+            basis,
+            mode: opts.mode,
+            sky: opts.sky,
+            sun_dir: opts.sky.sun_dir.normalize_or(Vec3::Z),
+            near: (d - radius).max(0.0),
+            far: d + radius,
+            steps_scale: (4 * scene.octree.depth() + 16) as f32 * 2.0,
+        }
+    }
+
+    /// Shades pixel `(x, y)`.
+    pub(crate) fn pixel(&self, x: u32, y: u32, stats: &mut FrameStats) -> [u8; 3] {
+        let ray = self.basis.ray(x, y);
+        stats.rays += 1;
+        if self.mode == Mode::Steps {
+            let steps = self.octree.trace_steps(&ray, Span::default());
+            stats.steps += u64::from(steps);
+            stats.max_steps = stats.max_steps.max(steps);
+            return if steps == 0 { [0, 0, 0] } else { turbo(steps as f32 / self.steps_scale) };
+        }
+        let hit = self.octree.trace(&ray, Span::default());
+        if let Some(h) = &hit {
+            stats.hits += 1;
+            stats.steps += u64::from(h.steps);
+            stats.max_steps = stats.max_steps.max(h.steps);
+        }
+        match self.mode {
+            Mode::Primary => hit.map_or(PRIMARY_BACKGROUND, |h| primary(&h)),
+            Mode::Mask => hit.map_or([0; 3], |_| [255; 3]),
+            Mode::Albedo => hit.map_or([0; 3], |h| h.voxel.color),
+            Mode::Normals => {
+                hit.map_or([0; 3], |h| (h.normal.as_vec3() * 0.5 + 0.5).to_array().map(|c| (c * 255.0 + 0.5) as u8))
+            }
+            Mode::Depth => hit.map_or([0; 3], |h| {
+                let v = 1.0 - (h.t - self.near) / (self.far - self.near);
+                [(v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8; 3]
+            }),
+            Mode::Shaded => linear_to_rgb(aces(match &hit {
+                None => self.sky.background(ray.dir),
+                Some(h) => self.shaded(&ray, h, stats),
+            })),
+            Mode::Steps => unreachable!(),
+        }
+    }
+
+    /// Sun with a shadow ray, plus sky light weighted by how much the face looks up.
+    fn shaded(&self, ray: &Ray, h: &Hit, stats: &mut FrameStats) -> Vec3 {
+        let albedo = rgb_to_linear(h.voxel.color);
+        let n = h.normal.as_vec3();
+        if n == Vec3::ZERO {
+            // The eye is inside a voxel.
+            return albedo * self.sky.zenith;
+        }
+        let ndl = n.dot(self.sun_dir);
+        let mut light = (self.sky.zenith * (0.5 + 0.5 * n.z) + self.sky.horizon * (0.5 - 0.5 * n.z)) * 0.55;
+        if ndl > 0.0 {
+            stats.rays += 1;
+            let origin = h.point(ray) + n * 1e-3;
+            if !self.octree.occluded(&Ray::new(origin, self.sun_dir), Span::default()) {
+                light += self.sky.sun * ndl;
+            }
+        }
+        albedo * light
+    }
+}
+
+/// The ACES filmic curve (Narkowicz's fit): linear radiance to display-linear [0, 1].
+pub fn aces(x: Vec3) -> Vec3 {
+    let x = x * 0.8;
+    ((x * (x * 2.51 + 0.03)) / (x * (x * 2.43 + 0.59) + 0.14)).clamp(Vec3::ZERO, Vec3::ONE)
+}
+
+/// The baseline's flat shading, with its rounding (truncation).
+fn primary(h: &Hit) -> [u8; 3] {
+    let n = h.normal.as_vec3();
+    let s = 0.35 + 0.65 * n.dot(PRIMARY_LIGHT).abs();
+    h.voxel.color.map(|c| (c as f32 * s) as u8)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip() {
+        for (name, m) in Mode::ALL {
+            assert_eq!(Mode::from_name(name), Some(m));
+            assert_eq!(m.name(), name);
+        }
+        assert_eq!(Mode::from_name("nope"), None);
+    }
+}

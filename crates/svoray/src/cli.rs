@@ -1,0 +1,128 @@
+//! The command line, as clap structs. Values are checked here and turned into library types in
+//! the command modules.
+
+use clap::{Args, Parser, Subcommand};
+use glam::Vec3;
+use std::path::PathBuf;
+
+/// Render, inspect and benchmark sparse voxel octree scenes.
+#[derive(Debug, Parser)]
+#[command(name = "svoray", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Render a scene to a PNG image.
+    Render(RenderArgs),
+    /// Build a scene's octree and print its statistics.
+    Info(InfoArgs),
+}
+
+/// `svoray render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// The scene: `perlin:N[:seed]`, `terrain:N[:seed]` (default: the built-in terrain).
+    pub scene: Option<String>,
+    /// What pixels show: shaded, primary, normals, depth, albedo, mask, steps.
+    #[arg(long, default_value = "shaded", value_parser = parse_mode)]
+    pub mode: svo_cpu::Mode,
+    /// Image size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Output PNG file.
+    #[arg(long, short, default_value = "render.png")]
+    pub output: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Render on the CPU (the only renderer so far).
+    #[arg(long)]
+    pub cpu: bool,
+    /// Camera placement.
+    #[command(flatten)]
+    pub camera: CameraArgs,
+    /// Direction towards the sun, X,Y,Z (shaded mode).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub sun: Option<Vec3>,
+}
+
+/// Camera flags, in scene voxel units. Without `--eye`, the camera orbits the scene's centre.
+#[derive(Debug, Args, Clone)]
+pub struct CameraArgs {
+    /// Eye position X,Y,Z (replaces the orbit).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub eye: Option<Vec3>,
+    /// Point looked at, X,Y,Z (default: the scene's centre).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub target: Option<Vec3>,
+    /// Up direction X,Y,Z.
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, default_value = "0,0,1")]
+    pub up: Vec3,
+    /// Vertical field of view, degrees.
+    #[arg(long, default_value_t = 45.0)]
+    pub fov: f32,
+    /// Orbit yaw, degrees.
+    #[arg(long, default_value_t = 35.0, allow_hyphen_values = true)]
+    pub yaw: f32,
+    /// Orbit pitch, degrees.
+    #[arg(long, default_value_t = 30.0, allow_hyphen_values = true)]
+    pub pitch: f32,
+    /// Orbit distance, in multiples of the scene's largest extent.
+    #[arg(long, default_value_t = 1.6)]
+    pub dist: f32,
+}
+
+/// `svoray info`.
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// The scene: `perlin:N[:seed]`, `terrain:N[:seed]`.
+    pub scene: String,
+}
+
+fn parse_mode(s: &str) -> Result<svo_cpu::Mode, String> {
+    svo_cpu::Mode::from_name(s).ok_or_else(|| {
+        let names: Vec<_> = svo_cpu::Mode::ALL.iter().map(|(n, _)| *n).collect();
+        format!("unknown mode '{s}' (one of: {})", names.join(", "))
+    })
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("'{s}' is not a size like 1280x720");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let (w, h): (u32, u32) = (w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?);
+    svo_cpu::check_size(w, h).map_err(|e| e.to_string())?;
+    Ok((w, h))
+}
+
+fn parse_vec3(s: &str) -> Result<Vec3, String> {
+    let parts: Vec<f32> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("'{s}' is not three numbers X,Y,Z"))?;
+    match parts[..] {
+        [x, y, z] if x.is_finite() && y.is_finite() && z.is_finite() => Ok(Vec3::new(x, y, z)),
+        _ => Err(format!("'{s}' is not three finite numbers X,Y,Z")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_and_vectors() {
+        assert_eq!(parse_size("640x480"), Ok((640, 480)));
+        assert!(parse_size("0x0").is_err());
+        assert!(parse_size("100000x100000").is_err());
+        assert!(parse_size("12").is_err());
+        assert_eq!(parse_vec3("1,-2,3.5"), Ok(Vec3::new(1.0, -2.0, 3.5)));
+        assert!(parse_vec3("1,2").is_err());
+        assert!(parse_vec3("1,2,nan").is_err());
+    }
+}

@@ -1,0 +1,82 @@
+//! The `svoray` binary as a user runs it: outputs, messages, exit codes.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn svoray(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_svoray")).args(args).output().expect("run svoray")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A fresh scratch directory for one test.
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("svoray-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn leftovers(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect()
+}
+
+#[test]
+fn render_writes_a_png_of_the_requested_size() {
+    let dir = scratch("render");
+    let out = dir.join("p.png");
+    let o = svoray(&["render", "perlin:32", "--size", "64x40", "--mode", "normals", "-o", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let img = image::open(&out).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (64, 40));
+    // Some pixels hit (coloured normals), some miss (black).
+    assert!(img.pixels().any(|p| p.0 != [0, 0, 0]) && img.pixels().any(|p| p.0 == [0, 0, 0]));
+    assert_eq!(leftovers(&dir), ["p.png"], "no temporary files are left");
+}
+
+#[test]
+fn bad_flags_exit_2_with_a_message_and_no_output() {
+    let dir = scratch("flags");
+    let out = dir.join("x.png");
+    let out = out.to_str().unwrap();
+    let cases: &[(&[&str], &str)] = &[
+        (&["render", "perlin:16", "--size", "0x0", "-o", out], "0x0"),
+        (&["render", "perlin:16", "--size", "200000x200000", "-o", out], "200000x200000"),
+        (&["render", "perlin:16", "--mode", "sparkly", "-o", out], "unknown mode"),
+        (&["render", "perlin:16", "--eye", "1,2,3", "--target", "1,2,3", "-o", out], "same point"),
+        (&["render", "perlin:0", "-o", out], "perlin:N"),
+        (&["render", "perlin:16", "--eye", "1,2", "-o", out], "X,Y,Z"),
+        (&["info", "terrain:abc"], "terrain:N"),
+    ];
+    for (args, needle) in cases {
+        let o = svoray(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{args:?}: message lacks '{needle}': {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{args:?} panicked");
+    }
+    assert!(leftovers(&dir).is_empty(), "no output file for failed renders: {:?}", leftovers(&dir));
+}
+
+#[test]
+fn output_must_be_a_png_path() {
+    let dir = scratch("out");
+    for out in [dir.to_str().unwrap().to_string(), dir.join("img.jpg").to_string_lossy().into_owned()] {
+        let o = svoray(&["render", "perlin:16", "--size", "8x8", "-o", &out]);
+        assert_eq!(o.status.code(), Some(2), "{out}: {}", stderr(&o));
+        assert!(stderr(&o).contains(&out), "the message names the path: {}", stderr(&o));
+    }
+    assert!(leftovers(&dir).is_empty());
+}
+
+#[test]
+fn info_reports_the_octree() {
+    let o = svoray(&["info", "perlin:32:5"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    for field in ["voxels", "grids", "depth", "bytes per voxel", "build time"] {
+        assert!(text.contains(field), "info lacks {field}: {text}");
+    }
+    assert!(text.contains("depth           5"), "{text}");
+}
