@@ -459,3 +459,31 @@ fn far_pointers_at_the_real_threshold() {
         UVec3::ZERO
     );
 }
+
+/// The deepest octrees: rays from outside aimed at isolated voxels hit exactly them, at the
+/// t where they enter the voxel's box.
+#[test]
+fn deep_octrees_trace_exactly() {
+    for depth in [12, 16, 20] {
+        let n = 1u32 << depth;
+        let mut rng = Rng(u64::from(depth));
+        let mut tree = Octree::new(depth).unwrap();
+        let targets: Vec<UVec3> = (0..40).map(|_| UVec3::new(rng.below(n), rng.below(n), rng.below(n))).collect();
+        for (i, t) in targets.iter().enumerate() {
+            tree.insert(t.x, t.y, t.z, Voxel::rgb(i as u8, 0, 0)).unwrap();
+        }
+        let packed = PackedOctree::from_octree(&tree).unwrap();
+        for (i, t) in targets.iter().enumerate() {
+            let centre = t.as_dvec3() + 0.5;
+            let origin = centre + rng.unit() * f64::from(n) * 0.01;
+            let ray = Ray::new(origin.as_vec3(), (centre - origin).as_vec3());
+            let (t0, _) = voxel_interval(&ray, *t).unwrap();
+            for hit in [packed.trace(&ray, Span::default()), packed.trace_float(&ray, Span::default())] {
+                let hit = hit.unwrap_or_else(|| panic!("depth {depth}: missed voxel {t}"));
+                assert_eq!(hit.coord, *t, "depth {depth}");
+                assert_eq!(hit.voxel.color[0], i as u8);
+                assert!((f64::from(hit.t) - t0).abs() <= 1e-4 * t0, "depth {depth}: t {} vs {t0}", hit.t);
+            }
+        }
+    }
+}
