@@ -4,6 +4,7 @@
 //!   `terrain:N[:seed]`, or a file), parsed with clear errors.
 //! - [`procedural`]: the design's 3D Perlin-noise test scene and a terrain with caves,
 //!   generated in parallel straight into Morton order and packed without a pointer tree.
+//! - [`vox`]: MagicaVoxel `.vox` files: models, palette, materials, scene graph, Teardown chunks.
 //! - [`Camera`]: a pinhole camera, with the orbit default shared with `../shared/peers`.
 //!
 //! A [`Scene`] is a packed octree plus the extent it was declared with (which default cameras
@@ -12,6 +13,7 @@
 mod camera;
 pub mod procedural;
 mod spec;
+pub mod vox;
 
 pub use camera::{Camera, CameraBasis, CameraError, Orbit};
 pub use spec::{SceneSpec, load};
@@ -29,6 +31,8 @@ pub struct Scene {
     pub octree: PackedOctree,
     /// The declared extent in voxels (at most the octree's side on each axis); cameras frame it.
     pub extent: UVec3,
+    /// What the voxels' material ids mean.
+    pub materials: svo::MaterialTable,
 }
 
 /// What can go wrong making a scene.
@@ -40,4 +44,20 @@ pub enum SceneError {
     /// The octree refused the scene.
     #[error(transparent)]
     Octree(#[from] svo::SvoError),
+    /// A file could not be read.
+    #[error("{file}: {source}")]
+    Io {
+        /// The file.
+        file: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A `.vox` file is not valid.
+    #[error("{file}: {problem}")]
+    Vox {
+        /// The file.
+        file: String,
+        /// What is wrong with it.
+        problem: String,
+    },
 }

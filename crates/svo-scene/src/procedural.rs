@@ -48,7 +48,7 @@ where
         done.into_iter().flatten()
     });
     let octree = PackedOctree::from_morton_sorted(depth, stream, PackOptions::default())?;
-    Ok(Scene { name, octree, extent })
+    Ok(Scene { name, octree, extent, materials: svo::MaterialTable::default() })
 }
 
 /// Samples `f` on the brick at `origin` with a one-voxel apron: index `(x+1, y+1, z+1)` holds

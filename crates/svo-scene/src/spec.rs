@@ -78,10 +78,7 @@ pub fn load(spec: &SceneSpec) -> Result<Scene, SceneError> {
     match spec {
         SceneSpec::Perlin { size, seed } => procedural::perlin(*size, *seed),
         SceneSpec::Terrain { size, seed } => procedural::terrain(*size, *seed),
-        SceneSpec::File(p) => Err(SceneError::BadSpec(format!(
-            "{}: scene files are not supported yet (use perlin:N or terrain:N)",
-            p.display()
-        ))),
+        SceneSpec::File(p) => crate::vox::load_vox(p),
     }
 }
 

@@ -10,6 +10,7 @@
 //!   [`PackedOctree::occluded`] (any hit, for shadows), [`PackedOctree::trace_exit`] (where a ray
 //!   inside solid voxels leaves them), in 32-bit fixed point ([`traverse`]), and
 //!   [`PackedOctree::trace_float`], the float-coordinate variant kept for comparison.
+//! - [`MaterialTable`]: what each voxel material id means (diffuse, metal, glass, emission).
 //! - [`reference`]: a dense grid and an Amanatides–Woo DDA, the oracle for the tests.
 //!
 //! Coordinates: voxel `(i, j, k)` fills `[i, i+1] x [j, j+1] x [k, k+1]` of a cube of side
@@ -18,6 +19,7 @@
 mod build;
 mod error;
 pub mod format;
+pub mod material;
 mod mip;
 pub mod morton;
 mod octree;
@@ -32,6 +34,7 @@ mod writer;
 pub use error::SvoError;
 pub use format::{MAX_DEPTH, MAX_MATERIALS, Mip};
 pub use glam;
+pub use material::{Material, MaterialTable, Surface};
 pub use mip::ColorSum;
 pub use octree::Octree;
 pub use packed::{PackStats, PackedOctree};

@@ -1,0 +1,111 @@
+//! Materials: what a voxel's material id means to a renderer.
+//!
+//! The packed format stores only an id per voxel (0..=252); a [`MaterialTable`] beside the
+//! octree gives each id its surface. Id 0 is always plain diffuse.
+
+use crate::format::MAX_MATERIALS;
+
+/// How a surface scatters light.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Surface {
+    /// Lambertian, albedo = the voxel's colour.
+    Diffuse,
+    /// Mirror reflection tinted by the voxel's colour, blurred by `roughness` (0 mirror .. 1 very
+    /// fuzzy), blended with diffuse by `metalness` (1 pure metal).
+    Metal {
+        /// Fuzz of the reflection, 0..1.
+        roughness: f32,
+        /// Share of metal against diffuse, 0..1.
+        metalness: f32,
+    },
+    /// Dielectric: refraction with Fresnel, absorption by the voxel's colour.
+    Glass {
+        /// Index of refraction.
+        ior: f32,
+        /// Fuzz of reflection and refraction, 0..1.
+        roughness: f32,
+        /// Share of light transmitted against reflected diffusely, 0..1.
+        transparency: f32,
+    },
+}
+
+/// A voxel material: a surface and an optional emission.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Material {
+    /// How it scatters.
+    pub surface: Surface,
+    /// Emitted radiance as a multiple of the voxel's linear colour (0: not a light).
+    pub emission: f32,
+}
+
+impl Material {
+    /// Plain diffuse, not emissive.
+    pub const DIFFUSE: Material = Material { surface: Surface::Diffuse, emission: 0.0 };
+
+    /// Whether the material emits light.
+    pub fn is_emissive(&self) -> bool {
+        self.emission > 0.0
+    }
+}
+
+/// The materials of a scene, indexed by voxel material id; id 0 is [`Material::DIFFUSE`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaterialTable {
+    materials: Vec<Material>,
+}
+
+impl Default for MaterialTable {
+    fn default() -> Self {
+        MaterialTable { materials: vec![Material::DIFFUSE] }
+    }
+}
+
+impl MaterialTable {
+    /// The id of `m`, adding it if new; `None` when all [`MAX_MATERIALS`] ids are taken.
+    pub fn intern(&mut self, m: Material) -> Option<u8> {
+        if let Some(i) = self.materials.iter().position(|x| *x == m) {
+            return Some(i as u8);
+        }
+        if self.materials.len() as u32 >= MAX_MATERIALS {
+            return None;
+        }
+        self.materials.push(m);
+        Some((self.materials.len() - 1) as u8)
+    }
+
+    /// The material of an id (diffuse for an id the table does not have).
+    pub fn get(&self, id: u8) -> Material {
+        self.materials.get(id as usize).copied().unwrap_or(Material::DIFFUSE)
+    }
+
+    /// Number of materials.
+    pub fn len(&self) -> usize {
+        self.materials.len()
+    }
+
+    /// Whether only the default material is present.
+    pub fn is_empty(&self) -> bool {
+        self.materials.len() <= 1
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interning_dedupes_and_fills_up() {
+        let mut t = MaterialTable::default();
+        assert_eq!(t.intern(Material::DIFFUSE), Some(0));
+        let glass = Material { surface: Surface::Glass { ior: 1.5, roughness: 0.0, transparency: 1.0 }, emission: 0.0 };
+        assert_eq!(t.intern(glass), Some(1));
+        assert_eq!(t.intern(glass), Some(1));
+        for i in 2..MAX_MATERIALS {
+            let m = Material { surface: Surface::Diffuse, emission: i as f32 };
+            assert_eq!(t.intern(m), Some(i as u8));
+        }
+        assert_eq!(t.intern(Material { surface: Surface::Diffuse, emission: 9999.0 }), None);
+        assert_eq!(t.get(1), glass);
+        assert_eq!(t.get(255), Material::DIFFUSE);
+    }
+}
