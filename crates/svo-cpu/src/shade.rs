@@ -4,13 +4,13 @@ use crate::RenderOptions;
 use crate::color::{linear_to_rgb, rgb_to_linear, turbo};
 use crate::frame::FrameStats;
 use glam::Vec3;
-use svo::{Hit, PackedOctree, Ray, Span};
+use svo::{Hit, MaterialTable, PackedOctree, Ray, Span};
 use svo_scene::{CameraBasis, Scene};
 
 /// A render mode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {
-    /// Sun (N·L, one shadow ray) plus sky light on the voxel's colour.
+    /// Sun (N·L, one shadow ray) plus sky light on the voxel's colour; emissive voxels glow.
     Shaded,
     /// The baseline's flat shading: colour x (0.35 + 0.65 |N·L|), L = (0.4, 0.3, 0.866), no
     /// shadow, background (40, 40, 50). The benchmark mode.
@@ -85,6 +85,7 @@ impl Sky {
 /// Per-frame constants.
 pub(crate) struct Context<'a> {
     octree: &'a PackedOctree,
+    materials: &'a MaterialTable,
     basis: &'a CameraBasis,
     mode: Mode,
     sky: Sky,
@@ -108,6 +109,7 @@ impl<'a> Context<'a> {
         let d = basis.eye().distance(centre);
         Context {
             octree: &scene.octree,
+            materials: &scene.materials,
             basis,
             mode: opts.mode,
             sky: opts.sky,
@@ -153,13 +155,15 @@ impl<'a> Context<'a> {
         }
     }
 
-    /// Sun with a shadow ray, plus sky light weighted by how much the face looks up.
+    /// Sun with a shadow ray, plus sky light weighted by how much the face looks up, plus the
+    /// voxel's own emission.
     fn shaded(&self, ray: &Ray, h: &Hit, stats: &mut FrameStats) -> Vec3 {
         let albedo = rgb_to_linear(h.voxel.color);
+        let glow = albedo * self.materials.get(h.voxel.material).emission;
         let n = h.normal.as_vec3();
         if n == Vec3::ZERO {
             // The eye is inside a voxel.
-            return albedo * self.sky.zenith;
+            return albedo * self.sky.zenith + glow;
         }
         let ndl = n.dot(self.sun_dir);
         let mut light = (self.sky.zenith * (0.5 + 0.5 * n.z) + self.sky.horizon * (0.5 - 0.5 * n.z)) * 0.55;
@@ -170,7 +174,7 @@ impl<'a> Context<'a> {
                 light += self.sky.sun * ndl;
             }
         }
-        albedo * light
+        albedo * light + glow
     }
 }
 

@@ -14,9 +14,11 @@ mod camera;
 pub mod procedural;
 mod spec;
 pub mod vox;
+mod vox_write;
 
 pub use camera::{Camera, CameraBasis, CameraError, Orbit};
 pub use spec::{SceneSpec, load};
+pub use vox_write::write_vox;
 
 use glam::UVec3;
 use svo::PackedOctree;

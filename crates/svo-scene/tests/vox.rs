@@ -210,3 +210,61 @@ fn real_files_cut_at_many_lengths_are_errors() {
         }
     }
 }
+
+/// Voxels sorted by position, for comparing scenes.
+fn sorted(s: &svo_scene::Scene) -> Vec<([u32; 3], svo::Voxel)> {
+    let mut v = s.octree.voxels();
+    v.sort_by_key(|&(p, _)| p);
+    v
+}
+
+#[test]
+fn written_files_load_back_the_same_scene() {
+    // A scene with materials and fewer than 255 colours: an exact round trip.
+    let mut table = svo::MaterialTable::default();
+    let glass = table
+        .intern(svo::Material {
+            surface: svo::Surface::Glass { ior: 1.45, roughness: 0.0, transparency: 0.9 },
+            emission: 0.0,
+        })
+        .unwrap();
+    let lamp = table.intern(svo::Material { surface: svo::Surface::Diffuse, emission: 12.0 }).unwrap();
+    let voxels: Vec<_> = (0..40u32)
+        .map(|i| {
+            (
+                [i, i % 7, i % 3],
+                svo::Voxel { color: [i as u8 * 6, 10, 200], material: [0, glass, lamp][i as usize % 3] },
+            )
+        })
+        .collect();
+    let octree = svo::PackedOctree::from_voxels(6, voxels, svo::PackOptions::default()).unwrap();
+    let scene =
+        svo_scene::Scene { name: "made".into(), octree, extent: svo::glam::UVec3::new(40, 7, 3), materials: table };
+    let back = parse_vox(&svo_scene::write_vox(&scene).unwrap(), "made.vox").unwrap();
+    assert_eq!(back.extent, scene.extent);
+    let (a, b) = (sorted(&scene), sorted(&back));
+    assert_eq!(a.len(), b.len());
+    for ((pa, va), (pb, vb)) in a.iter().zip(&b) {
+        assert_eq!((pa, va.color), (pb, vb.color));
+        assert_eq!(scene.materials.get(va.material), back.materials.get(vb.material), "material of {pa:?}");
+    }
+}
+
+#[test]
+fn wide_scenes_are_written_as_several_models() {
+    let scene = svo_scene::procedural::terrain(300, 2).unwrap();
+    assert_eq!(scene.extent.to_array(), [300, 300, 150]);
+    let bytes = svo_scene::write_vox(&scene).unwrap();
+    assert_eq!(bytes.windows(4).filter(|w| *w == b"XYZI").count(), 4, "2 x 2 x 1 models of at most 256^3");
+    let back = parse_vox(&bytes, "wide.vox").unwrap();
+    assert_eq!(back.extent, scene.extent);
+    let (a, b) = (sorted(&scene), sorted(&back));
+    assert_eq!(a.len(), b.len());
+    // More than 255 colours: positions are exact, colours quantized to the palette.
+    for ((pa, va), (pb, vb)) in a.iter().zip(&b) {
+        assert_eq!(pa, pb);
+        for k in 0..3 {
+            assert!(va.color[k].abs_diff(vb.color[k]) <= 16, "{pa:?}: {:?} vs {:?}", va.color, vb.color);
+        }
+    }
+}

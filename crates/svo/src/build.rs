@@ -209,6 +209,9 @@ mod tests {
             for ([x, y, z], v) in t.voxels() {
                 assert_eq!(a.get(x, y, z), Some(v));
             }
+            let mut listed = a.voxels();
+            listed.sort_by_key(|&([x, y, z], _)| crate::morton::encode(x, y, z));
+            assert_eq!(listed, t.voxels(), "the packed octree lists the same voxels");
             assert_eq!(PackedOctree::from_bytes(&a.to_bytes()).unwrap(), a);
         }
     }

@@ -21,12 +21,14 @@ pub enum Command {
     Render(RenderArgs),
     /// Build a scene's octree and print its statistics.
     Info(InfoArgs),
+    /// Write a scene as a MagicaVoxel .vox file (several models when wider than 256).
+    Convert(ConvertArgs),
 }
 
 /// `svoray render`.
 #[derive(Debug, Args)]
 pub struct RenderArgs {
-    /// The scene: `perlin:N[:seed]`, `terrain:N[:seed]` (default: the built-in terrain).
+    /// The scene: a .vox file, `perlin:N[:seed]`, `terrain:N[:seed]` (default: the built-in terrain).
     pub scene: Option<String>,
     /// What pixels show: shaded, primary, normals, depth, albedo, mask, steps.
     #[arg(long, default_value = "shaded", value_parser = parse_mode)]
@@ -49,6 +51,18 @@ pub struct RenderArgs {
     /// Direction towards the sun, X,Y,Z (shaded mode).
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub sun: Option<Vec3>,
+    /// Sky colour at the zenith, linear R,G,B (shaded mode; the horizon is lightened from it).
+    #[arg(long, value_parser = parse_vec3)]
+    pub sky: Option<Vec3>,
+}
+
+/// `svoray convert`.
+#[derive(Debug, Args)]
+pub struct ConvertArgs {
+    /// The scene: a .vox file, `perlin:N[:seed]` or `terrain:N[:seed]`.
+    pub scene: String,
+    /// The .vox file to write (never one of the inputs).
+    pub output: PathBuf,
 }
 
 /// Camera flags, in scene voxel units. Without `--eye`, the camera orbits the scene's centre.
@@ -80,7 +94,7 @@ pub struct CameraArgs {
 /// `svoray info`.
 #[derive(Debug, Args)]
 pub struct InfoArgs {
-    /// The scene: `perlin:N[:seed]`, `terrain:N[:seed]`.
+    /// The scene: a .vox file, `perlin:N[:seed]`, `terrain:N[:seed]`.
     pub scene: String,
 }
 

@@ -2,6 +2,7 @@
 //! Every failure prints `error: ...` with its causes and exits with status 2.
 
 mod cli;
+mod convert;
 mod info;
 mod output;
 mod render;
@@ -14,6 +15,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         cli::Command::Render(args) => render::run(args),
         cli::Command::Info(args) => info::run(args),
+        cli::Command::Convert(args) => convert::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,7 +1,7 @@
 //! `svoray render`: scene, camera, CPU render, PNG.
 
 use crate::cli::{CameraArgs, RenderArgs};
-use crate::output::write_png;
+use crate::output::{check_output, write_png};
 use anyhow::{Context, Result};
 use std::path::Path;
 use std::time::Instant;
@@ -28,6 +28,11 @@ pub fn run(args: RenderArgs) -> Result<()> {
         Some(s) => SceneSpec::parse(s)?,
         None => SceneSpec::default_scene(),
     };
+    let protect = match &spec {
+        SceneSpec::File(p) => Some(p.as_path()),
+        _ => None,
+    };
+    check_output(&args.output, "png", protect)?;
     let start = Instant::now();
     let scene = svo_scene::load(&spec)?;
     let build = start.elapsed();
@@ -44,7 +49,13 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let cam = camera(&args.camera, &scene);
     let mut sky = Sky::default();
     if let Some(sun) = args.sun {
+        anyhow::ensure!(sun.length() > 0.0, "--sun must be a non-zero direction");
         sky.sun_dir = sun;
+    }
+    if let Some(zenith) = args.sky {
+        anyhow::ensure!(zenith.min_element() >= 0.0, "--sky must be a non-negative colour");
+        sky.zenith = zenith;
+        sky.horizon = zenith * 0.4 + 0.6 * glam::Vec3::splat(zenith.max_element());
     }
     let opts = RenderOptions { width: args.size.0, height: args.size.1, mode: args.mode, sky };
     let mut pool = rayon::ThreadPoolBuilder::new();
@@ -56,10 +67,6 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let start = Instant::now();
     let frame = pool.install(|| svo_cpu::render(&scene, &cam, &opts))?;
     let took = start.elapsed();
-    let protect = match &spec {
-        SceneSpec::File(p) => Some(p.as_path()),
-        _ => None,
-    };
     write_png(&args.output, frame.width, frame.height, &frame.rgb, protect)?;
     let s = frame.stats;
     println!(

@@ -80,3 +80,58 @@ fn info_reports_the_octree() {
     }
     assert!(text.contains("depth           5"), "{text}");
 }
+
+#[test]
+fn convert_writes_vox_that_renders_and_never_overwrites_its_input() {
+    let dir = scratch("convert");
+    let vox = dir.join("p.vox");
+    let vox = vox.to_str().unwrap();
+    let o = svoray(&["convert", "perlin:24:2", vox]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = std::fs::read(vox).unwrap();
+    assert_eq!(&before[..4], b"VOX ");
+    // Rendering and converting onto the input itself are refused, and the input is untouched.
+    for args in [vec!["render", vox, "-o", vox], vec!["convert", vox, vox]] {
+        let o = svoray(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(stderr(&o).contains("refusing to overwrite"), "{}", stderr(&o));
+    }
+    assert_eq!(std::fs::read(vox).unwrap(), before);
+    let png = dir.join("p.png");
+    let o = svoray(&["render", vox, "--size", "32x32", "-o", png.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The converted file holds the same voxel count as the generated scene.
+    let count = |scene: &str| {
+        let o = svoray(&["info", scene]);
+        String::from_utf8_lossy(&o.stdout).lines().find(|l| l.starts_with("voxels")).unwrap().to_string()
+    };
+    assert_eq!(count(vox), count("perlin:24:2"));
+}
+
+#[test]
+fn bad_scene_files_exit_2_naming_the_file() {
+    let dir = scratch("badfiles");
+    let not_vox = dir.join("notes.vox");
+    std::fs::write(&not_vox, b"these are not voxels").unwrap();
+    let truncated = dir.join("cut.vox");
+    let o = svoray(&["convert", "perlin:16", truncated.to_str().unwrap()]);
+    assert!(o.status.success());
+    let bytes = std::fs::read(&truncated).unwrap();
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    let missing = dir.join("missing.vox");
+    let out = dir.join("out.png");
+    for (scene, needle) in [
+        (not_vox.to_str().unwrap(), "not a MagicaVoxel .vox file"),
+        (truncated.to_str().unwrap(), "truncated"),
+        (missing.to_str().unwrap(), "No such file"),
+        (dir.to_str().unwrap(), "directory"),
+    ] {
+        for args in [vec!["render", scene, "-o", out.to_str().unwrap()], vec!["info", scene]] {
+            let o = svoray(&args);
+            assert_eq!(o.status.code(), Some(2), "{args:?}");
+            let e = stderr(&o);
+            assert!(e.contains(scene) && e.contains(needle), "{args:?}: {e}");
+        }
+    }
+    assert!(!out.exists(), "no image is written for a bad scene");
+}

@@ -1,0 +1,82 @@
+//! Renders checked against references: the Embree baseline's hit masks on real scenes, and a
+//! committed shaded image of a project-made scene.
+
+use std::path::{Path, PathBuf};
+use svo_cpu::{Mode, RenderOptions, render};
+use svo_scene::{Camera, Orbit, SceneSpec};
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+}
+
+/// Decodes a run-length hit mask written by `tools/ppm_to_mask_rle.py`.
+fn read_mask(path: &Path) -> (u32, u32, Vec<bool>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("svoray-mask-rle 1"));
+    let dims: Vec<u32> = lines.next().unwrap().split(' ').map(|v| v.parse().unwrap()).collect();
+    let mut mask = Vec::with_capacity((dims[0] * dims[1]) as usize);
+    for (i, run) in lines.next().unwrap().split(' ').enumerate() {
+        let n: usize = run.parse().unwrap();
+        mask.extend(std::iter::repeat_n(i % 2 == 1, n));
+    }
+    assert_eq!(mask.len(), (dims[0] * dims[1]) as usize);
+    (dims[0], dims[1], mask)
+}
+
+/// The `mask` render of a corpus model from the default camera matches Embree's (at most 0.1%
+/// of pixels differ).
+fn matches_embree(model: &str) {
+    let Some(dir) = std::env::var_os("SVORAY_VOX_CORPUS") else {
+        eprintln!("SVORAY_VOX_CORPUS is not set: skipping the Embree mask comparison for {model}");
+        return;
+    };
+    let scene =
+        svo_scene::load(&SceneSpec::File(Path::new(&dir).join(format!("magicavoxel-models/{model}.vox")))).unwrap();
+    let (w, h, reference) = read_mask(&data(&format!("{model}.mask.rle")));
+    let cam = Camera::orbit(scene.extent, Orbit::default());
+    let frame =
+        render(&scene, &cam, &RenderOptions { width: w, height: h, mode: Mode::Mask, ..Default::default() }).unwrap();
+    let ours: Vec<bool> = frame.rgb.chunks_exact(3).map(|p| p[0] == 255).collect();
+    let differ = ours.iter().zip(&reference).filter(|(a, b)| a != b).count();
+    let hits = reference.iter().filter(|&&h| h).count();
+    eprintln!("{model}: {differ} of {} pixels differ from Embree ({hits} hit pixels)", w * h);
+    assert!(hits > 10_000, "the reference shows the model");
+    assert!(differ as f64 <= 0.001 * f64::from(w * h), "{model}: {differ} pixels differ from the Embree mask");
+}
+
+#[test]
+fn monu1_mask_matches_embree() {
+    matches_embree("monu1");
+}
+
+#[test]
+fn monu3_mask_matches_embree() {
+    matches_embree("monu3");
+}
+
+/// A shaded render of `perlin:48:5` against the committed `perlin48_shaded.png`: the mean
+/// absolute channel difference must stay under 0.5 (of 255) and no more than 0.2% of pixels
+/// may differ by more than 8, which absorbs libm differences in `powf` and friends across
+/// platforms but not a change of shading. `SVORAY_BLESS=1` rewrites the reference.
+#[test]
+fn shaded_render_matches_its_reference() {
+    let scene = svo_scene::load(&SceneSpec::Perlin { size: 48, seed: 5 }).unwrap();
+    let cam = Camera::orbit(scene.extent, Orbit::default());
+    let opts = RenderOptions { width: 192, height: 108, mode: Mode::Shaded, ..Default::default() };
+    let frame = render(&scene, &cam, &opts).unwrap();
+    let path = data("perlin48_shaded.png");
+    if std::env::var_os("SVORAY_BLESS").is_some() {
+        image::save_buffer(&path, &frame.rgb, frame.width, frame.height, image::ColorType::Rgb8).unwrap();
+        return;
+    }
+    let reference = image::open(&path).unwrap().to_rgb8();
+    assert_eq!(reference.dimensions(), (frame.width, frame.height));
+    let diffs: Vec<u8> = reference.as_raw().iter().zip(&frame.rgb).map(|(a, b)| a.abs_diff(*b)).collect();
+    let mean = diffs.iter().map(|&d| f64::from(d)).sum::<f64>() / diffs.len() as f64;
+    let big = diffs.chunks_exact(3).filter(|p| p.iter().any(|&d| d > 8)).count();
+    assert!(mean < 0.5, "mean difference {mean:.3}");
+    assert!(big as f64 <= 0.002 * f64::from(frame.width * frame.height), "{big} pixels differ by more than 8");
+    // The render is not trivially empty: sky and lit voxels both appear.
+    assert!(frame.stats.hits > 1000 && frame.stats.hits < u64::from(frame.width * frame.height));
+}

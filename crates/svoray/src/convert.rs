@@ -1,0 +1,29 @@
+//! `svoray convert`: any scene to a MagicaVoxel .vox file.
+
+use crate::cli::ConvertArgs;
+use crate::output::{check_output, write_bytes};
+use anyhow::Result;
+use svo_scene::SceneSpec;
+
+/// Runs `svoray convert`.
+pub fn run(args: ConvertArgs) -> Result<()> {
+    let spec = SceneSpec::parse(&args.scene)?;
+    let protect = match &spec {
+        SceneSpec::File(p) => Some(p.as_path()),
+        _ => None,
+    };
+    check_output(&args.output, "vox", protect)?;
+    let scene = svo_scene::load(&spec)?;
+    let bytes = svo_scene::write_vox(&scene)?;
+    write_bytes(&args.output, "vox", &bytes, protect)?;
+    println!(
+        "wrote {} ({} voxels, extent {} x {} x {}, {} bytes)",
+        args.output.display(),
+        scene.octree.voxel_count(),
+        scene.extent.x,
+        scene.extent.y,
+        scene.extent.z,
+        bytes.len()
+    );
+    Ok(())
+}
