@@ -32,6 +32,9 @@ pub struct Frame {
     pub height: u32,
     /// `width * height * 3` bytes, row-major from the top.
     pub rgb: Vec<u8>,
+    /// The linear values behind the pixels, 3 floats each, when asked for: radiance in
+    /// `shaded`, distance in `depth`, the normal in `normals`, steps in `steps`.
+    pub linear: Option<Vec<f32>>,
     /// What the frame cost.
     pub stats: FrameStats,
 }
@@ -39,7 +42,8 @@ pub struct Frame {
 impl Frame {
     /// A black frame.
     pub fn new(width: u32, height: u32) -> Self {
-        Frame { width, height, rgb: vec![0; width as usize * height as usize * 3], stats: FrameStats::default() }
+        let n = width as usize * height as usize * 3;
+        Frame { width, height, rgb: vec![0; n], linear: None, stats: FrameStats::default() }
     }
 
     /// The pixel at `(x, y)`.
@@ -48,12 +52,16 @@ impl Frame {
         [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
     }
 
-    /// Copies a tile of width `w` (rows of `w * 3` bytes) to `(x0, y0)`.
-    pub(crate) fn blit(&mut self, x0: u32, y0: u32, w: u32, rgb: &[u8]) {
+    /// Copies a tile of width `w` (rows of `w * 3` values) to `(x0, y0)`; `linear` is empty
+    /// unless the frame keeps linear values.
+    pub(crate) fn blit(&mut self, x0: u32, y0: u32, w: u32, rgb: &[u8], linear: &[f32]) {
         let row = w as usize * 3;
         for (j, src) in rgb.chunks_exact(row).enumerate() {
             let at = ((y0 as usize + j) * self.width as usize + x0 as usize) * 3;
             self.rgb[at..at + row].copy_from_slice(src);
+            if let Some(dst) = &mut self.linear {
+                dst[at..at + row].copy_from_slice(&linear[j * row..(j + 1) * row]);
+            }
         }
     }
 }

@@ -36,11 +36,13 @@ pub struct RenderOptions {
     pub mode: Mode,
     /// Sun and sky, for the `shaded` mode.
     pub sky: Sky,
+    /// Also keep the linear float image ([`Frame::linear`]), for EXR output.
+    pub linear: bool,
 }
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        RenderOptions { width: 1280, height: 720, mode: Mode::Shaded, sky: Sky::default() }
+        RenderOptions { width: 1280, height: 720, mode: Mode::Shaded, sky: Sky::default(), linear: false }
     }
 }
 
@@ -79,24 +81,33 @@ pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Fr
     let ctx = shade::Context::new(scene, &basis, opts);
     let tiles_x = opts.width.div_ceil(TILE);
     let tiles_y = opts.height.div_ceil(TILE);
-    let tiles: Vec<(UVec3, Vec<u8>, FrameStats)> = (0..tiles_x * tiles_y)
+    let tiles: Vec<(UVec3, Vec<u8>, Vec<f32>, FrameStats)> = (0..tiles_x * tiles_y)
         .into_par_iter()
         .map(|i| {
             let (x0, y0) = ((i % tiles_x) * TILE, (i / tiles_x) * TILE);
             let (x1, y1) = ((x0 + TILE).min(opts.width), (y0 + TILE).min(opts.height));
-            let mut rgb = Vec::with_capacity(((x1 - x0) * (y1 - y0) * 3) as usize);
+            let n = ((x1 - x0) * (y1 - y0) * 3) as usize;
+            let mut rgb = Vec::with_capacity(n);
+            let mut linear = Vec::with_capacity(if opts.linear { n } else { 0 });
             let mut stats = FrameStats::default();
             for y in y0..y1 {
                 for x in x0..x1 {
-                    rgb.extend_from_slice(&ctx.pixel(x, y, &mut stats));
+                    let (bytes, value) = ctx.pixel(x, y, &mut stats);
+                    rgb.extend_from_slice(&bytes);
+                    if opts.linear {
+                        linear.extend_from_slice(&value.to_array());
+                    }
                 }
             }
-            (UVec3::new(x0, y0, x1 - x0), rgb, stats)
+            (UVec3::new(x0, y0, x1 - x0), rgb, linear, stats)
         })
         .collect();
     let mut frame = Frame::new(opts.width, opts.height);
-    for (at, rgb, stats) in tiles {
-        frame.blit(at.x, at.y, at.z, &rgb);
+    if opts.linear {
+        frame.linear = Some(vec![0.0; frame.rgb.len()]);
+    }
+    for (at, rgb, linear, stats) in tiles {
+        frame.blit(at.x, at.y, at.z, &rgb, &linear);
         frame.stats.add(&stats);
     }
     Ok(frame)

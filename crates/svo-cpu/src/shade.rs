@@ -120,15 +120,17 @@ impl<'a> Context<'a> {
         }
     }
 
-    /// Shades pixel `(x, y)`.
-    pub(crate) fn pixel(&self, x: u32, y: u32, stats: &mut FrameStats) -> [u8; 3] {
+    /// Shades pixel `(x, y)`: its 8-bit sRGB colour and the linear value behind it (radiance for
+    /// `shaded`, distance for `depth`, the normal, the step count, 0/1 for `mask`).
+    pub(crate) fn pixel(&self, x: u32, y: u32, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
         let ray = self.basis.ray(x, y);
         stats.rays += 1;
         if self.mode == Mode::Steps {
             let steps = self.octree.trace_steps(&ray, Span::default());
             stats.steps += u64::from(steps);
             stats.max_steps = stats.max_steps.max(steps);
-            return if steps == 0 { [0, 0, 0] } else { turbo(steps as f32 / self.steps_scale) };
+            let rgb = if steps == 0 { [0, 0, 0] } else { turbo(steps as f32 / self.steps_scale) };
+            return (rgb, Vec3::splat(steps as f32));
         }
         let hit = self.octree.trace(&ray, Span::default());
         if let Some(h) = &hit {
@@ -136,22 +138,29 @@ impl<'a> Context<'a> {
             stats.steps += u64::from(h.steps);
             stats.max_steps = stats.max_steps.max(h.steps);
         }
-        match self.mode {
-            Mode::Primary => hit.map_or(PRIMARY_BACKGROUND, |h| primary(&h)),
-            Mode::Mask => hit.map_or([0; 3], |_| [255; 3]),
-            Mode::Albedo => hit.map_or([0; 3], |h| h.voxel.color),
-            Mode::Normals => {
-                hit.map_or([0; 3], |h| (h.normal.as_vec3() * 0.5 + 0.5).to_array().map(|c| (c * 255.0 + 0.5) as u8))
+        let bytes = |rgb: [u8; 3]| (rgb, Vec3::from_array(rgb.map(|c| c as f32 / 255.0)));
+        match (self.mode, &hit) {
+            (Mode::Primary, None) => bytes(PRIMARY_BACKGROUND),
+            (Mode::Primary, Some(h)) => bytes(primary(h)),
+            (Mode::Mask, h) => bytes(if h.is_some() { [255; 3] } else { [0; 3] }),
+            (Mode::Albedo, None) | (Mode::Normals, None) | (Mode::Depth, None) => ([0; 3], Vec3::ZERO),
+            (Mode::Albedo, Some(h)) => (h.voxel.color, rgb_to_linear(h.voxel.color)),
+            (Mode::Normals, Some(h)) => {
+                let n = h.normal.as_vec3();
+                ((n * 0.5 + 0.5).to_array().map(|c| (c * 255.0 + 0.5) as u8), n)
             }
-            Mode::Depth => hit.map_or([0; 3], |h| {
+            (Mode::Depth, Some(h)) => {
                 let v = 1.0 - (h.t - self.near) / (self.far - self.near);
-                [(v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8; 3]
-            }),
-            Mode::Shaded => linear_to_rgb(aces(match &hit {
-                None => self.sky.background(ray.dir),
-                Some(h) => self.shaded(&ray, h, stats),
-            })),
-            Mode::Steps => unreachable!(),
+                ([(v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8; 3], Vec3::splat(h.t))
+            }
+            (Mode::Shaded, h) => {
+                let radiance = match h {
+                    None => self.sky.background(ray.dir),
+                    Some(h) => self.shaded(&ray, h, stats),
+                };
+                (linear_to_rgb(aces(radiance)), radiance)
+            }
+            (Mode::Steps, _) => unreachable!("handled above"),
         }
     }
 

@@ -17,7 +17,7 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Render a scene to a PNG image.
+    /// Render a scene to a PNG (or linear EXR) image.
     Render(RenderArgs),
     /// Build a scene's octree and print its statistics.
     Info(InfoArgs),
@@ -36,7 +36,7 @@ pub struct RenderArgs {
     /// Image size, WIDTHxHEIGHT.
     #[arg(long, default_value = "1280x720", value_parser = parse_size)]
     pub size: (u32, u32),
-    /// Output PNG file.
+    /// Output image: .png (8-bit sRGB) or .exr (linear float: radiance, distance, normal...).
     #[arg(long, short, default_value = "render.png")]
     pub output: PathBuf,
     /// Worker threads (default: all cores).

@@ -12,7 +12,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         SceneSpec::File(p) => Some(p.as_path()),
         _ => None,
     };
-    check_output(&args.output, "vox", protect)?;
+    check_output(&args.output, &["vox"], protect)?;
     let scene = svo_scene::load(&spec)?;
     let bytes = svo_scene::write_vox(&scene)?;
     write_bytes(&args.output, "vox", &bytes, protect)?;

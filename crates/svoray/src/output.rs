@@ -3,8 +3,9 @@
 use anyhow::{Context, Result, bail};
 use std::path::Path;
 
-/// Checks an output path before any work: the right extension, not a directory, not the input.
-pub fn check_output(path: &Path, extension: &str, protect: Option<&Path>) -> Result<()> {
+/// Checks an output path before any work: one of the allowed extensions (returned, lower case),
+/// not a directory, not the input.
+pub fn check_output(path: &Path, extensions: &[&str], protect: Option<&Path>) -> Result<String> {
     if let Some(p) = protect
         && let (Ok(a), Ok(b)) = (path.canonicalize(), p.canonicalize())
         && a == b
@@ -14,11 +15,12 @@ pub fn check_output(path: &Path, extension: &str, protect: Option<&Path>) -> Res
     if path.is_dir() {
         bail!("{}: is a directory, not a file", path.display());
     }
-    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-    if ext.as_deref() != Some(extension) {
-        bail!("{}: output must be a .{extension} file", path.display());
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
+    if !extensions.contains(&ext.as_str()) {
+        let names: Vec<String> = extensions.iter().map(|e| format!(".{e}")).collect();
+        bail!("{}: output must be a {} file", path.display(), names.join(" or "));
     }
-    Ok(())
+    Ok(ext)
 }
 
 /// Writes a file atomically: to a temporary file beside `path`, then renamed over it, so that a
@@ -36,18 +38,26 @@ fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Res
     result
 }
 
-/// Writes an RGB8 PNG atomically, after [`check_output`].
-pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8], protect: Option<&Path>) -> Result<()> {
-    check_output(path, "png", protect)?;
+/// Writes a frame atomically: 8-bit sRGB PNG for `.png`, linear 32-bit float OpenEXR for
+/// `.exr` (the frame must then hold linear values).
+pub fn write_frame(path: &Path, frame: &svo_cpu::Frame, protect: Option<&Path>) -> Result<()> {
+    let ext = check_output(path, &["png", "exr"], protect)?;
+    let (w, h) = (frame.width, frame.height);
     write_atomically(path, |tmp| {
-        image::save_buffer_with_format(tmp, rgb, width, height, image::ColorType::Rgb8, image::ImageFormat::Png)
-            .with_context(|| format!("{}: cannot write the image", path.display()))
+        let result = if ext == "exr" {
+            let linear = frame.linear.clone().context("internal: no linear values were kept for EXR output")?;
+            let img = image::Rgb32FImage::from_raw(w, h, linear).context("internal: linear buffer size")?;
+            img.save_with_format(tmp, image::ImageFormat::OpenExr)
+        } else {
+            image::save_buffer_with_format(tmp, &frame.rgb, w, h, image::ColorType::Rgb8, image::ImageFormat::Png)
+        };
+        result.with_context(|| format!("{}: cannot write the image", path.display()))
     })
 }
 
 /// Writes bytes atomically, after [`check_output`].
 pub fn write_bytes(path: &Path, extension: &str, bytes: &[u8], protect: Option<&Path>) -> Result<()> {
-    check_output(path, extension, protect)?;
+    check_output(path, &[extension], protect)?;
     write_atomically(path, |tmp| {
         std::fs::write(tmp, bytes).with_context(|| format!("{}: cannot write", path.display()))
     })

@@ -1,7 +1,7 @@
 //! `svoray render`: scene, camera, CPU render, PNG.
 
 use crate::cli::{CameraArgs, RenderArgs};
-use crate::output::{check_output, write_png};
+use crate::output::{check_output, write_frame};
 use anyhow::{Context, Result};
 use std::path::Path;
 use std::time::Instant;
@@ -32,7 +32,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         SceneSpec::File(p) => Some(p.as_path()),
         _ => None,
     };
-    check_output(&args.output, "png", protect)?;
+    let ext = check_output(&args.output, &["png", "exr"], protect)?;
     let start = Instant::now();
     let scene = svo_scene::load(&spec)?;
     let build = start.elapsed();
@@ -57,7 +57,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         sky.zenith = zenith;
         sky.horizon = zenith * 0.4 + 0.6 * glam::Vec3::splat(zenith.max_element());
     }
-    let opts = RenderOptions { width: args.size.0, height: args.size.1, mode: args.mode, sky };
+    let opts = RenderOptions { width: args.size.0, height: args.size.1, mode: args.mode, sky, linear: ext == "exr" };
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(n) = args.threads {
         anyhow::ensure!(n >= 1, "--threads must be at least 1");
@@ -67,7 +67,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let start = Instant::now();
     let frame = pool.install(|| svo_cpu::render(&scene, &cam, &opts))?;
     let took = start.elapsed();
-    write_png(&args.output, frame.width, frame.height, &frame.rgb, protect)?;
+    write_frame(&args.output, &frame, protect)?;
     let s = frame.stats;
     println!(
         "rendered {}x{} {} on the CPU ({} threads) in {:.1} ms: {:.2} Mrays/s, {:.1}% hit, {:.1} steps/ray (max {})",

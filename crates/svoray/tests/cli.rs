@@ -135,3 +135,17 @@ fn bad_scene_files_exit_2_naming_the_file() {
     }
     assert!(!out.exists(), "no image is written for a bad scene");
 }
+
+#[test]
+fn exr_output_holds_linear_values() {
+    let dir = scratch("exr");
+    let exr = dir.join("d.exr");
+    let o = svoray(&["render", "perlin:32", "--mode", "depth", "--size", "48x32", "-o", exr.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let img = image::open(&exr).unwrap().to_rgb32f();
+    let depths: Vec<f32> = img.pixels().map(|p| p.0[0]).filter(|&d| d > 0.0).collect();
+    assert!(!depths.is_empty() && depths.len() < 48 * 32, "some pixels hit, some miss");
+    // The default camera stands 1.6 x 32 voxels from the centre: hits are distances in voxels.
+    let (lo, hi) = depths.iter().fold((f32::MAX, 0f32), |(a, b), &d| (a.min(d), b.max(d)));
+    assert!(lo > 51.2 - 28.0 && hi < 51.2 + 28.0, "distances {lo}..{hi}");
+}
