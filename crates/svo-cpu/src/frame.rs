@@ -46,6 +46,14 @@ impl Frame {
         Frame { width, height, rgb: vec![0; n], linear: None, stats: FrameStats::default() }
     }
 
+    /// A frame from linear radiance: ACES filmic tone mapping, then sRGB; the radiance is kept
+    /// as the linear values when `keep_linear`.
+    pub fn from_radiance(width: u32, height: u32, radiance: &[glam::Vec3], keep_linear: bool) -> Self {
+        let rgb = radiance.iter().flat_map(|&l| crate::color::linear_to_rgb(crate::shade::aces(l))).collect();
+        let linear = keep_linear.then(|| radiance.iter().flat_map(|l| l.to_array()).collect());
+        Frame { width, height, rgb, linear, stats: FrameStats::default() }
+    }
+
     /// The pixel at `(x, y)`.
     pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
         let i = (y as usize * self.width as usize + x as usize) * 3;

@@ -6,13 +6,21 @@
 //!
 //! - [`Mode`]: what a pixel shows (the modes are in [`shade`]).
 //! - [`RenderOptions`]: image size, mode, sun and sky.
+//! - [`PathTracer`]: progressive Monte Carlo global illumination (`gi`), and [`denoise`]
+//!   (à-trous built in, Open Image Denoise with the feature `oidn`).
 //! - [`Frame`]: the 8-bit sRGB image and what the frame cost (rays, hits, traversal steps).
 
 mod color;
+pub mod denoise;
 mod frame;
+pub mod gi;
+mod rng;
+mod sampling;
 pub mod shade;
 
+pub use denoise::{DenoiseError, Denoiser, denoise};
 pub use frame::{Frame, FrameStats};
+pub use gi::{Features, GiSettings, PathTracer};
 pub use shade::{Mode, Sky};
 
 use glam::UVec3;

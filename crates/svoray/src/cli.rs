@@ -30,9 +30,12 @@ pub enum Command {
 pub struct RenderArgs {
     /// The scene: a .vox file, `perlin:N[:seed]`, `terrain:N[:seed]` (default: the built-in terrain).
     pub scene: Option<String>,
-    /// What pixels show: shaded, primary, normals, depth, albedo, mask, steps.
+    /// What pixels show: shaded, primary, normals, depth, albedo, mask, steps, or gi (path traced).
     #[arg(long, default_value = "shaded", value_parser = parse_mode)]
-    pub mode: svo_cpu::Mode,
+    pub mode: RenderMode,
+    /// Path tracing options (`--mode gi`).
+    #[command(flatten)]
+    pub gi: GiArgs,
     /// Image size, WIDTHxHEIGHT.
     #[arg(long, default_value = "1280x720", value_parser = parse_size)]
     pub size: (u32, u32),
@@ -63,6 +66,35 @@ pub struct ConvertArgs {
     pub scene: String,
     /// The .vox file to write (never one of the inputs).
     pub output: PathBuf,
+}
+
+/// A render mode: one of the single-hit modes, or path tracing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RenderMode {
+    /// A single-hit mode.
+    Direct(svo_cpu::Mode),
+    /// Monte Carlo path tracing.
+    Gi,
+}
+
+/// Path tracing flags.
+#[derive(Debug, Args, Clone)]
+pub struct GiArgs {
+    /// Samples per pixel.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    pub spp: u32,
+    /// Instead of a sample count: render for this many seconds (at least one sample).
+    #[arg(long, value_parser = parse_seconds)]
+    pub time: Option<f64>,
+    /// Denoiser for the result: none, atrous (built in) or oidn (Open Image Denoise).
+    #[arg(long, default_value = "none", value_parser = parse_denoiser)]
+    pub denoise: svo_cpu::Denoiser,
+    /// Most bounces per path.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub bounces: u32,
+    /// Random seed: the same seed gives the same image on any thread count.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }
 
 /// Camera flags, in scene voxel units. Without `--eye`, the camera orbits the scene's centre.
@@ -98,11 +130,25 @@ pub struct InfoArgs {
     pub scene: String,
 }
 
-fn parse_mode(s: &str) -> Result<svo_cpu::Mode, String> {
-    svo_cpu::Mode::from_name(s).ok_or_else(|| {
+fn parse_mode(s: &str) -> Result<RenderMode, String> {
+    if s == "gi" {
+        return Ok(RenderMode::Gi);
+    }
+    svo_cpu::Mode::from_name(s).map(RenderMode::Direct).ok_or_else(|| {
         let names: Vec<_> = svo_cpu::Mode::ALL.iter().map(|(n, _)| *n).collect();
-        format!("unknown mode '{s}' (one of: {})", names.join(", "))
+        format!("unknown mode '{s}' (one of: {}, gi)", names.join(", "))
     })
+}
+
+fn parse_denoiser(s: &str) -> Result<svo_cpu::Denoiser, String> {
+    svo_cpu::Denoiser::from_name(s).ok_or_else(|| format!("unknown denoiser '{s}' (one of: none, atrous, oidn)"))
+}
+
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(t) if t > 0.0 && t.is_finite() => Ok(t),
+        _ => Err(format!("'{s}' is not a positive number of seconds")),
+    }
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {

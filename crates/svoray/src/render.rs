@@ -1,11 +1,12 @@
-//! `svoray render`: scene, camera, CPU render, PNG.
+//! `svoray render`: scene, camera, CPU render (single-hit modes or path tracing), image.
 
-use crate::cli::{CameraArgs, RenderArgs};
+use crate::cli::{CameraArgs, GiArgs, RenderArgs, RenderMode};
 use crate::output::{check_output, write_frame};
 use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 use std::time::Instant;
-use svo_cpu::{RenderOptions, Sky};
+use svo_cpu::{Denoiser, Frame, GiSettings, PathTracer, RenderOptions, Sky};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 
 /// The camera the flags describe for a scene.
@@ -57,32 +58,88 @@ pub fn run(args: RenderArgs) -> Result<()> {
         sky.zenith = zenith;
         sky.horizon = zenith * 0.4 + 0.6 * glam::Vec3::splat(zenith.max_element());
     }
-    let opts = RenderOptions { width: args.size.0, height: args.size.1, mode: args.mode, sky, linear: ext == "exr" };
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(n) = args.threads {
         anyhow::ensure!(n >= 1, "--threads must be at least 1");
         pool = pool.num_threads(n);
     }
     let pool = pool.build().context("cannot start the worker threads")?;
+    let threads = pool.current_num_threads();
+    let (w, h) = args.size;
     let start = Instant::now();
-    let frame = pool.install(|| svo_cpu::render(&scene, &cam, &opts))?;
-    let took = start.elapsed();
+    let frame = match args.mode {
+        RenderMode::Direct(mode) => {
+            let opts = RenderOptions { width: w, height: h, mode, sky, linear: ext == "exr" };
+            let frame = pool.install(|| svo_cpu::render(&scene, &cam, &opts))?;
+            let took = start.elapsed();
+            let s = frame.stats;
+            println!(
+                "rendered {w}x{h} {} on the CPU ({threads} threads) in {:.1} ms: {:.2} Mrays/s, {:.1}% hit, {:.1} steps/ray (max {})",
+                mode.name(),
+                took.as_secs_f64() * 1e3,
+                s.rays as f64 / took.as_secs_f64() / 1e6,
+                100.0 * s.hits as f64 / (f64::from(w) * f64::from(h)),
+                s.steps as f64 / (f64::from(w) * f64::from(h)),
+                s.max_steps
+            );
+            frame
+        }
+        RenderMode::Gi => pool.install(|| gi(&scene, &cam, &args.gi, sky, (w, h), ext == "exr"))?,
+    };
     write_frame(&args.output, &frame, protect)?;
-    let s = frame.stats;
-    println!(
-        "rendered {}x{} {} on the CPU ({} threads) in {:.1} ms: {:.2} Mrays/s, {:.1}% hit, {:.1} steps/ray (max {})",
-        frame.width,
-        frame.height,
-        args.mode.name(),
-        pool.current_num_threads(),
-        took.as_secs_f64() * 1e3,
-        s.rays as f64 / took.as_secs_f64() / 1e6,
-        100.0 * s.hits as f64 / (frame.width as f64 * frame.height as f64),
-        s.steps as f64 / (frame.width as f64 * frame.height as f64),
-        s.max_steps
-    );
     println!("wrote {}", display(&args.output));
     Ok(())
+}
+
+/// Path traces progressively (with a progress bar on a terminal), then denoises.
+fn gi(scene: &Scene, cam: &Camera, g: &GiArgs, sky: Sky, (w, h): (u32, u32), linear: bool) -> Result<Frame> {
+    let settings = GiSettings { max_bounces: g.bounces, seed: g.seed, sky, ..GiSettings::default() };
+    let mut tracer = PathTracer::new(scene, cam, w, h, settings)?;
+    if g.denoise == Denoiser::Oidn && !cfg!(feature = "oidn") {
+        // Fail before spending the render time.
+        return Err(svo_cpu::DenoiseError::OidnMissing.into());
+    }
+    let start = Instant::now();
+    let bar = match g.time {
+        Some(_) => ProgressBar::new_spinner(),
+        None => ProgressBar::new(u64::from(g.spp)),
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} spp  {msg}  eta {eta}")
+            .expect("a valid template"),
+    );
+    loop {
+        let done = match g.time {
+            Some(t) => tracer.spp() >= 1 && start.elapsed().as_secs_f64() >= t,
+            None => tracer.spp() >= g.spp,
+        };
+        if done {
+            break;
+        }
+        tracer.add_sample();
+        bar.set_position(u64::from(tracer.spp()));
+        bar.set_message(format!("{:.2} Mrays/s", tracer.rays() as f64 / start.elapsed().as_secs_f64() / 1e6));
+    }
+    bar.finish_and_clear();
+    let took = start.elapsed();
+    println!(
+        "path traced {w}x{h} at {} spp on the CPU in {:.2} s: {:.2} Mrays/s ({} rays, {} bounces max)",
+        tracer.spp(),
+        took.as_secs_f64(),
+        tracer.rays() as f64 / took.as_secs_f64() / 1e6,
+        tracer.rays(),
+        g.bounces
+    );
+    let radiance = tracer.radiance();
+    let radiance = if g.denoise == Denoiser::None {
+        radiance
+    } else {
+        let t = Instant::now();
+        let out = svo_cpu::denoise(g.denoise, &radiance, &tracer.features(), w, h)?;
+        println!("denoised ({:?}) in {:.1} ms", g.denoise, t.elapsed().as_secs_f64() * 1e3);
+        out
+    };
+    Ok(Frame::from_radiance(w, h, &radiance, linear))
 }
 
 fn display(p: &Path) -> String {

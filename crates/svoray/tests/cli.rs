@@ -149,3 +149,59 @@ fn exr_output_holds_linear_values() {
     let (lo, hi) = depths.iter().fold((f32::MAX, 0f32), |(a, b), &d| (a.min(d), b.max(d)));
     assert!(lo > 51.2 - 28.0 && hi < 51.2 + 28.0, "distances {lo}..{hi}");
 }
+
+#[test]
+fn gi_is_deterministic_across_thread_counts_and_checks_its_flags() {
+    let dir = scratch("gi");
+    let render = |threads: &str, name: &str| {
+        let out = dir.join(name);
+        let o = svoray(&[
+            "render",
+            "perlin:24:3",
+            "--mode",
+            "gi",
+            "--spp",
+            "3",
+            "--size",
+            "40x30",
+            "--threads",
+            threads,
+            "--denoise",
+            "atrous",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(String::from_utf8_lossy(&o.stdout).contains("at 3 spp"));
+        std::fs::read(out).unwrap()
+    };
+    assert_eq!(render("1", "a.png"), render("2", "b.png"), "same seed, same image on 1 and 2 threads");
+    let out = dir.join("t.png");
+    let o = svoray(&[
+        "render",
+        "perlin:16",
+        "--mode",
+        "gi",
+        "--time",
+        "0.2",
+        "--size",
+        "16x16",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for (args, needle) in
+        [(vec!["--spp", "0"], "0"), (vec!["--time", "0"], "seconds"), (vec!["--denoise", "magic"], "unknown denoiser")]
+    {
+        let mut all = vec!["render", "perlin:16", "--mode", "gi", "-o", "x.png"];
+        all.extend(args);
+        let o = svoray(&all);
+        assert_eq!(o.status.code(), Some(2), "{all:?}");
+        assert!(stderr(&o).contains(needle), "{all:?}: {}", stderr(&o));
+    }
+    if !cfg!(feature = "oidn") {
+        let o = svoray(&["render", "perlin:16", "--mode", "gi", "--denoise", "oidn", "-o", out.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2));
+        assert!(stderr(&o).contains("--features oidn"), "{}", stderr(&o));
+    }
+}

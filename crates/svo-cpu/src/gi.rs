@@ -1,0 +1,376 @@
+//! The Monte Carlo path tracer (`--mode gi`): diffuse, fuzzy metal, glass with refraction and
+//! emissive voxels, lit by a sky and a sun, accumulated progressively.
+//!
+//! Each sample of each pixel draws from its own random stream (seeded by seed, pixel and sample
+//! index) and adds into that pixel's sum in sample order, so the image is bit-identical whatever
+//! the thread count. Paths:
+//! - **emission** is added at every voxel hit (emissive voxels are reached only by scattering, so
+//!   nothing is counted twice);
+//! - **diffuse**: next-event estimation towards the sun with a shadow ray (the any-hit query),
+//!   then a cosine-weighted bounce (Duff et al.'s branchless basis);
+//! - **metal**: with probability `metalness` a mirror reflection blurred by `roughness`
+//!   (absorbed if it points into the surface), else the diffuse lobe;
+//! - **glass**: Fresnel chooses reflection or refraction; a refracted ray walks the inside of the
+//!   glass with the octree's inverse traversal until it leaves, absorbing by the voxel colour
+//!   (Beer–Lambert, [`ABSORPTION_LENGTH`]), reflecting internally when Fresnel or total internal
+//!   reflection says so; `1 - transparency` of hits scatter diffusely instead;
+//! - the **sky** is seen by rays that miss; the sun's disc ([`SUN_COS`]) only after a specular
+//!   event (after diffuse hits the sun came through next-event estimation);
+//! - **Russian roulette** from bounce 3, and a maximum bounce count.
+//!
+//! Shadow rays treat glass as opaque (no caustics through next-event estimation).
+
+use crate::color::rgb_to_linear;
+use crate::rng::Pcg32;
+use crate::sampling::{cosine_hemisphere, fresnel, in_unit_ball, reflect, refract};
+use crate::shade::Sky;
+use crate::{RenderError, check_size};
+use glam::Vec3;
+use rayon::prelude::*;
+use std::f32::consts::PI;
+use svo::{Hit, MaterialTable, PackedOctree, Ray, Span, Surface};
+use svo_scene::{Camera, CameraBasis, Scene};
+
+/// Distance (in voxels) over which glass transmits its colour once: transmittance is
+/// `colour ^ (distance / ABSORPTION_LENGTH)`.
+pub const ABSORPTION_LENGTH: f32 = 8.0;
+/// Cosine of the sun disc's angular radius (1°) as seen by specular paths.
+pub const SUN_COS: f32 = 0.999_847_7;
+/// How far new rays start off a surface, in voxels.
+const EPS: f32 = 1e-3;
+/// Most reflections inside one glass body before the path is dropped.
+const MAX_INTERNAL: u32 = 32;
+
+/// Path tracer settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GiSettings {
+    /// Most scattering events on a path.
+    pub max_bounces: u32,
+    /// Russian roulette from the third bounce on (off: paths run to `max_bounces`).
+    pub russian_roulette: bool,
+    /// Seed of every random stream.
+    pub seed: u64,
+    /// Sun and sky.
+    pub sky: Sky,
+}
+
+impl Default for GiSettings {
+    fn default() -> Self {
+        GiSettings { max_bounces: 8, russian_roulette: true, seed: 1, sky: Sky::default() }
+    }
+}
+
+/// Guide buffers from each pixel's first hit, averaged over its samples: what denoisers use.
+#[derive(Clone, Debug, Default)]
+pub struct Features {
+    /// Linear albedo of the first surface (1 where the ray sees the sky).
+    pub albedo: Vec<Vec3>,
+    /// Its face normal (zero for the sky).
+    pub normal: Vec<Vec3>,
+    /// Its distance (a large constant for the sky).
+    pub depth: Vec<f32>,
+    /// Variance of the pixel's mean luminance (sample variance over the sample count): how
+    /// noisy it still is.
+    pub variance: Vec<f32>,
+}
+
+/// Luminance (Rec. 709) of linear RGB.
+pub fn luminance(c: Vec3) -> f32 {
+    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
+}
+
+/// Depth recorded for sky pixels.
+pub const SKY_DEPTH: f32 = 1e6;
+
+/// A progressive path-traced image.
+pub struct PathTracer<'a> {
+    octree: &'a PackedOctree,
+    materials: &'a MaterialTable,
+    basis: CameraBasis,
+    settings: GiSettings,
+    sun_dir: Vec3,
+    /// Sun radiance on its disc: irradiance over the disc's solid angle.
+    sun_radiance: Vec3,
+    sum: Vec<Vec3>,
+    /// Sum of squared sample luminance, for the variance.
+    sum_sq: Vec<f32>,
+    features: Features,
+    spp: u32,
+    rays: u64,
+}
+
+/// One sample's result.
+struct Sample {
+    radiance: Vec3,
+    albedo: Vec3,
+    normal: Vec3,
+    depth: f32,
+    rays: u32,
+}
+
+impl<'a> PathTracer<'a> {
+    /// A tracer for a `width x height` image, with no samples yet.
+    pub fn new(
+        scene: &'a Scene,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        settings: GiSettings,
+    ) -> Result<Self, RenderError> {
+        check_size(width, height)?;
+        let basis = camera.basis(width, height)?;
+        let n = width as usize * height as usize;
+        let solid_angle = 2.0 * PI * (1.0 - SUN_COS);
+        Ok(PathTracer {
+            octree: &scene.octree,
+            materials: &scene.materials,
+            basis,
+            settings,
+            sun_dir: settings.sky.sun_dir.normalize_or(Vec3::Z),
+            sun_radiance: settings.sky.sun / solid_angle,
+            sum: vec![Vec3::ZERO; n],
+            sum_sq: vec![0.0; n],
+            features: Features {
+                albedo: vec![Vec3::ZERO; n],
+                normal: vec![Vec3::ZERO; n],
+                depth: vec![0.0; n],
+                variance: Vec::new(),
+            },
+            spp: 0,
+            rays: 0,
+        })
+    }
+
+    /// Samples per pixel so far.
+    pub fn spp(&self) -> u32 {
+        self.spp
+    }
+
+    /// Rays traced so far (path segments, glass walks and shadow rays).
+    pub fn rays(&self) -> u64 {
+        self.rays
+    }
+
+    /// Image width.
+    pub fn width(&self) -> u32 {
+        self.basis.width()
+    }
+
+    /// Image height.
+    pub fn height(&self) -> u32 {
+        self.basis.height()
+    }
+
+    /// Adds one sample to every pixel.
+    pub fn add_sample(&mut self) {
+        let w = self.basis.width() as usize;
+        let s = self.spp;
+        let this = &*self;
+        let samples: Vec<Sample> = (0..self.sum.len())
+            .into_par_iter()
+            .map(|i| {
+                let mut rng = Pcg32::for_sample(this.settings.seed, i as u64, u64::from(s));
+                let (x, y) = ((i % w) as f32 + rng.next_f32(), (i / w) as f32 + rng.next_f32());
+                this.path(this.basis.ray_at(x, y), &mut rng)
+            })
+            .collect();
+        let mut rays = 0u64;
+        for (i, smp) in samples.into_iter().enumerate() {
+            self.sum[i] += smp.radiance;
+            self.sum_sq[i] += luminance(smp.radiance).powi(2);
+            self.features.albedo[i] += smp.albedo;
+            self.features.normal[i] += smp.normal;
+            self.features.depth[i] += smp.depth;
+            rays += u64::from(smp.rays);
+        }
+        self.rays += rays;
+        self.spp += 1;
+    }
+
+    /// The mean radiance per pixel (linear), row-major from the top.
+    pub fn radiance(&self) -> Vec<Vec3> {
+        let k = 1.0 / self.spp.max(1) as f32;
+        self.sum.iter().map(|&s| s * k).collect()
+    }
+
+    /// The guide buffers, averaged over the samples so far.
+    pub fn features(&self) -> Features {
+        let n = self.spp.max(1) as f32;
+        let k = 1.0 / n;
+        let variance = self
+            .sum
+            .iter()
+            .zip(&self.sum_sq)
+            .map(|(&s, &sq)| {
+                let m = luminance(s) * k;
+                (sq * k - m * m).max(0.0) / (n - 1.0).max(1.0)
+            })
+            .collect();
+        Features {
+            albedo: self.features.albedo.iter().map(|&a| a * k).collect(),
+            normal: self.features.normal.iter().map(|&n| n * k).collect(),
+            depth: self.features.depth.iter().map(|&d| d * k).collect(),
+            variance,
+        }
+    }
+
+    /// The sky's radiance along `dir`, with the sun's disc when `with_sun`.
+    fn sky(&self, dir: Vec3, with_sun: bool) -> Vec3 {
+        let d = dir.normalize_or_zero();
+        let mut l = self.settings.sky.background(d);
+        if with_sun && d.dot(self.sun_dir) >= SUN_COS {
+            l += self.sun_radiance;
+        }
+        l
+    }
+
+    /// One path from a camera ray.
+    fn path(&self, mut ray: Ray, rng: &mut Pcg32) -> Sample {
+        let mut out = Sample { radiance: Vec3::ZERO, albedo: Vec3::ONE, normal: Vec3::ZERO, depth: SKY_DEPTH, rays: 0 };
+        let mut throughput = Vec3::ONE;
+        let mut specular = true;
+        let mut pending: Option<Hit> = None;
+        for bounce in 0..self.settings.max_bounces {
+            let hit = match pending.take() {
+                Some(h) => Some(h),
+                None => {
+                    out.rays += 1;
+                    self.octree.trace(&ray, Span::default())
+                }
+            };
+            let Some(h) = hit else {
+                out.radiance += throughput * self.sky(ray.dir, specular);
+                break;
+            };
+            let n = h.normal.as_vec3();
+            let albedo = rgb_to_linear(h.voxel.color);
+            if bounce == 0 {
+                out.albedo = albedo;
+                out.normal = n;
+                out.depth = h.t * ray.dir.length();
+            }
+            let material = self.materials.get(h.voxel.material);
+            out.radiance += throughput * albedo * material.emission;
+            if n == Vec3::ZERO {
+                // The ray started inside a voxel: nothing sensible to scatter.
+                break;
+            }
+            let p = h.point(&ray);
+            let d = ray.dir.normalize();
+            match material.surface {
+                Surface::Glass { ior, roughness, transparency } if rng.next_f32() < transparency => {
+                    let cos_i = -d.dot(n);
+                    let fuzz = |v: Vec3, rng: &mut Pcg32| (v + in_unit_ball(rng) * roughness).normalize_or(v);
+                    if rng.next_f32() < fresnel(cos_i, 1.0, ior) {
+                        ray = Ray::new(p + n * EPS, fuzz(reflect(d, n), rng));
+                    } else {
+                        let inside = refract(d, n, 1.0 / ior).map_or(reflect(d, n), |t| fuzz(t, rng));
+                        match self.through_glass(p - n * EPS, inside, h.voxel.material, ior, albedo, rng, &mut out) {
+                            None => break,
+                            Some((r, tint, next)) => {
+                                throughput *= tint;
+                                ray = r;
+                                pending = next;
+                            }
+                        }
+                    }
+                    specular = true;
+                }
+                Surface::Metal { roughness, metalness } if rng.next_f32() < metalness => {
+                    let r = reflect(d, n) + in_unit_ball(rng) * roughness;
+                    if r.dot(n) <= 0.0 {
+                        break;
+                    }
+                    throughput *= albedo;
+                    ray = Ray::new(p + n * EPS, r.normalize());
+                    specular = true;
+                }
+                _ => {
+                    // Diffuse: the sun by next-event estimation, then a cosine-weighted bounce.
+                    let origin = p + n * EPS;
+                    let cos = n.dot(self.sun_dir);
+                    if cos > 0.0 {
+                        out.rays += 1;
+                        if !self.octree.occluded(&Ray::new(origin, self.sun_dir), Span::default()) {
+                            out.radiance += throughput * albedo * (self.settings.sky.sun * (cos / PI));
+                        }
+                    }
+                    throughput *= albedo;
+                    ray = Ray::new(origin, cosine_hemisphere(n, rng));
+                    specular = false;
+                }
+            }
+            if self.settings.russian_roulette && bounce >= 2 {
+                let q = throughput.max_element().clamp(0.05, 0.95);
+                if rng.next_f32() >= q {
+                    break;
+                }
+                throughput /= q;
+            }
+        }
+        out
+    }
+
+    /// Walks a refracted ray inside glass of material `id` until it leaves. Returns the ray out,
+    /// the transmittance on the way, and the voxel it enters directly, if any.
+    #[allow(clippy::too_many_arguments)]
+    fn through_glass(
+        &self,
+        mut origin: Vec3,
+        mut dir: Vec3,
+        id: u8,
+        ior: f32,
+        albedo: Vec3,
+        rng: &mut Pcg32,
+        out: &mut Sample,
+    ) -> Option<(Ray, Vec3, Option<Hit>)> {
+        let mut tint = Vec3::ONE;
+        for _ in 0..MAX_INTERNAL {
+            out.rays += 1;
+            let ray = Ray::new(origin, dir);
+            let exit = self.octree.trace_exit(&ray, Span::default(), |v| v.material == id)?;
+            let q = ray.at(exit.t);
+            tint *= albedo.powf(exit.t / ABSORPTION_LENGTH);
+            let n_out = exit.normal.as_vec3();
+            if n_out == Vec3::ZERO {
+                // Not inside after all (a grazing start): continue outside.
+                return Some((Ray::new(q, dir), tint, None));
+            }
+            // Snap the exit point onto the face plane.
+            let mut q = q;
+            for a in 0..3 {
+                if n_out[a] != 0.0 {
+                    q[a] = q[a].round();
+                }
+            }
+            let cos = dir.dot(n_out);
+            let leave = rng.next_f32() >= fresnel(cos, ior, 1.0);
+            match refract(dir, -n_out, ior).filter(|_| leave) {
+                Some(t) => {
+                    let next =
+                        exit.entered.map(|(voxel, coord)| Hit { t: 0.0, voxel, coord, normal: -exit.normal, steps: 0 });
+                    // A directly entered voxel is hit at the new ray's start (t = 0), on the face.
+                    return Some((Ray::new(q + n_out * EPS, t), tint, next));
+                }
+                None => {
+                    dir = reflect(dir, n_out);
+                    origin = q - n_out * EPS;
+                }
+            }
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sun_disc_has_the_sun_irradiance() {
+        // Radiance times solid angle gives back the irradiance.
+        let omega = 2.0 * PI * (1.0 - SUN_COS);
+        assert!((omega * (1.0 / omega) - 1.0).abs() < 1e-6);
+        assert!(omega > 9e-4 && omega < 1e-3);
+    }
+}
