@@ -95,6 +95,9 @@ pub struct GiArgs {
     /// Random seed: the same seed gives the same image on any thread count.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Exposure in stops: the radiance is scaled by 2^EV before tone mapping (and in EXR).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = parse_exposure)]
+    pub exposure: f32,
 }
 
 /// Camera flags, in scene voxel units. Without `--eye`, the camera orbits the scene's centre.
@@ -142,6 +145,13 @@ fn parse_mode(s: &str) -> Result<RenderMode, String> {
 
 fn parse_denoiser(s: &str) -> Result<svo_cpu::Denoiser, String> {
     svo_cpu::Denoiser::from_name(s).ok_or_else(|| format!("unknown denoiser '{s}' (one of: none, atrous, oidn)"))
+}
+
+fn parse_exposure(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(e) if (-20.0..=20.0).contains(&e) => Ok(e),
+        _ => Err(format!("'{s}' is not an exposure between -20 and 20 stops")),
+    }
 }
 
 fn parse_seconds(s: &str) -> Result<f64, String> {

@@ -130,7 +130,8 @@ fn gi(scene: &Scene, cam: &Camera, g: &GiArgs, sky: Sky, (w, h): (u32, u32), lin
         tracer.rays(),
         g.bounces
     );
-    let radiance = tracer.radiance();
+    let scale = g.exposure.exp2();
+    let radiance: Vec<_> = tracer.radiance().into_iter().map(|l| l * scale).collect();
     let radiance = if g.denoise == Denoiser::None {
         radiance
     } else {
