@@ -225,7 +225,7 @@ pub(crate) fn child_of(cells: &[u32], grid: u32, octant: u32, cell: u32) -> u32 
 fn validate(depth: u32, cells: &[u32]) -> Result<(u64, u64), SvoError> {
     debug_assert!((1..=MAX_DEPTH).contains(&depth));
     let bad = |grid: u64, cell: u32, problem| Err(SvoError::InvalidPacked { grid, cell, problem });
-    if cells.is_empty() || cells.len() % CELLS_PER_GRID != 0 {
+    if cells.is_empty() || !cells.len().is_multiple_of(CELLS_PER_GRID) {
         return bad(0, 0, "the buffer is not a whole number of 9-cell grids");
     }
     let grids = (cells.len() / CELLS_PER_GRID) as u64;
