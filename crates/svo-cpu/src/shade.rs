@@ -97,6 +97,20 @@ pub(crate) struct Context<'a> {
     steps_scale: f32,
 }
 
+/// The distances the `depth` mode maps to white and black: the scene's bounding sphere seen
+/// from `eye`.
+pub fn depth_range(scene: &Scene, eye: Vec3) -> (f32, f32) {
+    let centre = scene.extent.as_vec3() * 0.5;
+    let radius = centre.length();
+    let d = eye.distance(centre);
+    ((d - radius).max(0.0), d + radius)
+}
+
+/// The step count at the top of the `steps` heat map for an octree of `depth`.
+pub fn steps_scale(depth: u32) -> f32 {
+    (4 * depth + 16) as f32 * 2.0
+}
+
 /// The baseline's light direction, as given (not normalised).
 const PRIMARY_LIGHT: Vec3 = Vec3::new(0.4, 0.3, 0.866);
 /// The baseline's background.
@@ -104,9 +118,7 @@ const PRIMARY_BACKGROUND: [u8; 3] = [40, 40, 50];
 
 impl<'a> Context<'a> {
     pub(crate) fn new(scene: &'a Scene, basis: &'a CameraBasis, opts: &RenderOptions) -> Self {
-        let centre = scene.extent.as_vec3() * 0.5;
-        let radius = centre.length();
-        let d = basis.eye().distance(centre);
+        let (near, far) = depth_range(scene, basis.eye());
         Context {
             octree: &scene.octree,
             materials: &scene.materials,
@@ -114,9 +126,9 @@ impl<'a> Context<'a> {
             mode: opts.mode,
             sky: opts.sky,
             sun_dir: opts.sky.sun_dir.normalize_or(Vec3::Z),
-            near: (d - radius).max(0.0),
-            far: d + radius,
-            steps_scale: (4 * scene.octree.depth() + 16) as f32 * 2.0,
+            near,
+            far,
+            steps_scale: steps_scale(scene.octree.depth()),
         }
     }
 

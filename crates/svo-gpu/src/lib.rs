@@ -1,15 +1,41 @@
-//! # svo-gpu — the GPU side of svoray
+//! # svo-gpu — the GPU renderer
 //!
-//! Will own the wgpu renderer: WGSL compute shaders in `shaders/` that trace the packed octree
-//! exactly as `svo::traverse` does, their pipelines, and headless and window targets.
+//! The packed octree, uploaded unchanged as a storage buffer, ray-marched by WGSL compute
+//! shaders through wgpu (Vulkan, Metal, DX12; Mesa's lavapipe in CI).
 //!
-//! So far it owns the WGSL copy of the packed format's constants,
-//! `shaders/generated/format.wgsl`, which every shader includes. It is generated from
-//! `svo::format` (run `cargo test -p svo-gpu` with `SVORAY_BLESS=1` to rewrite it), and a test
-//! fails if it drifts from the Rust side or stops being valid WGSL.
+//! - [`GpuDevice`]: adapter choice (by name, or the first hardware one), the device, its real
+//!   limits, and clear errors ([`GpuError`]) when something is missing or fails.
+//! - [`GpuRenderer`]: the single-hit render modes of `svo-cpu` (`shaded`, `primary`, `normals`,
+//!   `depth`, `albedo`, `mask`, `steps`) as one compute pass, with GPU time from timestamp
+//!   queries where the adapter has them, reported apart from upload and readback.
+//! - Shaders: `shaders/traverse.wgsl` repeats `svo::traverse` step for step; `shaders/render.wgsl`
+//!   the shading of `svo_cpu::shade`; both read the packed format's constants from
+//!   `shaders/generated/format.wgsl`, generated from `svo::format` and checked by a test.
+
+mod device;
+mod render;
+
+pub use device::{AdapterSummary, GpuDevice, GpuError, list_adapters};
+pub use render::{GpuFrame, GpuRenderer, GpuTimings};
 
 /// The WGSL declarations of the packed format's constants, as checked in.
 pub const FORMAT_WGSL: &str = include_str!("../shaders/generated/format.wgsl");
+/// The traversal.
+pub const TRAVERSE_WGSL: &str = include_str!("../shaders/traverse.wgsl");
+/// The single-hit render modes.
+pub const RENDER_WGSL: &str = include_str!("../shaders/render.wgsl");
+
+/// Workgroup size of the per-pixel passes: the one place it is set (the shader gets it as
+/// constants).
+pub const WORKGROUP: (u32, u32) = (8, 8);
+
+/// The full source of the render shader: constants, traversal, modes.
+pub fn render_shader_source() -> String {
+    format!(
+        "{FORMAT_WGSL}\nconst WORKGROUP_X: u32 = {}u;\nconst WORKGROUP_Y: u32 = {}u;\n{RENDER_WGSL}\n{TRAVERSE_WGSL}",
+        WORKGROUP.0, WORKGROUP.1
+    )
+}
 
 #[cfg(test)]
 mod tests {
@@ -26,16 +52,15 @@ mod tests {
         assert_eq!(FORMAT_WGSL, generated, "shaders/generated/format.wgsl is stale: rerun with SVORAY_BLESS=1");
     }
 
-    #[test]
-    fn constants_are_valid_wgsl() {
-        // A use of each constant, so that validation sees them all.
-        let probe = format!(
-            "{FORMAT_WGSL}\n@compute @workgroup_size(1) fn main() {{ let c = CELLS_PER_GRID + MIP_CELL + TYPE_SHIFT + \
-             PAYLOAD_MASK + TYPE_EMPTY + TYPE_BRANCH + TYPE_FAR + TYPE_VOXEL_BASE + MAX_NEAR_OFFSET + MAX_DEPTH; }}\n"
-        );
-        let module = naga::front::wgsl::parse_str(&probe).expect("the constants parse as WGSL");
+    fn validate(src: &str) {
+        let module = naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("{}", e.emit_to_string(src)));
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
             .validate(&module)
-            .expect("the constants validate");
+            .unwrap_or_else(|e| panic!("{e:?}"));
+    }
+
+    #[test]
+    fn shaders_are_valid_wgsl() {
+        validate(&render_shader_source());
     }
 }

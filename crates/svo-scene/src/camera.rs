@@ -144,6 +144,31 @@ impl CameraBasis {
     pub fn eye(&self) -> Vec3 {
         self.eye
     }
+
+    /// Unit view direction.
+    pub fn forward(&self) -> Vec3 {
+        self.forward
+    }
+
+    /// Unit right vector.
+    pub fn right(&self) -> Vec3 {
+        self.right
+    }
+
+    /// Unit up vector, orthogonal to the view.
+    pub fn up(&self) -> Vec3 {
+        self.up
+    }
+
+    /// Tangent of half the vertical field of view.
+    pub fn tan_half(&self) -> f32 {
+        self.tan_half
+    }
+
+    /// Width over height.
+    pub fn aspect(&self) -> f32 {
+        self.aspect
+    }
 }
 
 #[cfg(test)]

@@ -169,9 +169,11 @@ pub(crate) fn march(oct: &PackedOctree, s: &Setup, mut stop: impl FnMut(u32) -> 
         // Leave the cell of side 2^(31 - level) through its exit face.
         let mask = u32::MAX >> (level + 1);
         let hi = [pos[0] | mask, pos[1] | mask, pos[2] | mask];
-        let tx = (u64::from(hi[0]) + 1 - u64::from(origin[0])) as f32 * inv[0];
-        let ty = (u64::from(hi[1]) + 1 - u64::from(origin[1])) as f32 * inv[1];
-        let tz = (u64::from(hi[2]) + 1 - u64::from(origin[2])) as f32 * inv[2];
+        // `hi >= origin` always; `+ 1` in float so that the far face (2^32) needs no 64 bits,
+        // exactly as the shader computes it.
+        let tx = ((hi[0] - origin[0]) as f32 + 1.0) * inv[0];
+        let ty = ((hi[1] - origin[1]) as f32 + 1.0) * inv[1];
+        let tz = ((hi[2] - origin[2]) as f32 + 1.0) * inv[2];
         let (a, t_next) = if tx <= ty && tx <= tz {
             (0, tx)
         } else if ty <= tz {

@@ -1,0 +1,171 @@
+// The single-hit render modes, one invocation per pixel: crates/svo-cpu/src/shade.rs on the GPU.
+// Expects format.wgsl and traverse.wgsl before it.
+
+struct Params {
+    eye: vec3<f32>,
+    tan_half: f32,
+    forward: vec3<f32>,
+    aspect: f32,
+    right: vec3<f32>,
+    near: f32,
+    up: vec3<f32>,
+    far: f32,
+    sun_dir: vec3<f32>,
+    steps_scale: f32,
+    sun: vec3<f32>,
+    width: u32,
+    zenith: vec3<f32>,
+    height: u32,
+    horizon: vec3<f32>,
+    depth: u32,
+    mode: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+}
+
+@group(0) @binding(0) var<storage, read> cells: array<u32>;
+@group(0) @binding(1) var<uniform> params: Params;
+@group(0) @binding(2) var<storage, read> emission: array<f32>;
+@group(0) @binding(3) var<storage, read_write> pixels: array<u32>;
+@group(0) @binding(4) var<storage, read_write> linear_out: array<f32>;
+
+const MODE_SHADED: u32 = 0u;
+const MODE_PRIMARY: u32 = 1u;
+const MODE_NORMALS: u32 = 2u;
+const MODE_DEPTH: u32 = 3u;
+const MODE_ALBEDO: u32 = 4u;
+const MODE_MASK: u32 = 5u;
+const MODE_STEPS: u32 = 6u;
+
+fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        return c / 12.92;
+    }
+    return pow((c + 0.055) / 1.055, 2.4);
+}
+
+fn linear_to_srgb_byte(l: f32) -> u32 {
+    let x = clamp(l, 0.0, 1.0);
+    var c: f32;
+    if x <= 0.0031308 {
+        c = x * 12.92;
+    } else {
+        c = 1.055 * pow(x, 1.0 / 2.4) - 0.055;
+    }
+    return u32(c * 255.0 + 0.5);
+}
+
+fn voxel_rgb(cell: u32) -> vec3<u32> {
+    return vec3<u32>((cell >> 16u) & 255u, (cell >> 8u) & 255u, cell & 255u);
+}
+
+fn aces(x0: vec3<f32>) -> vec3<f32> {
+    let x = x0 * 0.8;
+    return clamp((x * (x * 2.51 + 0.03)) / (x * (x * 2.43 + 0.59) + 0.14), vec3<f32>(0.0), vec3<f32>(1.0));
+}
+
+fn turbo(t0: f32) -> vec3<u32> {
+    let t = clamp(t0, 0.0, 1.0);
+    let r = 0.13572138 + t * (4.6153926 + t * (-42.66032 + t * (132.13108 + t * (-152.9424 + t * 59.28638))));
+    let g = 0.09140261 + t * (2.1941884 + t * (4.8429666 + t * (-14.185033 + t * (4.2772986 + t * 2.829566))));
+    let b = 0.1066733 + t * (12.641946 + t * (-60.58205 + t * (110.36277 + t * (-89.90311 + t * 27.34825))));
+    return vec3<u32>(clamp(vec3<f32>(r, g, b), vec3<f32>(0.0), vec3<f32>(1.0)) * 255.0 + 0.5);
+}
+
+fn background(dir: vec3<f32>) -> vec3<f32> {
+    let t = sqrt(clamp(normalize(dir).z, 0.0, 1.0));
+    return params.horizon + (params.zenith - params.horizon) * t;
+}
+
+fn pack(c: vec3<u32>) -> u32 {
+    return (min(c.x, 255u)) | (min(c.y, 255u) << 8u) | (min(c.z, 255u) << 16u);
+}
+
+@compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= params.width || gid.y >= params.height {
+        return;
+    }
+    let i = gid.y * params.width + gid.x;
+    let sx = (2.0 * (f32(gid.x) + 0.5) / f32(params.width) - 1.0) * params.tan_half * params.aspect;
+    let sy = (1.0 - 2.0 * (f32(gid.y) + 0.5) / f32(params.height)) * params.tan_half;
+    let d0 = params.forward + params.right * sx + params.up * sy;
+    let dir = d0 * (1.0 / length(d0));
+    let o = params.eye;
+    let h = trace(o, dir, 0.0, BIG, params.depth);
+    var rgb = vec3<u32>(0u);
+    var lin = vec3<f32>(0.0);
+    switch params.mode {
+        case MODE_STEPS: {
+            if h.steps > 0u {
+                rgb = turbo(f32(h.steps) / params.steps_scale);
+            }
+            lin = vec3<f32>(f32(h.steps));
+        }
+        case MODE_PRIMARY: {
+            rgb = vec3<u32>(40u, 40u, 50u);
+            if h.hit {
+                let s = 0.35 + 0.65 * abs(dot(h.normal, vec3<f32>(0.4, 0.3, 0.866)));
+                rgb = vec3<u32>(vec3<f32>(voxel_rgb(h.cell)) * s);
+            }
+            lin = vec3<f32>(rgb) / 255.0;
+        }
+        case MODE_MASK: {
+            if h.hit {
+                rgb = vec3<u32>(255u);
+            }
+            lin = vec3<f32>(rgb) / 255.0;
+        }
+        case MODE_ALBEDO: {
+            if h.hit {
+                rgb = voxel_rgb(h.cell);
+                let c = vec3<f32>(rgb) / 255.0;
+                lin = vec3<f32>(srgb_to_linear(c.x), srgb_to_linear(c.y), srgb_to_linear(c.z));
+            }
+        }
+        case MODE_NORMALS: {
+            if h.hit {
+                rgb = vec3<u32>((h.normal * 0.5 + 0.5) * 255.0 + 0.5);
+                lin = h.normal;
+            }
+        }
+        case MODE_DEPTH: {
+            if h.hit {
+                let v = 1.0 - (h.t - params.near) / (params.far - params.near);
+                rgb = vec3<u32>(u32(clamp(v, 0.0, 1.0) * 255.0 + 0.5));
+                lin = vec3<f32>(h.t);
+            }
+        }
+        default: {
+            // shaded
+            var radiance = background(dir);
+            if h.hit {
+                let c = vec3<f32>(voxel_rgb(h.cell)) / 255.0;
+                let albedo = vec3<f32>(srgb_to_linear(c.x), srgb_to_linear(c.y), srgb_to_linear(c.z));
+                let glow = albedo * emission[(h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE];
+                let n = h.normal;
+                if all(n == vec3<f32>(0.0)) {
+                    radiance = albedo * params.zenith + glow;
+                } else {
+                    let ndl = dot(n, params.sun_dir);
+                    var light = (params.zenith * (0.5 + 0.5 * n.z) + params.horizon * (0.5 - 0.5 * n.z)) * 0.55;
+                    if ndl > 0.0 {
+                        let p = hit_point(o, dir, h) + n * 1e-3;
+                        if !occluded(p, params.sun_dir, BIG, params.depth) {
+                            light += params.sun * ndl;
+                        }
+                    }
+                    radiance = albedo * light + glow;
+                }
+            }
+            let m = aces(radiance);
+            rgb = vec3<u32>(linear_to_srgb_byte(m.x), linear_to_srgb_byte(m.y), linear_to_srgb_byte(m.z));
+            lin = radiance;
+        }
+    }
+    pixels[i] = pack(rgb);
+    linear_out[3u * i] = lin.x;
+    linear_out[3u * i + 1u] = lin.y;
+    linear_out[3u * i + 2u] = lin.z;
+}

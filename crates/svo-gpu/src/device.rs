@@ -1,0 +1,161 @@
+//! Getting a GPU: adapters, the device, limits, errors.
+
+use thiserror::Error;
+
+/// What can go wrong on the GPU side.
+#[derive(Debug, Error)]
+pub enum GpuError {
+    /// No adapter at all.
+    #[error(
+        "no GPU adapter found (on Linux, software Vulkan comes with `apt-get install mesa-vulkan-drivers libvulkan1`)"
+    )]
+    NoAdapter,
+    /// `--adapter NAME` matched nothing.
+    #[error("no GPU adapter matches '{name}'; available: {available}")]
+    AdapterNotFound {
+        /// The name asked for.
+        name: String,
+        /// The adapters there are.
+        available: String,
+    },
+    /// The device could not be created.
+    #[error("cannot open the GPU device {adapter}: {reason}")]
+    Device {
+        /// The adapter.
+        adapter: String,
+        /// Why.
+        reason: String,
+    },
+    /// The scene does not fit one storage binding.
+    #[error(
+        "the packed octree is {bytes} bytes, more than this adapter's largest storage binding ({limit} bytes) on {adapter}"
+    )]
+    TooLarge {
+        /// Buffer size.
+        bytes: u64,
+        /// The adapter's limit.
+        limit: u64,
+        /// The adapter.
+        adapter: String,
+    },
+    /// wgpu reported an error (shader compilation, validation, out of memory).
+    #[error("GPU error on {adapter}: {reason}")]
+    Wgpu {
+        /// The adapter.
+        adapter: String,
+        /// The message.
+        reason: String,
+    },
+    /// The device was lost mid-render.
+    #[error("the GPU device {0} was lost")]
+    DeviceLost(String),
+}
+
+/// An adapter, as listed by `svoray gpus`.
+#[derive(Clone, Debug)]
+pub struct AdapterSummary {
+    /// Its name.
+    pub name: String,
+    /// Kind: discrete, integrated, virtual, CPU (software) or other.
+    pub device_type: wgpu::DeviceType,
+    /// Graphics API.
+    pub backend: wgpu::Backend,
+    /// Driver and version.
+    pub driver: String,
+}
+
+impl AdapterSummary {
+    fn of(a: &wgpu::Adapter) -> Self {
+        let i = a.get_info();
+        AdapterSummary {
+            name: i.name,
+            device_type: i.device_type,
+            backend: i.backend,
+            driver: format!("{} {}", i.driver, i.driver_info).trim().to_string(),
+        }
+    }
+
+    /// Whether this is a software rasteriser (lavapipe, llvmpipe, WARP).
+    pub fn is_software(&self) -> bool {
+        self.device_type == wgpu::DeviceType::Cpu
+    }
+
+    /// A label for reports: the name, marked when it is software Vulkan.
+    pub fn label(&self) -> String {
+        if self.is_software() { format!("{} (software {:?})", self.name, self.backend) } else { self.name.clone() }
+    }
+}
+
+fn instance() -> wgpu::Instance {
+    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle().with_env())
+}
+
+/// Every adapter wgpu can see.
+pub fn list_adapters() -> Vec<AdapterSummary> {
+    let inst = instance();
+    pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all())).iter().map(AdapterSummary::of).collect()
+}
+
+/// An opened GPU.
+pub struct GpuDevice {
+    /// The adapter.
+    pub adapter: wgpu::Adapter,
+    /// Its device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// What it is.
+    pub summary: AdapterSummary,
+    /// Whether timestamp queries are enabled.
+    pub timestamps: bool,
+}
+
+impl GpuDevice {
+    /// Opens the adapter whose name contains `name` (case-insensitive), or without a name the
+    /// first hardware adapter, else the first software one.
+    pub fn open(name: Option<&str>) -> Result<Self, GpuError> {
+        let inst = instance();
+        let adapters = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
+        if adapters.is_empty() {
+            return Err(GpuError::NoAdapter);
+        }
+        let adapter = match name {
+            Some(n) => {
+                let lower = n.to_lowercase();
+                adapters.iter().find(|a| a.get_info().name.to_lowercase().contains(&lower)).cloned().ok_or_else(
+                    || GpuError::AdapterNotFound {
+                        name: n.to_string(),
+                        available: adapters.iter().map(|a| a.get_info().name).collect::<Vec<_>>().join(", "),
+                    },
+                )?
+            }
+            None => adapters
+                .iter()
+                .find(|a| a.get_info().device_type != wgpu::DeviceType::Cpu)
+                .or(adapters.first())
+                .cloned()
+                .ok_or(GpuError::NoAdapter)?,
+        };
+        let summary = AdapterSummary::of(&adapter);
+        let timestamps = adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+        let mut required_features = wgpu::Features::empty();
+        if timestamps {
+            required_features |= wgpu::Features::TIMESTAMP_QUERY;
+        }
+        // Ask for what the adapter really has, so large scenes can use its largest bindings.
+        let required_limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("svoray"),
+            required_features,
+            required_limits,
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::Device { adapter: summary.name.clone(), reason: e.to_string() })?;
+        Ok(GpuDevice { adapter, device, queue, summary, timestamps })
+    }
+
+    /// The largest storage buffer binding, in bytes.
+    pub fn max_binding(&self) -> u64 {
+        self.device.limits().max_storage_buffer_binding_size
+    }
+}

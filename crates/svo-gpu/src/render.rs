@@ -1,0 +1,306 @@
+//! The single-hit render modes on the GPU: one compute pass over the image.
+
+use crate::device::{GpuDevice, GpuError};
+use crate::{WORKGROUP, render_shader_source};
+use bytemuck::{Pod, Zeroable};
+use std::time::Instant;
+use svo::MAX_MATERIALS;
+use svo_cpu::shade::{depth_range, steps_scale};
+use svo_cpu::{Frame, FrameStats, Mode, RenderOptions};
+use svo_scene::{Camera, Scene};
+use wgpu::util::DeviceExt;
+
+/// The shader's `Params` uniform (std140: each vec3 padded by the scalar after it; 144 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct Params {
+    eye: [f32; 3],
+    tan_half: f32,
+    forward: [f32; 3],
+    aspect: f32,
+    right: [f32; 3],
+    near: f32,
+    up: [f32; 3],
+    far: f32,
+    sun_dir: [f32; 3],
+    steps_scale: f32,
+    sun: [f32; 3],
+    width: u32,
+    zenith: [f32; 3],
+    height: u32,
+    horizon: [f32; 3],
+    depth: u32,
+    mode: u32,
+    pad: [u32; 3],
+}
+const _: () = assert!(std::mem::size_of::<Params>() == 144);
+
+fn mode_index(m: Mode) -> u32 {
+    match m {
+        Mode::Shaded => 0,
+        Mode::Primary => 1,
+        Mode::Normals => 2,
+        Mode::Depth => 3,
+        Mode::Albedo => 4,
+        Mode::Mask => 5,
+        Mode::Steps => 6,
+    }
+}
+
+/// Where a GPU frame's time went.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct GpuTimings {
+    /// Creating and filling buffers (the octree upload included), ms.
+    pub upload_ms: f64,
+    /// The compute pass alone, from timestamp queries, ms (`None` without them).
+    pub gpu_ms: Option<f64>,
+    /// Submission to finished readback, ms.
+    pub dispatch_and_readback_ms: f64,
+}
+
+/// A frame rendered on the GPU.
+pub struct GpuFrame {
+    /// The image, as the CPU renderer would make it.
+    pub frame: Frame,
+    /// Timings.
+    pub timings: GpuTimings,
+}
+
+/// The render pipeline, built once per device.
+pub struct GpuRenderer {
+    gpu: GpuDevice,
+    layout: wgpu::BindGroupLayout,
+    pipeline: wgpu::ComputePipeline,
+}
+
+fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+impl GpuRenderer {
+    /// Compiles the shader and builds the pipeline; shader errors come back as [`GpuError`].
+    pub fn new(gpu: GpuDevice) -> Result<Self, GpuError> {
+        let device = &gpu.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("svoray render"),
+            source: wgpu::ShaderSource::Wgsl(render_shader_source().into()),
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("svoray render"),
+            entries: &[
+                storage(0, true),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<Params>() as u64),
+                    },
+                    count: None,
+                },
+                storage(2, true),
+                storage(3, false),
+                storage(4, false),
+            ],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("svoray render"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("svoray render"),
+            layout: Some(&pipeline_layout),
+            module: &module,
+            entry_point: Some("main"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason: e.to_string() });
+        }
+        Ok(GpuRenderer { gpu, layout, pipeline })
+    }
+
+    /// The device in use.
+    pub fn device(&self) -> &GpuDevice {
+        &self.gpu
+    }
+
+    /// Renders one frame of a single-hit mode.
+    pub fn render(&self, scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<GpuFrame, GpuError> {
+        let wgpu_err = |e: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e };
+        svo_cpu::check_size(opts.width, opts.height).map_err(|e| wgpu_err(e.to_string()))?;
+        let basis = camera.basis(opts.width, opts.height).map_err(|e| wgpu_err(e.to_string()))?;
+        let device = &self.gpu.device;
+        let cells = scene.octree.cells();
+        let bytes = std::mem::size_of_val(cells) as u64;
+        let limit = self.gpu.max_binding().min(device.limits().max_buffer_size);
+        if bytes > limit {
+            return Err(GpuError::TooLarge { bytes, limit, adapter: self.gpu.summary.name.clone() });
+        }
+        let (w, h) = (opts.width, opts.height);
+        let pixels = u64::from(w) * u64::from(h);
+        if pixels * 12 > limit {
+            return Err(wgpu_err(format!(
+                "a {w}x{h} image needs {} bytes of output, over the {limit}-byte binding",
+                pixels * 12
+            )));
+        }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let t0 = Instant::now();
+        let (near, far) = depth_range(scene, basis.eye());
+        let sky = &opts.sky;
+        let params = Params {
+            eye: basis.eye().to_array(),
+            tan_half: basis.tan_half(),
+            forward: basis.forward().to_array(),
+            aspect: basis.aspect(),
+            right: basis.right().to_array(),
+            near,
+            up: basis.up().to_array(),
+            far,
+            sun_dir: sky.sun_dir.normalize_or(glam::Vec3::Z).to_array(),
+            steps_scale: steps_scale(scene.octree.depth()),
+            sun: sky.sun.to_array(),
+            width: w,
+            zenith: sky.zenith.to_array(),
+            height: h,
+            horizon: sky.horizon.to_array(),
+            depth: scene.octree.depth(),
+            mode: mode_index(opts.mode),
+            pad: [0; 3],
+        };
+        let emission: Vec<f32> = (0..MAX_MATERIALS).map(|m| scene.materials.get(m as u8).emission).collect();
+        let init = |label, contents: &[u8], usage| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+        };
+        let cells_buf = init("octree", bytemuck::cast_slice(cells), wgpu::BufferUsages::STORAGE);
+        let params_buf = init("params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
+        let emission_buf = init("emission", bytemuck::cast_slice(&emission), wgpu::BufferUsages::STORAGE);
+        let out = |label, size| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
+        };
+        let staging = |label, size| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let pixel_buf = out("pixels", pixels * 4);
+        let linear_buf = out("linear", pixels * 12);
+        let pixel_read = staging("pixels readback", pixels * 4);
+        let linear_read = opts.linear.then(|| staging("linear readback", pixels * 12));
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("svoray render"),
+            layout: &self.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: cells_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: params_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: emission_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: pixel_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: linear_buf.as_entire_binding() },
+            ],
+        });
+        let queries = self.gpu.timestamps.then(|| {
+            let set = device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("pass time"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2,
+            });
+            let resolve = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamps"),
+                size: 16,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            (set, resolve, staging("timestamps readback", 16))
+        });
+        let upload_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let t1 = Instant::now();
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("svoray render") });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("svoray render"),
+                timestamp_writes: queries.as_ref().map(|(set, _, _)| wgpu::ComputePassTimestampWrites {
+                    query_set: set,
+                    beginning_of_pass_write_index: Some(0),
+                    end_of_pass_write_index: Some(1),
+                }),
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.dispatch_workgroups(w.div_ceil(WORKGROUP.0), h.div_ceil(WORKGROUP.1), 1);
+        }
+        enc.copy_buffer_to_buffer(&pixel_buf, 0, &pixel_read, 0, pixels * 4);
+        if let Some(lr) = &linear_read {
+            enc.copy_buffer_to_buffer(&linear_buf, 0, lr, 0, pixels * 12);
+        }
+        if let Some((set, resolve, read)) = &queries {
+            enc.resolve_query_set(set, 0..2, resolve, 0);
+            enc.copy_buffer_to_buffer(resolve, 0, read, 0, 16);
+        }
+        self.gpu.queue.submit([enc.finish()]);
+        if let Some(e) = pollster::block_on(oom.pop()) {
+            return Err(wgpu_err(format!("out of memory: {e}")));
+        }
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(wgpu_err(e.to_string()));
+        }
+        let read = |buf: &wgpu::Buffer| -> Result<Vec<u8>, GpuError> {
+            let slice = buf.slice(..);
+            let (tx, rx) = std::sync::mpsc::channel();
+            slice.map_async(wgpu::MapMode::Read, move |r| {
+                let _ = tx.send(r);
+            });
+            device
+                .poll(wgpu::PollType::wait_indefinitely())
+                .map_err(|_| GpuError::DeviceLost(self.gpu.summary.name.clone()))?;
+            rx.recv()
+                .map_err(|_| GpuError::DeviceLost(self.gpu.summary.name.clone()))?
+                .map_err(|e| wgpu_err(format!("readback failed: {e}")))?;
+            let data = slice.get_mapped_range().map_err(|e| wgpu_err(format!("readback failed: {e:?}")))?.to_vec();
+            buf.unmap();
+            Ok(data)
+        };
+        let packed = read(&pixel_read)?;
+        let mut frame = Frame::new(w, h);
+        for (dst, src) in frame.rgb.chunks_exact_mut(3).zip(packed.chunks_exact(4)) {
+            dst.copy_from_slice(&src[..3]);
+        }
+        if let Some(lr) = &linear_read {
+            frame.linear = Some(bytemuck::cast_slice::<u8, f32>(&read(lr)?).to_vec());
+        }
+        let gpu_ms = match &queries {
+            Some((_, _, r)) => {
+                let t = read(r)?;
+                let ts: &[u64] = bytemuck::cast_slice(&t);
+                let period = f64::from(self.gpu.queue.get_timestamp_period());
+                Some(ts[1].saturating_sub(ts[0]) as f64 * period / 1e6)
+            }
+            None => None,
+        };
+        frame.stats = FrameStats { rays: pixels, ..FrameStats::default() };
+        let dispatch_and_readback_ms = t1.elapsed().as_secs_f64() * 1e3;
+        Ok(GpuFrame { frame, timings: GpuTimings { upload_ms, gpu_ms, dispatch_and_readback_ms } })
+    }
+}

@@ -1,0 +1,133 @@
+//! GPU against CPU: the same packed octree, the same camera, the same images. On a machine
+//! without an adapter these tests are skipped with a message, except under CI (`CI` set), where a
+//! missing adapter fails them: CI installs Mesa's lavapipe for them.
+
+use svo::PackOptions;
+use svo_cpu::{Mode, RenderOptions};
+use svo_gpu::{GpuDevice, GpuRenderer};
+use svo_scene::{Camera, Orbit, Scene, SceneSpec};
+
+fn gpu() -> Option<GpuRenderer> {
+    match GpuDevice::open(None) {
+        Ok(d) => {
+            eprintln!("GPU tests on {}", d.summary.label());
+            Some(GpuRenderer::new(d).expect("the render pipeline builds"))
+        }
+        Err(e) if std::env::var_os("CI").is_some() => panic!("CI needs a GPU adapter (lavapipe): {e}"),
+        Err(e) => {
+            eprintln!("skipping GPU test: {e}");
+            None
+        }
+    }
+}
+
+/// Fraction of pixels whose colours differ by more than `tol` in any channel.
+fn differing(a: &[u8], b: &[u8], tol: u8) -> f64 {
+    let n = a
+        .chunks_exact(3)
+        .zip(b.chunks_exact(3))
+        .filter(|(p, q)| p.iter().zip(*q).any(|(x, y)| x.abs_diff(*y) > tol))
+        .count();
+    n as f64 / (a.len() / 3) as f64
+}
+
+fn both(g: &GpuRenderer, scene: &Scene, cam: &Camera, mode: Mode, w: u32, h: u32) -> (Vec<u8>, Vec<u8>) {
+    let opts = RenderOptions { width: w, height: h, mode, ..Default::default() };
+    let cpu = svo_cpu::render(scene, cam, &opts).unwrap();
+    let gpu = g.render(scene, cam, &opts).unwrap();
+    // Agreement must not be the agreement of two blank images.
+    let first = &cpu.rgb[..3];
+    assert!(cpu.rgb.chunks_exact(3).any(|p| p != first), "{} {}: the CPU image is uniform", scene.name, mode.name());
+    (cpu.rgb, gpu.frame.rgb)
+}
+
+fn scenes() -> Vec<(Scene, Camera)> {
+    let mut out = Vec::new();
+    for spec in [SceneSpec::Perlin { size: 64, seed: 3 }, SceneSpec::Terrain { size: 96, seed: 5 }] {
+        let s = svo_scene::load(&spec).unwrap();
+        let c = Camera::orbit(s.extent, Orbit::default());
+        out.push((s, c));
+    }
+    if let Some(dir) = std::env::var_os("SVORAY_VOX_CORPUS") {
+        let s =
+            svo_scene::load(&SceneSpec::File(std::path::Path::new(&dir).join("magicavoxel-models/monu1.vox"))).unwrap();
+        let c = Camera::orbit(s.extent, Orbit { dist: 0.7, ..Orbit::default() });
+        out.push((s, c));
+    }
+    out
+}
+
+#[test]
+fn mask_normals_depth_primary_agree() {
+    let Some(g) = gpu() else { return };
+    for (scene, cam) in scenes() {
+        for mode in [Mode::Mask, Mode::Normals, Mode::Depth, Mode::Primary, Mode::Albedo] {
+            let (c, gp) = both(&g, &scene, &cam, mode, 320, 200);
+            let d = differing(&c, &gp, if mode == Mode::Depth { 1 } else { 0 });
+            eprintln!("{} {}: {:.4}% of pixels differ", scene.name, mode.name(), 100.0 * d);
+            assert!(d <= 0.0005, "{} {}: {:.4}% of pixels differ", scene.name, mode.name(), 100.0 * d);
+        }
+    }
+}
+
+/// Shaded uses pow/exp in shading and a shadow ray: within 2 levels per channel on at least
+/// 99.5% of pixels (float differences in the transcendental functions and in shadow-ray starts).
+#[test]
+fn shaded_and_steps_agree_within_tolerance() {
+    let Some(g) = gpu() else { return };
+    for (scene, cam) in scenes() {
+        let (c, gp) = both(&g, &scene, &cam, Mode::Shaded, 320, 200);
+        let d = differing(&c, &gp, 2);
+        eprintln!("{} shaded: {:.4}% of pixels differ by more than 2", scene.name, 100.0 * d);
+        assert!(d <= 0.005, "{} shaded: {:.3}% of pixels differ by more than 2", scene.name, 100.0 * d);
+        let (c, gp) = both(&g, &scene, &cam, Mode::Steps, 320, 200);
+        let d = differing(&c, &gp, 0);
+        eprintln!("{} steps: {:.4}% of pixels differ", scene.name, 100.0 * d);
+        assert!(d <= 0.0005);
+    }
+}
+
+/// Far pointers everywhere (packed with a tiny near-offset limit) give the same image.
+#[test]
+fn far_pointers_on_the_gpu() {
+    let Some(g) = gpu() else { return };
+    let near = svo_scene::load(&SceneSpec::Perlin { size: 64, seed: 8 }).unwrap();
+    let far_octree =
+        svo::PackedOctree::from_voxels(near.octree.depth(), near.octree.voxels(), PackOptions { max_near_offset: 2 })
+            .unwrap();
+    assert!(far_octree.stats().far_pointers > 100);
+    let far = Scene { octree: far_octree, ..near.clone() };
+    let cam = Camera::orbit(near.extent, Orbit::default());
+    let opts = RenderOptions { width: 200, height: 150, mode: Mode::Normals, ..Default::default() };
+    let a = g.render(&near, &cam, &opts).unwrap().frame.rgb;
+    let b = g.render(&far, &cam, &opts).unwrap().frame.rgb;
+    assert_eq!(a, b);
+    assert_eq!(a, svo_cpu::render(&far, &cam, &opts).unwrap().rgb);
+}
+
+/// A scene larger than the adapter's largest storage binding is an error naming both sizes.
+#[test]
+fn too_large_scenes_fail_clearly() {
+    let Some(g) = gpu() else { return };
+    let limit = g.device().max_binding();
+    // Isolated voxels, one leaf grid each: 36 bytes per voxel and a bit more.
+    let n = (limit / 36 + 1).next_power_of_two().trailing_zeros();
+    let voxels = (0..1u64 << n).map(|m| {
+        let [x, y, z] = svo::morton::decode(m);
+        (svo::morton::encode(2 * x, 2 * y, 2 * z), svo::Voxel::rgb(200, 200, 200))
+    });
+    let octree = svo::PackedOctree::from_morton_sorted(n.div_ceil(3) + 1, voxels, PackOptions::default()).unwrap();
+    let bytes = octree.stats().bytes;
+    if bytes <= limit {
+        eprintln!("skipping: could not build a scene over the {limit}-byte binding");
+        return;
+    }
+    let extent = svo::glam::UVec3::splat(octree.side() as u32);
+    let scene = Scene { name: "big".into(), octree, extent, materials: Default::default() };
+    let cam = Camera::orbit(extent, Orbit::default());
+    let e =
+        g.render(&scene, &cam, &RenderOptions { width: 8, height: 8, ..Default::default() }).err().expect("too large");
+    let msg = e.to_string();
+    eprintln!("{msg}");
+    assert!(msg.contains(&bytes.to_string()) && msg.contains(&limit.to_string()), "{msg}");
+}
