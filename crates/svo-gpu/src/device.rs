@@ -10,6 +10,9 @@ pub enum GpuError {
         "no GPU adapter found (on Linux, software Vulkan comes with `apt-get install mesa-vulkan-drivers libvulkan1`)"
     )]
     NoAdapter,
+    /// Only a software adapter, where a hardware one was wanted.
+    #[error("the only GPU adapter is software ({0}); --device gpu uses it anyway")]
+    OnlySoftware(String),
     /// `--adapter NAME` matched nothing.
     #[error("no GPU adapter matches '{name}'; available: {available}")]
     AdapterNotFound {

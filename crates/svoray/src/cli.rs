@@ -23,6 +23,8 @@ pub enum Command {
     Info(InfoArgs),
     /// Write a scene as a MagicaVoxel .vox file (several models when wider than 256).
     Convert(ConvertArgs),
+    /// List the GPU adapters wgpu can use.
+    Gpus,
 }
 
 /// `svoray render`.
@@ -45,9 +47,19 @@ pub struct RenderArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Render on the CPU (the only renderer so far).
-    #[arg(long)]
+    /// Where to render: auto (a hardware GPU adapter if there is one, else the CPU), gpu (any
+    /// adapter, software Vulkan included) or cpu.
+    #[arg(long, default_value = "auto", value_parser = ["auto", "gpu", "cpu"])]
+    pub device: String,
+    /// Shorthand for --device gpu.
+    #[arg(long, conflicts_with_all = ["device", "cpu"])]
+    pub gpu: bool,
+    /// Shorthand for --device cpu.
+    #[arg(long, conflicts_with = "device")]
     pub cpu: bool,
+    /// The GPU adapter to use: any part of its name (see `svoray gpus`); implies --device gpu.
+    #[arg(long)]
+    pub adapter: Option<String>,
     /// Camera placement.
     #[command(flatten)]
     pub camera: CameraArgs,

@@ -10,12 +10,31 @@ mod render;
 use clap::Parser;
 use std::process::ExitCode;
 
+/// `svoray gpus`: the adapters wgpu sees.
+fn gpus() -> anyhow::Result<()> {
+    let adapters = svo_gpu::list_adapters();
+    if adapters.is_empty() {
+        println!("no GPU adapters (software Vulkan: apt-get install mesa-vulkan-drivers libvulkan1)");
+    }
+    for a in adapters {
+        println!(
+            "{:<44} {:<14} {:<8} {}",
+            a.label(),
+            format!("{:?}", a.device_type),
+            format!("{:?}", a.backend),
+            a.driver
+        );
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
     let result = match cli.command {
         cli::Command::Render(args) => render::run(args),
         cli::Command::Info(args) => info::run(args),
         cli::Command::Convert(args) => convert::run(args),
+        cli::Command::Gpus => gpus(),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

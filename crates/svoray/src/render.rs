@@ -1,4 +1,4 @@
-//! `svoray render`: scene, camera, CPU render (single-hit modes or path tracing), image.
+//! `svoray render`: scene, camera, a GPU or CPU render (single-hit modes or path tracing), image.
 
 use crate::cli::{CameraArgs, GiArgs, RenderArgs, RenderMode};
 use crate::output::{check_output, write_frame};
@@ -7,6 +7,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 use std::time::Instant;
 use svo_cpu::{Denoiser, Frame, GiSettings, PathTracer, RenderOptions, Sky};
+use svo_gpu::{GpuDevice, GpuError, GpuRenderer};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 
 /// The camera the flags describe for a scene.
@@ -66,10 +67,32 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let pool = pool.build().context("cannot start the worker threads")?;
     let threads = pool.current_num_threads();
     let (w, h) = args.size;
-    let start = Instant::now();
+    // Naming an adapter asks for the GPU.
+    let device = if args.gpu || args.adapter.is_some() {
+        "gpu"
+    } else if args.cpu {
+        "cpu"
+    } else {
+        args.device.as_str()
+    };
     let frame = match args.mode {
         RenderMode::Direct(mode) => {
             let opts = RenderOptions { width: w, height: h, mode, sky, linear: ext == "exr" };
+            if device != "cpu" {
+                // `auto` passes over software adapters (lavapipe, llvmpipe): the CPU renderer is
+                // faster than a rasteriser emulated on the same cores.
+                let software_ok = device == "gpu";
+                match render_gpu(&scene, &cam, &opts, args.adapter.as_deref(), software_ok) {
+                    Ok(frame) => {
+                        write_frame(&args.output, &frame, protect)?;
+                        println!("wrote {}", display(&args.output));
+                        return Ok(());
+                    }
+                    Err(e) if device == "gpu" => return Err(e.into()),
+                    Err(e) => println!("note: {e}; rendering on the CPU instead"),
+                }
+            }
+            let start = Instant::now();
             let frame = pool.install(|| svo_cpu::render(&scene, &cam, &opts))?;
             let took = start.elapsed();
             let s = frame.stats;
@@ -84,11 +107,47 @@ pub fn run(args: RenderArgs) -> Result<()> {
             );
             frame
         }
-        RenderMode::Gi => pool.install(|| gi(&scene, &cam, &args.gi, sky, (w, h), ext == "exr"))?,
+        RenderMode::Gi => {
+            if device == "gpu" {
+                anyhow::bail!("--mode gi runs on the CPU only so far: use --device cpu or auto");
+            }
+            pool.install(|| gi(&scene, &cam, &args.gi, sky, (w, h), ext == "exr"))?
+        }
     };
     write_frame(&args.output, &frame, protect)?;
     println!("wrote {}", display(&args.output));
     Ok(())
+}
+
+/// One frame on the GPU, with its timings printed.
+fn render_gpu(
+    scene: &Scene,
+    cam: &Camera,
+    opts: &RenderOptions,
+    adapter: Option<&str>,
+    software_ok: bool,
+) -> Result<Frame, GpuError> {
+    let start = Instant::now();
+    let device = GpuDevice::open(adapter)?;
+    if device.summary.is_software() && !software_ok {
+        return Err(GpuError::OnlySoftware(device.summary.label()));
+    }
+    let renderer = GpuRenderer::new(device)?;
+    let setup = start.elapsed();
+    let out = renderer.render(scene, cam, opts)?;
+    let t = out.timings;
+    let pass = t.gpu_ms.map_or("no timestamp queries".to_string(), |g| format!("GPU pass {g:.2} ms"));
+    println!(
+        "rendered {}x{} {} on {} ({pass}; upload {:.1} ms, dispatch and readback {:.1} ms; device and pipeline {:.0} ms)",
+        opts.width,
+        opts.height,
+        opts.mode.name(),
+        renderer.device().summary.label(),
+        t.upload_ms,
+        t.dispatch_and_readback_ms,
+        setup.as_secs_f64() * 1e3
+    );
+    Ok(out.frame)
 }
 
 /// Path traces progressively (with a progress bar on a terminal), then denoises.

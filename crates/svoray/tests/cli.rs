@@ -205,3 +205,37 @@ fn gi_is_deterministic_across_thread_counts_and_checks_its_flags() {
         assert!(stderr(&o).contains("--features oidn"), "{}", stderr(&o));
     }
 }
+
+#[test]
+fn gpu_renders_match_cpu_renders_when_an_adapter_exists() {
+    let o = svoray(&["gpus"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let listed = String::from_utf8_lossy(&o.stdout).to_string();
+    if listed.starts_with("no GPU adapters") {
+        assert!(std::env::var_os("CI").is_none(), "CI needs a GPU adapter (lavapipe)");
+        eprintln!("skipping: {listed}");
+        return;
+    }
+    let dir = scratch("gpu");
+    let (g, c) = (dir.join("g.png"), dir.join("c.png"));
+    for (flag, out) in [("--gpu", &g), ("--cpu", &c)] {
+        let o = svoray(&[
+            "render",
+            "terrain:64:2",
+            "--mode",
+            "normals",
+            "--size",
+            "96x64",
+            flag,
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert_eq!(text.contains("on the CPU"), flag == "--cpu", "{text}");
+    }
+    assert_eq!(image::open(&g).unwrap().to_rgb8(), image::open(&c).unwrap().to_rgb8());
+    let o = svoray(&["render", "perlin:16", "--adapter", "no-such-gpu-anywhere", "-o", g.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no-such-gpu-anywhere"), "{}", stderr(&o));
+}
