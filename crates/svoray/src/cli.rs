@@ -18,7 +18,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Render a scene to a PNG (or linear EXR) image.
-    Render(RenderArgs),
+    Render(Box<RenderArgs>),
     /// Build a scene's octree and print its statistics.
     Info(InfoArgs),
     /// Write a scene as a MagicaVoxel .vox file (several models when wider than 256).

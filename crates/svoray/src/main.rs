@@ -31,7 +31,7 @@ fn gpus() -> anyhow::Result<()> {
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
     let result = match cli.command {
-        cli::Command::Render(args) => render::run(args),
+        cli::Command::Render(args) => render::run(*args),
         cli::Command::Info(args) => info::run(args),
         cli::Command::Convert(args) => convert::run(args),
         cli::Command::Gpus => gpus(),
