@@ -8,14 +8,18 @@
 //! - [`GpuRenderer`]: the single-hit render modes of `svo-cpu` (`shaded`, `primary`, `normals`,
 //!   `depth`, `albedo`, `mask`, `steps`) as one compute pass, with GPU time from timestamp
 //!   queries where the adapter has them, reported apart from upload and readback.
+//! - [`GpuPathTracer`]: `--mode gi` on the GPU, progressive, with the à-trous denoiser as GPU
+//!   passes.
 //! - Shaders: `shaders/traverse.wgsl` repeats `svo::traverse` step for step; `shaders/render.wgsl`
 //!   the shading of `svo_cpu::shade`; both read the packed format's constants from
 //!   `shaders/generated/format.wgsl`, generated from `svo::format` and checked by a test.
 
 mod device;
+mod gi;
 mod render;
 
 pub use device::{AdapterSummary, GpuDevice, GpuError, list_adapters};
+pub use gi::{GpuPathTracer, atrous_shader_source, gi_shader_source};
 pub use render::{GpuFrame, GpuRenderer, GpuTimings};
 
 /// The WGSL declarations of the packed format's constants, as checked in.
@@ -24,6 +28,10 @@ pub const FORMAT_WGSL: &str = include_str!("../shaders/generated/format.wgsl");
 pub const TRAVERSE_WGSL: &str = include_str!("../shaders/traverse.wgsl");
 /// The single-hit render modes.
 pub const RENDER_WGSL: &str = include_str!("../shaders/render.wgsl");
+/// The path tracer.
+pub const GI_WGSL: &str = include_str!("../shaders/gi.wgsl");
+/// The à-trous denoiser passes.
+pub const ATROUS_WGSL: &str = include_str!("../shaders/atrous.wgsl");
 
 /// Workgroup size of the per-pixel passes: the one place it is set (the shader gets it as
 /// constants).
@@ -62,5 +70,7 @@ mod tests {
     #[test]
     fn shaders_are_valid_wgsl() {
         validate(&render_shader_source());
+        validate(&gi_shader_source());
+        validate(&atrous_shader_source());
     }
 }

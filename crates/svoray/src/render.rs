@@ -7,7 +7,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 use std::time::Instant;
 use svo_cpu::{Denoiser, Frame, GiSettings, PathTracer, RenderOptions, Sky};
-use svo_gpu::{GpuDevice, GpuError, GpuRenderer};
+use svo_gpu::{GpuDevice, GpuError, GpuPathTracer, GpuRenderer};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 
 /// The camera the flags describe for a scene.
@@ -108,10 +108,22 @@ pub fn run(args: RenderArgs) -> Result<()> {
             frame
         }
         RenderMode::Gi => {
-            if device == "gpu" {
-                anyhow::bail!("--mode gi runs on the CPU only so far: use --device cpu or auto");
-            }
-            pool.install(|| gi(&scene, &cam, &args.gi, sky, (w, h), ext == "exr"))?
+            let gpu = match device {
+                "cpu" => None,
+                _ => match GpuDevice::open(args.adapter.as_deref()) {
+                    Ok(d) if device == "gpu" || !d.summary.is_software() => Some(d),
+                    Ok(d) => {
+                        println!("note: {}; rendering on the CPU instead", GpuError::OnlySoftware(d.summary.label()));
+                        None
+                    }
+                    Err(e) if device == "gpu" => return Err(e.into()),
+                    Err(e) => {
+                        println!("note: {e}; rendering on the CPU instead");
+                        None
+                    }
+                },
+            };
+            pool.install(|| gi(&scene, &cam, &args.gi, sky, (w, h), ext == "exr", gpu.as_ref()))?
         }
     };
     write_frame(&args.output, &frame, protect)?;
@@ -150,15 +162,22 @@ fn render_gpu(
     Ok(out.frame)
 }
 
-/// Path traces progressively (with a progress bar on a terminal), then denoises.
-fn gi(scene: &Scene, cam: &Camera, g: &GiArgs, sky: Sky, (w, h): (u32, u32), linear: bool) -> Result<Frame> {
+/// Path traces progressively (with a progress bar on a terminal) on the CPU or, given a device,
+/// the GPU; then denoises, then applies the exposure.
+fn gi(
+    scene: &Scene,
+    cam: &Camera,
+    g: &GiArgs,
+    sky: Sky,
+    (w, h): (u32, u32),
+    linear: bool,
+    gpu: Option<&GpuDevice>,
+) -> Result<Frame> {
     let settings = GiSettings { max_bounces: g.bounces, seed: g.seed, sky, ..GiSettings::default() };
-    let mut tracer = PathTracer::new(scene, cam, w, h, settings)?;
     if g.denoise == Denoiser::Oidn && !cfg!(feature = "oidn") {
         // Fail before spending the render time.
         return Err(svo_cpu::DenoiseError::OidnMissing.into());
     }
-    let start = Instant::now();
     let bar = match g.time {
         Some(_) => ProgressBar::new_spinner(),
         None => ProgressBar::new(u64::from(g.spp)),
@@ -167,38 +186,76 @@ fn gi(scene: &Scene, cam: &Camera, g: &GiArgs, sky: Sky, (w, h): (u32, u32), lin
         ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} spp  {msg}  eta {eta}")
             .expect("a valid template"),
     );
-    loop {
+    let start = Instant::now();
+    // Adds samples until the budget (count or time) is spent; `rate` describes the speed so far.
+    let run = |add: &mut dyn FnMut() -> u32, rate: &dyn Fn(f64) -> String| loop {
+        let spp = add();
+        bar.set_position(u64::from(spp));
+        bar.set_message(rate(start.elapsed().as_secs_f64()));
         let done = match g.time {
-            Some(t) => tracer.spp() >= 1 && start.elapsed().as_secs_f64() >= t,
-            None => tracer.spp() >= g.spp,
+            Some(t) => start.elapsed().as_secs_f64() >= t,
+            None => spp >= g.spp,
         };
         if done {
-            break;
+            break spp;
         }
-        tracer.add_sample();
-        bar.set_position(u64::from(tracer.spp()));
-        bar.set_message(format!("{:.2} Mrays/s", tracer.rays() as f64 / start.elapsed().as_secs_f64() / 1e6));
-    }
-    bar.finish_and_clear();
-    let took = start.elapsed();
-    println!(
-        "path traced {w}x{h} at {} spp on the CPU in {:.2} s: {:.2} Mrays/s ({} rays, {} bounces max)",
-        tracer.spp(),
-        took.as_secs_f64(),
-        tracer.rays() as f64 / took.as_secs_f64() / 1e6,
-        tracer.rays(),
-        g.bounces
-    );
-    let scale = g.exposure.exp2();
-    let radiance: Vec<_> = tracer.radiance().into_iter().map(|l| l * scale).collect();
-    let radiance = if g.denoise == Denoiser::None {
-        radiance
-    } else {
-        let t = Instant::now();
-        let out = svo_cpu::denoise(g.denoise, &radiance, &tracer.features(), w, h)?;
-        println!("denoised ({:?}) in {:.1} ms", g.denoise, t.elapsed().as_secs_f64() * 1e3);
-        out
     };
+    let t_denoise;
+    let radiance = match gpu {
+        Some(dev) => {
+            let mut tracer = GpuPathTracer::new(dev, scene, cam, w, h, settings)?;
+            let px = f64::from(w) * f64::from(h);
+            let done = std::cell::Cell::new(0u32);
+            let spp = run(
+                &mut || {
+                    tracer.add_sample();
+                    done.set(tracer.spp());
+                    tracer.spp()
+                },
+                &|secs| format!("{:.1} spp/s", f64::from(done.get()) / secs.max(1e-9)),
+            );
+            bar.finish_and_clear();
+            let took = start.elapsed().as_secs_f64();
+            println!(
+                "path traced {w}x{h} at {spp} spp on {} in {took:.2} s: {:.2} M samples/s",
+                dev.summary.label(),
+                px * f64::from(spp) / took / 1e6
+            );
+            t_denoise = Instant::now();
+            match g.denoise {
+                Denoiser::None => tracer.radiance()?,
+                Denoiser::Atrous => tracer.denoised(&svo_cpu::denoise::AtrousParams::default())?,
+                Denoiser::Oidn => svo_cpu::denoise(Denoiser::Oidn, &tracer.radiance()?, &tracer.features()?, w, h)?,
+            }
+        }
+        None => {
+            let mut tracer = PathTracer::new(scene, cam, w, h, settings)?;
+            let rays = std::cell::Cell::new(0u64);
+            let spp = run(
+                &mut || {
+                    tracer.add_sample();
+                    rays.set(tracer.rays());
+                    tracer.spp()
+                },
+                &|secs| format!("{:.2} Mrays/s", rays.get() as f64 / secs.max(1e-9) / 1e6),
+            );
+            bar.finish_and_clear();
+            let took = start.elapsed().as_secs_f64();
+            println!(
+                "path traced {w}x{h} at {spp} spp on the CPU in {took:.2} s: {:.2} Mrays/s ({} rays, {} bounces max)",
+                tracer.rays() as f64 / took / 1e6,
+                tracer.rays(),
+                g.bounces
+            );
+            t_denoise = Instant::now();
+            svo_cpu::denoise(g.denoise, &tracer.radiance(), &tracer.features(), w, h)?
+        }
+    };
+    if g.denoise != Denoiser::None {
+        println!("denoised ({:?}) in {:.1} ms", g.denoise, t_denoise.elapsed().as_secs_f64() * 1e3);
+    }
+    let scale = g.exposure.exp2();
+    let radiance: Vec<_> = radiance.into_iter().map(|l| l * scale).collect();
     Ok(Frame::from_radiance(w, h, &radiance, linear))
 }
 

@@ -239,3 +239,32 @@ fn gpu_renders_match_cpu_renders_when_an_adapter_exists() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("no-such-gpu-anywhere"), "{}", stderr(&o));
 }
+
+#[test]
+fn gi_on_the_gpu_when_an_adapter_exists() {
+    if String::from_utf8_lossy(&svoray(&["gpus"]).stdout).starts_with("no GPU adapters") {
+        eprintln!("skipping: no GPU adapter");
+        return;
+    }
+    let dir = scratch("gpugi");
+    let out = dir.join("g.png");
+    let o = svoray(&[
+        "render",
+        "perlin:24",
+        "--mode",
+        "gi",
+        "--gpu",
+        "--spp",
+        "4",
+        "--denoise",
+        "atrous",
+        "--size",
+        "32x24",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("at 4 spp on") && !text.contains("on the CPU"), "{text}");
+    assert_eq!(image::open(&out).unwrap().to_rgb8().dimensions(), (32, 24));
+}

@@ -1,0 +1,344 @@
+// The path tracer of crates/svo-cpu/src/gi.rs on the GPU: one sample per pixel per dispatch,
+// added into float accumulation buffers. The same materials, sky, sun and next-event
+// estimation; the random numbers are a per-pixel PCG hash stream (Jarzynski and Olano 2020), not
+// the CPU's PCG32, so the two agree in distribution, not bit for bit.
+// Expects format.wgsl and traverse.wgsl.
+
+struct GiParams {
+    eye: vec3<f32>,
+    tan_half: f32,
+    forward: vec3<f32>,
+    aspect: f32,
+    right: vec3<f32>,
+    sun_cos: f32,
+    up: vec3<f32>,
+    absorption_length: f32,
+    sun_dir: vec3<f32>,
+    seed: u32,
+    sun: vec3<f32>,
+    width: u32,
+    zenith: vec3<f32>,
+    height: u32,
+    horizon: vec3<f32>,
+    depth: u32,
+    sun_radiance: vec3<f32>,
+    max_bounces: u32,
+    russian_roulette: u32,
+    sample_index: u32,
+    pad0: u32,
+    pad1: u32,
+}
+
+@group(0) @binding(0) var<storage, read> cells: array<u32>;
+@group(0) @binding(1) var<uniform> gp: GiParams;
+// Two vec4 per material id: (kind, p0, p1, p2), (emission, 0, 0, 0). Kind 0 diffuse,
+// 1 metal (roughness, metalness), 2 glass (ior, roughness, transparency).
+@group(0) @binding(2) var<storage, read> materials: array<vec4<f32>>;
+// Per pixel: radiance sum (rgb) and squared-luminance sum (a).
+@group(0) @binding(3) var<storage, read_write> accum: array<vec4<f32>>;
+// Per pixel, two vec4: albedo sum (rgb) and depth sum (a); normal sum (rgb).
+@group(0) @binding(4) var<storage, read_write> feats: array<vec4<f32>>;
+
+const PI: f32 = 3.14159265;
+const EPS: f32 = 1e-3;
+const MAX_INTERNAL: u32 = 32u;
+const SKY_DEPTH: f32 = 1e6;
+
+var<private> rng_state: u32;
+
+fn pcg(v: u32) -> u32 {
+    let state = v * 747796405u + 2891336453u;
+    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+fn rand() -> f32 {
+    rng_state = pcg(rng_state);
+    return f32(rng_state >> 8u) * (1.0 / 16777216.0);
+}
+
+fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        return c / 12.92;
+    }
+    return pow((c + 0.055) / 1.055, 2.4);
+}
+
+fn voxel_albedo(cell: u32) -> vec3<f32> {
+    let c = vec3<f32>(f32((cell >> 16u) & 255u), f32((cell >> 8u) & 255u), f32(cell & 255u)) / 255.0;
+    return vec3<f32>(srgb_to_linear(c.x), srgb_to_linear(c.y), srgb_to_linear(c.z));
+}
+
+fn luminance(c: vec3<f32>) -> f32 {
+    return dot(c, vec3<f32>(0.2126, 0.7152, 0.0722));
+}
+
+fn background(dir: vec3<f32>) -> vec3<f32> {
+    let t = sqrt(clamp(normalize(dir).z, 0.0, 1.0));
+    return gp.horizon + (gp.zenith - gp.horizon) * t;
+}
+
+fn sky(dir: vec3<f32>, with_sun: bool) -> vec3<f32> {
+    let d = normalize(dir);
+    var l = background(d);
+    if with_sun && dot(d, gp.sun_dir) >= gp.sun_cos {
+        l += gp.sun_radiance;
+    }
+    return l;
+}
+
+// Duff et al. 2017.
+fn cosine_hemisphere(n: vec3<f32>) -> vec3<f32> {
+    let u1 = rand();
+    let u2 = rand();
+    let r = sqrt(u1);
+    let phi = 2.0 * PI * u2;
+    let sgn = select(-1.0, 1.0, n.z >= 0.0);
+    let a = -1.0 / (sgn + n.z);
+    let b = n.x * n.y * a;
+    let t = vec3<f32>(1.0 + sgn * n.x * n.x * a, sgn * b, -sgn * n.x);
+    let bt = vec3<f32>(b, sgn + n.y * n.y * a, -n.y);
+    return t * (r * cos(phi)) + bt * (r * sin(phi)) + n * sqrt(max(1.0 - u1, 0.0));
+}
+
+fn in_unit_ball() -> vec3<f32> {
+    for (var i = 0; i < 64; i++) {
+        let p = vec3<f32>(rand(), rand(), rand()) * 2.0 - 1.0;
+        if dot(p, p) <= 1.0 {
+            return p;
+        }
+    }
+    return vec3<f32>(0.0);
+}
+
+fn reflect_about(d: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+    return d - n * (2.0 * dot(d, n));
+}
+
+struct Refracted {
+    ok: bool,
+    dir: vec3<f32>,
+}
+
+fn refract_through(d: vec3<f32>, n: vec3<f32>, eta: f32) -> Refracted {
+    var r: Refracted;
+    let cos_i = -dot(d, n);
+    let sin2_t = eta * eta * (1.0 - cos_i * cos_i);
+    r.ok = sin2_t <= 1.0;
+    if r.ok {
+        r.dir = d * eta + n * (eta * cos_i - sqrt(1.0 - sin2_t));
+    }
+    return r;
+}
+
+fn fresnel(cos_i0: f32, n_from: f32, n_to: f32) -> f32 {
+    let cos_i = clamp(cos_i0, 0.0, 1.0);
+    let eta = n_from / n_to;
+    let sin2_t = eta * eta * (1.0 - cos_i * cos_i);
+    if sin2_t >= 1.0 {
+        return 1.0;
+    }
+    let cos_t = sqrt(1.0 - sin2_t);
+    let rs = (n_from * cos_i - n_to * cos_t) / (n_from * cos_i + n_to * cos_t);
+    let rp = (n_from * cos_t - n_to * cos_i) / (n_from * cos_t + n_to * cos_i);
+    return 0.5 * (rs * rs + rp * rp);
+}
+
+fn fuzz(v: vec3<f32>, roughness: f32) -> vec3<f32> {
+    let f = v + in_unit_ball() * roughness;
+    if dot(f, f) > 0.0 {
+        return normalize(f);
+    }
+    return v;
+}
+
+// Where a ray inside glass of material `id` leaves it (PackedOctree::trace_exit).
+struct Exit {
+    ok: bool,
+    t: f32,
+    normal: vec3<f32>,
+    entered: bool,
+    cell: u32,
+    coord: vec3<u32>,
+}
+
+fn trace_exit(o: vec3<f32>, d: vec3<f32>, id: u32) -> Exit {
+    var e: Exit;
+    e.ok = false;
+    e.entered = false;
+    let s = setup(o, d, 0.0, BIG, gp.depth);
+    if !s.ok {
+        return e;
+    }
+    let r = march(s, gp.depth, STOP_LEAVING, id);
+    if r.kind == BEYOND {
+        return e;
+    }
+    e.ok = true;
+    e.t = r.t / s.t_scale;
+    if r.kind == STOPPED {
+        e.normal = select(axis_normal(r.axis, s.mirror, 1.0), vec3<f32>(0.0), r.steps == 1u);
+        if is_voxel(r.cell) {
+            e.entered = true;
+            e.cell = r.cell;
+            e.coord = voxel_coord(r.pos, s.mirror, gp.depth);
+        }
+    } else {
+        e.normal = axis_normal(r.axis, s.mirror, 1.0);
+    }
+    return e;
+}
+
+@compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= gp.width || gid.y >= gp.height {
+        return;
+    }
+    let i = gid.y * gp.width + gid.x;
+    rng_state = pcg(i ^ pcg(gp.sample_index ^ pcg(gp.seed)));
+    let px = f32(gid.x) + rand();
+    let py = f32(gid.y) + rand();
+    let sx = (2.0 * px / f32(gp.width) - 1.0) * gp.tan_half * gp.aspect;
+    let sy = (1.0 - 2.0 * py / f32(gp.height)) * gp.tan_half;
+    let d0 = gp.forward + gp.right * sx + gp.up * sy;
+    var ro = gp.eye;
+    var rd = d0 * (1.0 / length(d0));
+
+    var radiance = vec3<f32>(0.0);
+    var first_albedo = vec3<f32>(1.0);
+    var first_normal = vec3<f32>(0.0);
+    var first_depth = SKY_DEPTH;
+    var throughput = vec3<f32>(1.0);
+    var specular = true;
+    var pending = false;
+    var ph: Hit;
+    for (var bounce = 0u; bounce < gp.max_bounces; bounce++) {
+        var h: Hit;
+        if pending {
+            h = ph;
+            pending = false;
+        } else {
+            h = trace(ro, rd, 0.0, BIG, gp.depth);
+        }
+        if !h.hit {
+            radiance += throughput * sky(rd, specular);
+            break;
+        }
+        let n = h.normal;
+        let albedo = voxel_albedo(h.cell);
+        if bounce == 0u {
+            first_albedo = albedo;
+            first_normal = n;
+            first_depth = h.t * length(rd);
+        }
+        let id = (h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE;
+        let m0 = materials[2u * id];
+        let m1 = materials[2u * id + 1u];
+        radiance += throughput * albedo * m1.x;
+        if all(n == vec3<f32>(0.0)) {
+            break;
+        }
+        let p = hit_point(ro, rd, h);
+        let d = normalize(rd);
+        let kind = u32(m0.x);
+        var scattered = false;
+        if kind == 2u && rand() < m0.w {
+            // glass: ior m0.y, roughness m0.z
+            let ior = m0.y;
+            let cos_i = -dot(d, n);
+            if rand() < fresnel(cos_i, 1.0, ior) {
+                ro = p + n * EPS;
+                rd = fuzz(reflect_about(d, n), m0.z);
+            } else {
+                let rf = refract_through(d, n, 1.0 / ior);
+                var inside = reflect_about(d, n);
+                if rf.ok {
+                    inside = fuzz(rf.dir, m0.z);
+                }
+                // walk inside the glass
+                var o2 = p - n * EPS;
+                var d2 = inside;
+                var tint = vec3<f32>(1.0);
+                var left = false;
+                for (var k = 0u; k < MAX_INTERNAL; k++) {
+                    let e = trace_exit(o2, d2, id);
+                    if !e.ok {
+                        break;
+                    }
+                    var q = o2 + d2 * e.t;
+                    tint *= pow(albedo, vec3<f32>(e.t / gp.absorption_length));
+                    let n_out = e.normal;
+                    if all(n_out == vec3<f32>(0.0)) {
+                        ro = q;
+                        rd = d2;
+                        left = true;
+                        break;
+                    }
+                    for (var a = 0; a < 3; a++) {
+                        if n_out[a] != 0.0 {
+                            q[a] = round(q[a]);
+                        }
+                    }
+                    let leave = rand() >= fresnel(dot(d2, n_out), ior, 1.0);
+                    let out_dir = refract_through(d2, -n_out, ior);
+                    if leave && out_dir.ok {
+                        ro = q + n_out * EPS;
+                        rd = out_dir.dir;
+                        if e.entered {
+                            ph.hit = true;
+                            ph.t = 0.0;
+                            ph.cell = e.cell;
+                            ph.coord = e.coord;
+                            ph.normal = -n_out;
+                            ph.steps = 0u;
+                            pending = true;
+                        }
+                        left = true;
+                        break;
+                    }
+                    d2 = reflect_about(d2, n_out);
+                    o2 = q - n_out * EPS;
+                }
+                if !left {
+                    break;
+                }
+                throughput *= tint;
+            }
+            specular = true;
+            scattered = true;
+        } else if kind == 1u && rand() < m0.z {
+            // metal: roughness m0.y
+            let r = reflect_about(d, n) + in_unit_ball() * m0.y;
+            if dot(r, n) <= 0.0 {
+                break;
+            }
+            throughput *= albedo;
+            ro = p + n * EPS;
+            rd = normalize(r);
+            specular = true;
+            scattered = true;
+        }
+        if !scattered {
+            let origin = p + n * EPS;
+            let c = dot(n, gp.sun_dir);
+            if c > 0.0 && !occluded(origin, gp.sun_dir, BIG, gp.depth) {
+                radiance += throughput * albedo * (gp.sun * (c / PI));
+            }
+            throughput *= albedo;
+            ro = origin;
+            rd = cosine_hemisphere(n);
+            specular = false;
+        }
+        if gp.russian_roulette != 0u && bounce >= 2u {
+            let q = clamp(max(throughput.x, max(throughput.y, throughput.z)), 0.05, 0.95);
+            if rand() >= q {
+                break;
+            }
+            throughput /= q;
+        }
+    }
+    let l = luminance(radiance);
+    accum[i] += vec4<f32>(radiance, l * l);
+    feats[2u * i] += vec4<f32>(first_albedo, first_depth);
+    feats[2u * i + 1u] += vec4<f32>(first_normal, 0.0);
+}

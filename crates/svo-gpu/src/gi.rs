@@ -1,0 +1,410 @@
+//! The path tracer on the GPU (`shaders/gi.wgsl`) and the à-trous denoiser as GPU passes
+//! (`shaders/atrous.wgsl`): the same materials, sky and guides as `svo_cpu::gi`, accumulated in
+//! float buffers on the device.
+
+use crate::device::{GpuDevice, GpuError};
+use crate::{ATROUS_WGSL, FORMAT_WGSL, GI_WGSL, TRAVERSE_WGSL, WORKGROUP};
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+use svo::{MAX_MATERIALS, Surface};
+use svo_cpu::denoise::AtrousParams;
+use svo_cpu::gi::{ABSORPTION_LENGTH, Features, GiSettings, SUN_COS};
+use svo_scene::{Camera, Scene};
+use wgpu::util::DeviceExt;
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct GiParams {
+    eye: [f32; 3],
+    tan_half: f32,
+    forward: [f32; 3],
+    aspect: f32,
+    right: [f32; 3],
+    sun_cos: f32,
+    up: [f32; 3],
+    absorption_length: f32,
+    sun_dir: [f32; 3],
+    seed: u32,
+    sun: [f32; 3],
+    width: u32,
+    zenith: [f32; 3],
+    height: u32,
+    horizon: [f32; 3],
+    depth: u32,
+    sun_radiance: [f32; 3],
+    max_bounces: u32,
+    russian_roulette: u32,
+    sample_index: u32,
+    pad: [u32; 2],
+}
+const _: () = assert!(std::mem::size_of::<GiParams>() == 160);
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct AtrousUniform {
+    width: u32,
+    height: u32,
+    step: u32,
+    spp: f32,
+    sigma_color: f32,
+    sigma_normal: f32,
+    sigma_depth: f32,
+    sigma_albedo: f32,
+    falloff: f32,
+    pad: [f32; 3],
+}
+
+fn shader(device: &wgpu::Device, label: &str, body: &str) -> wgpu::ShaderModule {
+    let src = format!(
+        "{FORMAT_WGSL}\nconst WORKGROUP_X: u32 = {}u;\nconst WORKGROUP_Y: u32 = {}u;\n{body}",
+        WORKGROUP.0, WORKGROUP.1
+    );
+    device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(label),
+        source: wgpu::ShaderSource::Wgsl(src.into()),
+    })
+}
+
+/// The WGSL source of the path tracer (for validation without a device).
+pub fn gi_shader_source() -> String {
+    format!("{FORMAT_WGSL}\nconst WORKGROUP_X: u32 = 8u;\nconst WORKGROUP_Y: u32 = 8u;\n{GI_WGSL}\n{TRAVERSE_WGSL}")
+}
+
+/// The WGSL source of the denoiser passes.
+pub fn atrous_shader_source() -> String {
+    format!("{FORMAT_WGSL}\nconst WORKGROUP_X: u32 = 8u;\nconst WORKGROUP_Y: u32 = 8u;\n{ATROUS_WGSL}")
+}
+
+fn buffer_entry(binding: u32, ty: wgpu::BufferBindingType) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
+        count: None,
+    }
+}
+
+fn pipeline(
+    device: &wgpu::Device,
+    label: &str,
+    module: &wgpu::ShaderModule,
+    layout: &wgpu::BindGroupLayout,
+    entry: &str,
+) -> wgpu::ComputePipeline {
+    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(label),
+        bind_group_layouts: &[Some(layout)],
+        immediate_size: 0,
+    });
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(label),
+        layout: Some(&pl),
+        module,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
+    })
+}
+
+/// A progressive path-traced image on the GPU.
+pub struct GpuPathTracer<'a> {
+    gpu: &'a GpuDevice,
+    params: GiParams,
+    params_buf: wgpu::Buffer,
+    accum: wgpu::Buffer,
+    feats: wgpu::Buffer,
+    bind: wgpu::BindGroup,
+    pipeline: wgpu::ComputePipeline,
+    spp: u32,
+}
+
+impl<'a> GpuPathTracer<'a> {
+    /// Uploads the scene and builds the pipeline.
+    pub fn new(
+        gpu: &'a GpuDevice,
+        scene: &Scene,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        settings: GiSettings,
+    ) -> Result<Self, GpuError> {
+        let err = |reason: String| GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason };
+        svo_cpu::check_size(width, height).map_err(|e| err(e.to_string()))?;
+        let basis = camera.basis(width, height).map_err(|e| err(e.to_string()))?;
+        let device = &gpu.device;
+        let cells = scene.octree.cells();
+        let bytes = std::mem::size_of_val(cells) as u64;
+        let pixels = u64::from(width) * u64::from(height);
+        let limit = gpu.max_binding().min(device.limits().max_buffer_size);
+        if bytes > limit {
+            return Err(GpuError::TooLarge { bytes, limit, adapter: gpu.summary.name.clone() });
+        }
+        if pixels * 32 > limit {
+            return Err(err(format!(
+                "a {width}x{height} image needs {} bytes of buffers, over the {limit}-byte binding",
+                pixels * 32
+            )));
+        }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let sky = settings.sky;
+        let sun_dir = sky.sun_dir.normalize_or(Vec3::Z);
+        let params = GiParams {
+            eye: basis.eye().to_array(),
+            tan_half: basis.tan_half(),
+            forward: basis.forward().to_array(),
+            aspect: basis.aspect(),
+            right: basis.right().to_array(),
+            sun_cos: SUN_COS,
+            up: basis.up().to_array(),
+            absorption_length: ABSORPTION_LENGTH,
+            sun_dir: sun_dir.to_array(),
+            seed: settings.seed as u32 ^ (settings.seed >> 32) as u32,
+            sun: sky.sun.to_array(),
+            width,
+            zenith: sky.zenith.to_array(),
+            height,
+            horizon: sky.horizon.to_array(),
+            depth: scene.octree.depth(),
+            sun_radiance: (sky.sun / (2.0 * std::f32::consts::PI * (1.0 - SUN_COS))).to_array(),
+            max_bounces: settings.max_bounces,
+            russian_roulette: u32::from(settings.russian_roulette),
+            sample_index: 0,
+            pad: [0; 2],
+        };
+        let mut mats: Vec<[f32; 4]> = Vec::with_capacity(2 * MAX_MATERIALS as usize);
+        for id in 0..MAX_MATERIALS {
+            let m = scene.materials.get(id as u8);
+            mats.push(match m.surface {
+                Surface::Diffuse => [0.0; 4],
+                Surface::Metal { roughness, metalness } => [1.0, roughness, metalness, 0.0],
+                Surface::Glass { ior, roughness, transparency } => [2.0, ior, roughness, transparency],
+            });
+            mats.push([m.emission, 0.0, 0.0, 0.0]);
+        }
+        let init = |label, contents: &[u8], usage| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+        };
+        let cells_buf = init("octree", bytemuck::cast_slice(cells), wgpu::BufferUsages::STORAGE);
+        let params_buf =
+            init("gi params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST);
+        let mats_buf = init("materials", bytemuck::cast_slice(&mats), wgpu::BufferUsages::STORAGE);
+        let zeroed = |label, size| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
+        };
+        let accum = zeroed("accumulation", pixels * 16);
+        let feats = zeroed("guides", pixels * 32);
+        use wgpu::BufferBindingType as B;
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("gi"),
+            entries: &[
+                buffer_entry(0, B::Storage { read_only: true }),
+                buffer_entry(1, B::Uniform),
+                buffer_entry(2, B::Storage { read_only: true }),
+                buffer_entry(3, B::Storage { read_only: false }),
+                buffer_entry(4, B::Storage { read_only: false }),
+            ],
+        });
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("gi"),
+            layout: &layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: cells_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: params_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: mats_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: accum.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: feats.as_entire_binding() },
+            ],
+        });
+        let module = shader(device, "gi", &format!("{GI_WGSL}\n{TRAVERSE_WGSL}"));
+        let pipeline = pipeline(device, "gi", &module, &layout, "main");
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(err(e.to_string()));
+        }
+        Ok(GpuPathTracer { gpu, params, params_buf, accum, feats, bind, pipeline, spp: 0 })
+    }
+
+    /// Samples per pixel so far.
+    pub fn spp(&self) -> u32 {
+        self.spp
+    }
+
+    /// Queues one more sample per pixel.
+    pub fn add_sample(&mut self) {
+        self.params.sample_index = self.spp;
+        self.gpu.queue.write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&self.params));
+        let mut enc = self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gi") });
+        {
+            let mut pass =
+                enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("gi"), timestamp_writes: None });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &self.bind, &[]);
+            pass.dispatch_workgroups(
+                self.params.width.div_ceil(WORKGROUP.0),
+                self.params.height.div_ceil(WORKGROUP.1),
+                1,
+            );
+        }
+        self.gpu.queue.submit([enc.finish()]);
+        // Wait, so that progress and time budgets see real work, not queued work.
+        let _ = self.gpu.device.poll(wgpu::PollType::wait_indefinitely());
+        self.spp += 1;
+    }
+
+    fn read(&self, buf: &wgpu::Buffer) -> Result<Vec<[f32; 4]>, GpuError> {
+        let device = &self.gpu.device;
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("gi readback"),
+            size: buf.size(),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gi readback") });
+        enc.copy_buffer_to_buffer(buf, 0, &staging, 0, buf.size());
+        self.gpu.queue.submit([enc.finish()]);
+        let lost = || GpuError::DeviceLost(self.gpu.summary.name.clone());
+        let slice = staging.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        device.poll(wgpu::PollType::wait_indefinitely()).map_err(|_| lost())?;
+        rx.recv().map_err(|_| lost())?.map_err(|_| lost())?;
+        let data = bytemuck::cast_slice::<u8, [f32; 4]>(&slice.get_mapped_range().map_err(|_| lost())?).to_vec();
+        staging.unmap();
+        Ok(data)
+    }
+
+    /// The mean radiance per pixel.
+    pub fn radiance(&self) -> Result<Vec<Vec3>, GpuError> {
+        let k = 1.0 / self.spp.max(1) as f32;
+        Ok(self.read(&self.accum)?.iter().map(|a| Vec3::new(a[0], a[1], a[2]) * k).collect())
+    }
+
+    /// The guides, averaged, with each pixel's luminance variance.
+    pub fn features(&self) -> Result<Features, GpuError> {
+        let n = self.spp.max(1) as f32;
+        let k = 1.0 / n;
+        let acc = self.read(&self.accum)?;
+        let f = self.read(&self.feats)?;
+        let lum = |c: Vec3| c.dot(Vec3::new(0.2126, 0.7152, 0.0722));
+        Ok(Features {
+            albedo: f.chunks_exact(2).map(|p| Vec3::new(p[0][0], p[0][1], p[0][2]) * k).collect(),
+            depth: f.chunks_exact(2).map(|p| p[0][3] * k).collect(),
+            normal: f.chunks_exact(2).map(|p| Vec3::new(p[1][0], p[1][1], p[1][2]) * k).collect(),
+            variance: acc
+                .iter()
+                .map(|a| {
+                    let m = lum(Vec3::new(a[0], a[1], a[2]) * k);
+                    (a[3] * k - m * m).max(0.0) / (n - 1.0).max(1.0)
+                })
+                .collect(),
+        })
+    }
+
+    /// The mean radiance denoised by the à-trous filter, run on the GPU.
+    pub fn denoised(&self, p: &AtrousParams) -> Result<Vec<Vec3>, GpuError> {
+        let device = &self.gpu.device;
+        let err = |reason: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason };
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let (w, h) = (self.params.width, self.params.height);
+        let pixels = u64::from(w) * u64::from(h);
+        let rw = |label| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: pixels * 16,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
+        };
+        let (a, b) = (rw("atrous a"), rw("atrous b"));
+        let guide = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("atrous guide"),
+            size: pixels * 32,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
+        use wgpu::BufferBindingType as B;
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("atrous"),
+            entries: &[
+                buffer_entry(0, B::Uniform),
+                buffer_entry(1, B::Storage { read_only: true }),
+                buffer_entry(2, B::Storage { read_only: true }),
+                buffer_entry(3, B::Storage { read_only: false }),
+                buffer_entry(4, B::Storage { read_only: false }),
+                buffer_entry(5, B::Storage { read_only: false }),
+            ],
+        });
+        let module = shader(device, "atrous", ATROUS_WGSL);
+        let prepare = pipeline(device, "atrous prepare", &module, &layout, "prepare");
+        let filter = pipeline(device, "atrous filter", &module, &layout, "filter_pass");
+        let finish = pipeline(device, "atrous finish", &module, &layout, "finish");
+        let uniform = |step: u32, falloff: f32| AtrousUniform {
+            width: w,
+            height: h,
+            step,
+            spp: self.spp.max(1) as f32,
+            sigma_color: p.sigma_color,
+            sigma_normal: p.sigma_normal,
+            sigma_depth: p.sigma_depth,
+            sigma_albedo: p.sigma_albedo,
+            falloff,
+            pad: [0.0; 3],
+        };
+        // One uniform buffer and bind group per dispatch: prepare, the passes, finish.
+        let mut steps = vec![(0u32, 1.0f32)];
+        steps.extend((0..p.passes).map(|i| (1u32 << i, (1u32 << i) as f32)));
+        steps.push((0, 1.0));
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("atrous") });
+        let mut current_is_a = true;
+        for (k, &(step, falloff)) in steps.iter().enumerate() {
+            let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("atrous params"),
+                contents: bytemuck::bytes_of(&uniform(step, falloff)),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            // prepare writes `src` (a); every later dispatch reads the current buffer and writes
+            // the other.
+            let (src, dst) = if k == 0 || current_is_a { (&a, &b) } else { (&b, &a) };
+            let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("atrous"),
+                layout: &layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: ubuf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: self.accum.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 2, resource: self.feats.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: src.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 4, resource: dst.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 5, resource: guide.as_entire_binding() },
+                ],
+            });
+            let pipe = if k == 0 {
+                &prepare
+            } else if k == steps.len() - 1 {
+                &finish
+            } else {
+                &filter
+            };
+            let mut pass =
+                enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("atrous"), timestamp_writes: None });
+            pass.set_pipeline(pipe);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.dispatch_workgroups(w.div_ceil(WORKGROUP.0), h.div_ceil(WORKGROUP.1), 1);
+            drop(pass);
+            if k > 0 {
+                current_is_a = !current_is_a;
+            }
+        }
+        self.gpu.queue.submit([enc.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(err(e.to_string()));
+        }
+        let out = if current_is_a { &a } else { &b };
+        Ok(self.read(out)?.iter().map(|c| Vec3::new(c[0], c[1], c[2])).collect())
+    }
+}

@@ -1,0 +1,130 @@
+//! The GPU path tracer against the CPU one: mean radiance per image region within statistical
+//! error, and the GPU à-trous passes against the CPU filter on the same input.
+
+use svo::glam::{UVec3, Vec3};
+use svo::{Material, MaterialTable, PackOptions, PackedOctree, Surface, Voxel};
+use svo_cpu::denoise::{AtrousParams, atrous};
+use svo_cpu::gi::{GiSettings, PathTracer, luminance};
+use svo_gpu::{GpuDevice, GpuPathTracer};
+use svo_scene::{Camera, Orbit, Scene, SceneSpec};
+
+fn gpu() -> Option<GpuDevice> {
+    match GpuDevice::open(None) {
+        Ok(d) => Some(d),
+        Err(e) if std::env::var_os("CI").is_some() => panic!("CI needs a GPU adapter (lavapipe): {e}"),
+        Err(e) => {
+            eprintln!("skipping GPU test: {e}");
+            None
+        }
+    }
+}
+
+/// A room open at the front with a glass block, a fuzzy metal block and a lamp panel.
+fn materials_room() -> (Scene, Camera) {
+    let mut t = MaterialTable::default();
+    let lamp = t.intern(Material { surface: Surface::Diffuse, emission: 5.0 }).unwrap();
+    let glass = t
+        .intern(Material { surface: Surface::Glass { ior: 1.5, roughness: 0.05, transparency: 0.9 }, emission: 0.0 })
+        .unwrap();
+    let metal =
+        t.intern(Material { surface: Surface::Metal { roughness: 0.3, metalness: 1.0 }, emission: 0.0 }).unwrap();
+    let mut v = Vec::new();
+    for z in 0..32u32 {
+        for y in 0..32u32 {
+            for x in 0..32u32 {
+                let wall = x == 0 || x == 31 || y == 31 || z == 0 || z == 31;
+                let (c, m) = if z == 31 && (10..22).contains(&x) && (10..22).contains(&y) {
+                    ([255, 245, 230], lamp)
+                } else if (5..13).contains(&x) && (12..20).contains(&y) && (1..9).contains(&z) {
+                    ([170, 230, 255], glass)
+                } else if (18..27).contains(&x) && (10..18).contains(&y) && (1..7).contains(&z) {
+                    ([230, 190, 120], metal)
+                } else if wall {
+                    ([200, 200, 195], 0)
+                } else {
+                    continue;
+                };
+                v.push(([x, y, z], Voxel { color: c, material: m }));
+            }
+        }
+    }
+    let octree = PackedOctree::from_voxels(5, v, PackOptions::default()).unwrap();
+    let scene = Scene { name: "room".into(), octree, extent: UVec3::splat(32), materials: t };
+    let cam =
+        Camera { eye: Vec3::new(16.0, -18.0, 14.0), target: Vec3::new(16.0, 16.0, 8.0), up: Vec3::Z, fov_deg: 55.0 };
+    (scene, cam)
+}
+
+/// Region means of luminance and their variances, from pixel means and pixel variances.
+fn regions(l: &[Vec3], var: &[f32], w: u32, h: u32, block: u32) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    for by in 0..h / block {
+        for bx in 0..w / block {
+            let (mut m, mut v) = (0.0, 0.0);
+            for y in by * block..(by + 1) * block {
+                for x in bx * block..(bx + 1) * block {
+                    let i = (y * w + x) as usize;
+                    m += f64::from(luminance(l[i]));
+                    v += f64::from(var[i]);
+                }
+            }
+            let n = f64::from(block * block);
+            out.push((m / n, v / (n * n)));
+        }
+    }
+    out
+}
+
+#[test]
+fn gpu_and_cpu_path_tracers_agree_per_region() {
+    let Some(g) = gpu() else { return };
+    let perlin = svo_scene::load(&SceneSpec::Perlin { size: 32, seed: 6 }).unwrap();
+    let perlin_cam = Camera::orbit(perlin.extent, Orbit { dist: 1.2, ..Orbit::default() });
+    for (scene, cam) in [(perlin, perlin_cam), materials_room()] {
+        let (w, h, spp) = (48, 32, 64);
+        let settings = GiSettings { seed: 9, ..GiSettings::default() };
+        let mut c = PathTracer::new(&scene, &cam, w, h, settings).unwrap();
+        let mut gt = GpuPathTracer::new(&g, &scene, &cam, w, h, settings).unwrap();
+        for _ in 0..spp {
+            c.add_sample();
+            gt.add_sample();
+        }
+        let rc = regions(&c.radiance(), &c.features().variance, w, h, 8);
+        let rg = regions(&gt.radiance().unwrap(), &gt.features().unwrap().variance, w, h, 8);
+        let mut worst = 0.0f64;
+        for (i, ((mc, vc), (mg, vg))) in rc.iter().zip(&rg).enumerate() {
+            let sigma = (vc + vg).sqrt();
+            let z = (mc - mg).abs() / (sigma + 1e-6);
+            worst = worst.max(z);
+            assert!(
+                (mc - mg).abs() <= 4.0 * sigma + 1e-4,
+                "{} region {i}: CPU {mc:.5} GPU {mg:.5} sigma {sigma:.5}",
+                scene.name
+            );
+        }
+        eprintln!("{}: {} regions agree, worst difference {worst:.2} sigma", scene.name, rc.len());
+        assert!(rc.iter().any(|r| r.0 > 0.01), "the image is not black");
+    }
+}
+
+#[test]
+fn gpu_atrous_matches_the_cpu_filter() {
+    let Some(g) = gpu() else { return };
+    let (scene, cam) = materials_room();
+    let (w, h) = (64, 48);
+    let mut gt = GpuPathTracer::new(&g, &scene, &cam, w, h, GiSettings::default()).unwrap();
+    for _ in 0..4 {
+        gt.add_sample();
+    }
+    let p = AtrousParams::default();
+    let on_gpu = gt.denoised(&p).unwrap();
+    let on_cpu = atrous(&gt.radiance().unwrap(), &gt.features().unwrap(), w, h, &p);
+    let noisy = gt.radiance().unwrap();
+    let diff: f32 =
+        on_gpu.iter().zip(&on_cpu).map(|(a, b)| (*a - *b).abs().max_element()).sum::<f32>() / on_gpu.len() as f32;
+    let change: f32 =
+        noisy.iter().zip(&on_cpu).map(|(a, b)| (*a - *b).abs().max_element()).sum::<f32>() / noisy.len() as f32;
+    eprintln!("GPU vs CPU à-trous: mean difference {diff:.2e}; the filter changes pixels by {change:.2e} on average");
+    assert!(change > 0.01, "the filter does something");
+    assert!(diff < 0.01 * change, "GPU and CPU filters differ by {diff}");
+}
