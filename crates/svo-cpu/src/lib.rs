@@ -46,11 +46,21 @@ pub struct RenderOptions {
     pub sky: Sky,
     /// Also keep the linear float image ([`Frame::linear`]), for EXR output.
     pub linear: bool,
+    /// Trace primary rays with the float-coordinate walk ([`svo::PackedOctree::trace_float`])
+    /// instead of the fixed-point one, to compare the two (shadow rays stay fixed point).
+    pub float_traversal: bool,
 }
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        RenderOptions { width: 1280, height: 720, mode: Mode::Shaded, sky: Sky::default(), linear: false }
+        RenderOptions {
+            width: 1280,
+            height: 720,
+            mode: Mode::Shaded,
+            sky: Sky::default(),
+            linear: false,
+            float_traversal: false,
+        }
     }
 }
 

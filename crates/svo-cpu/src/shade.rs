@@ -88,6 +88,7 @@ pub(crate) struct Context<'a> {
     materials: &'a MaterialTable,
     basis: &'a CameraBasis,
     mode: Mode,
+    float_traversal: bool,
     sky: Sky,
     sun_dir: Vec3,
     /// Depth mode's range.
@@ -124,6 +125,7 @@ impl<'a> Context<'a> {
             materials: &scene.materials,
             basis,
             mode: opts.mode,
+            float_traversal: opts.float_traversal,
             sky: opts.sky,
             sun_dir: opts.sky.sun_dir.normalize_or(Vec3::Z),
             near,
@@ -144,7 +146,11 @@ impl<'a> Context<'a> {
             let rgb = if steps == 0 { [0, 0, 0] } else { turbo(steps as f32 / self.steps_scale) };
             return (rgb, Vec3::splat(steps as f32));
         }
-        let hit = self.octree.trace(&ray, Span::default());
+        let hit = if self.float_traversal {
+            self.octree.trace_float(&ray, Span::default())
+        } else {
+            self.octree.trace(&ray, Span::default())
+        };
         if let Some(h) = &hit {
             stats.hits += 1;
             stats.steps += u64::from(h.steps);

@@ -38,8 +38,9 @@ fn setup(o: vec3<f32>, d: vec3<f32>, t_min: f32, t_max: f32, depth: u32) -> Setu
     var near_axis = -1;
     for (var a = 0; a < 3; a++) {
         if dn[a] != 0.0 {
-            let t0 = (0.0 - o[a]) / dn[a];
-            let t1 = (n - o[a]) / dn[a];
+            let inv = 1.0 / dn[a];
+            let t0 = (0.0 - o[a]) * inv;
+            let t1 = (n - o[a]) * inv;
             let tn = select(t1, t0, dn[a] > 0.0);
             let tf = select(t0, t1, dn[a] > 0.0);
             if tn > near {

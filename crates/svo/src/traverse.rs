@@ -39,8 +39,6 @@ pub(crate) struct Setup {
     pub t_start: f32,
     /// Largest `t'` of the span.
     pub t_max: f32,
-    /// The start point in mirrored voxel coordinates, in `[0, 2^depth)` (for the float walk).
-    pub start: [f32; 3],
     /// The start point in mirrored fixed point.
     pub start_fx: [u32; 3],
     /// The axis whose face the ray entered the cube through, if it started outside.
@@ -66,7 +64,9 @@ pub(crate) fn setup(ray: &Ray, span: Span, depth: u32) -> Option<Setup> {
     let (mut near, mut far, mut near_axis) = (f32::NEG_INFINITY, f32::INFINITY, None);
     for a in 0..3 {
         if dn[a] != 0.0 {
-            let (t0, t1) = ((0.0 - o[a]) / dn[a], (n - o[a]) / dn[a]);
+            // One division per axis (the shader does the same).
+            let inv = 1.0 / dn[a];
+            let (t0, t1) = ((0.0 - o[a]) * inv, (n - o[a]) * inv);
             let (tn, tf) = if dn[a] > 0.0 { (t0, t1) } else { (t1, t0) };
             if tn > near {
                 near = tn;
@@ -86,23 +86,25 @@ pub(crate) fn setup(ray: &Ray, span: Span, depth: u32) -> Option<Setup> {
     let full = (1u64 << 32) as f64;
     let mut mirror = 0;
     let mut start_fx = [0u32; 3];
-    let mut start = [0f32; 3];
     for a in 0..3 {
-        let w = (f64::from(o[a]) + f64::from(dn[a]) * f64::from(t_start)) * scale;
+        // Negative positions clamp to 0 either way; for w >= 0, truncation is floor, and ceil
+        // is one more unless w is whole (no libm calls on the hot path).
+        let w = ((f64::from(o[a]) + f64::from(dn[a]) * f64::from(t_start)) * scale).clamp(0.0, full);
+        let floor = w as u64;
         let fx = if dn[a] < 0.0 {
             mirror |= 1 << a;
-            full - w.ceil()
+            let ceil = if (floor as f64) < w { floor + 1 } else { floor };
+            (1u64 << 32).saturating_sub(ceil)
         } else {
-            w.floor()
+            floor
         };
-        start_fx[a] = fx.clamp(0.0, full - 1.0) as u32;
+        start_fx[a] = fx.min(u64::from(u32::MAX)) as u32;
         if entry_axis == Some(a) {
             start_fx[a] = 0;
         }
-        start[a] = (f64::from(start_fx[a]) / scale) as f32;
     }
     let dir = dn.map(f32::abs);
-    Some(Setup { mirror, dir, t_scale: m, t_start, t_max: t_hi, start, start_fx, entry_axis })
+    Some(Setup { mirror, dir, t_scale: m, t_start, t_max: t_hi, start_fx, entry_axis })
 }
 
 /// How a walk ended.
@@ -224,6 +226,7 @@ pub(crate) fn axis_normal(axis: Option<usize>, mirror: u32, sign: i32) -> IVec3 
 
 impl PackedOctree {
     /// The first voxel along the ray within `span`.
+    #[inline]
     pub fn trace(&self, ray: &Ray, span: Span) -> Option<Hit> {
         let s = setup(ray, span, self.depth())?;
         match march(self, &s, is_voxel) {
@@ -247,6 +250,7 @@ impl PackedOctree {
     }
 
     /// Whether any voxel lies along the ray within `span` (shadow rays): stops at the first.
+    #[inline]
     pub fn occluded(&self, ray: &Ray, span: Span) -> bool {
         match setup(ray, span, self.depth()) {
             Some(s) => matches!(march(self, &s, is_voxel).0, Outcome::Stopped { .. }),

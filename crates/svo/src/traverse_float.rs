@@ -27,8 +27,9 @@ impl PackedOctree {
         let mut origin = [0f32; 3];
         let mut du = [0f32; 3];
         let mut inv = [0f32; 3];
+        let scale = (1u64 << (32 - depth)) as f32;
         for a in 0..3 {
-            origin[a] = (1.0 + s.start[a] / n).min(BELOW_TWO);
+            origin[a] = (1.0 + s.start_fx[a] as f32 / scale / n).min(BELOW_TWO);
             du[a] = s.dir[a] / n;
             inv[a] = 1.0 / du[a];
         }

@@ -25,6 +25,8 @@ pub enum Command {
     Convert(ConvertArgs),
     /// List the GPU adapters wgpu can use.
     Gpus,
+    /// Time frames of one configuration, or the design's Table 1 with `--table`.
+    Bench(Box<BenchArgs>),
 }
 
 /// `svoray render`.
@@ -69,6 +71,74 @@ pub struct RenderArgs {
     /// Sky colour at the zenith, linear R,G,B (shaded mode; the horizon is lightened from it).
     #[arg(long, value_parser = parse_vec3)]
     pub sky: Option<Vec3>,
+}
+
+/// What `svoray bench` times.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BenchMode {
+    /// The baseline's flat shading, one primary ray per pixel.
+    Primary,
+    /// Sun with shadow rays and sky.
+    Shaded,
+    /// One path-traced sample per pixel.
+    Gi,
+    /// One sample per pixel, then the à-trous denoiser.
+    GiDenoise,
+}
+
+impl BenchMode {
+    /// The mode's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            BenchMode::Primary => "primary",
+            BenchMode::Shaded => "shaded",
+            BenchMode::Gi => "gi",
+            BenchMode::GiDenoise => "gi-denoise",
+        }
+    }
+}
+
+/// `svoray bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// The scene (default: the built-in terrain).
+    pub scene: Option<String>,
+    /// What to time: primary, shaded, gi (1 spp) or gi-denoise (1 spp and à-trous).
+    #[arg(long, default_value = "primary", value_parser = parse_bench_mode)]
+    pub mode: BenchMode,
+    /// Image size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Timed frames, after one warm-up frame.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub frames: u32,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// cpu or gpu.
+    #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu"])]
+    pub device: String,
+    /// The GPU adapter: any part of its name.
+    #[arg(long)]
+    pub adapter: Option<String>,
+    /// Trace primary rays with the float-coordinate walk instead of fixed point.
+    #[arg(long)]
+    pub float: bool,
+    /// Print one JSON line.
+    #[arg(long)]
+    pub json: bool,
+    /// Reproduce the design's Table 1 (frames per second at 720p to 2160p) and its figure 4.
+    #[arg(long)]
+    pub table: bool,
+    /// The table's resolutions, comma-separated (default 1280x720,1920x1080,2560x1440,3840x2160).
+    #[arg(long, value_delimiter = ',', value_parser = parse_size)]
+    pub sizes: Option<Vec<(u32, u32)>>,
+    /// Where the table's figure goes (SVG).
+    #[arg(long, default_value = "frame-time-per-pixel.svg")]
+    pub figure: PathBuf,
+    /// Camera placement.
+    #[command(flatten)]
+    pub camera: CameraArgs,
 }
 
 /// `svoray convert`.
@@ -153,6 +223,16 @@ fn parse_mode(s: &str) -> Result<RenderMode, String> {
         let names: Vec<_> = svo_cpu::Mode::ALL.iter().map(|(n, _)| *n).collect();
         format!("unknown mode '{s}' (one of: {}, gi)", names.join(", "))
     })
+}
+
+fn parse_bench_mode(s: &str) -> Result<BenchMode, String> {
+    match s {
+        "primary" => Ok(BenchMode::Primary),
+        "shaded" => Ok(BenchMode::Shaded),
+        "gi" => Ok(BenchMode::Gi),
+        "gi-denoise" => Ok(BenchMode::GiDenoise),
+        _ => Err(format!("unknown bench mode '{s}' (one of: primary, shaded, gi, gi-denoise)")),
+    }
 }
 
 fn parse_denoiser(s: &str) -> Result<svo_cpu::Denoiser, String> {

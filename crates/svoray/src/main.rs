@@ -1,10 +1,12 @@
 //! `svoray`: the command line. Thin: it parses flags, calls the library crates and reports.
 //! Every failure prints `error: ...` with its causes and exits with status 2.
 
+mod bench;
 mod cli;
 mod convert;
 mod info;
 mod output;
+mod plot;
 mod render;
 
 use clap::Parser;
@@ -35,6 +37,7 @@ fn main() -> ExitCode {
         cli::Command::Info(args) => info::run(args),
         cli::Command::Convert(args) => convert::run(args),
         cli::Command::Gpus => gpus(),
+        cli::Command::Bench(args) => bench::run(*args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -77,7 +77,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     };
     let frame = match args.mode {
         RenderMode::Direct(mode) => {
-            let opts = RenderOptions { width: w, height: h, mode, sky, linear: ext == "exr" };
+            let opts = RenderOptions { width: w, height: h, mode, sky, linear: ext == "exr", float_traversal: false };
             if device != "cpu" {
                 // `auto` passes over software adapters (lavapipe, llvmpipe): the CPU renderer is
                 // faster than a rasteriser emulated on the same cores.

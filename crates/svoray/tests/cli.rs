@@ -268,3 +268,39 @@ fn gi_on_the_gpu_when_an_adapter_exists() {
     assert!(text.contains("at 4 spp on") && !text.contains("on the CPU"), "{text}");
     assert_eq!(image::open(&out).unwrap().to_rgb8().dimensions(), (32, 24));
 }
+
+#[test]
+fn bench_prints_json_and_the_table_writes_its_figure() {
+    let o = svoray(&["bench", "perlin:32", "--size", "64x48", "--frames", "3", "--threads", "2", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let line = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(line.lines().count(), 1, "one JSON line: {line}");
+    for key in ["\"median_ms\"", "\"min_ms\"", "\"max_ms\"", "\"mrays_per_s\"", "\"bytes_per_voxel\"", "\"build_ms\""] {
+        assert!(line.contains(key), "{key} missing: {line}");
+    }
+    let v: Vec<f64> = ["min_ms", "median_ms", "max_ms"]
+        .iter()
+        .map(|k| {
+            let at = line.find(&format!("\"{k}\":")).unwrap() + k.len() + 3;
+            line[at..].split([',', '}']).next().unwrap().parse().unwrap()
+        })
+        .collect();
+    assert!(v[0] <= v[1] && v[1] <= v[2] && v[0] > 0.0, "min <= median <= max: {v:?}");
+    let dir = scratch("bench");
+    let fig = dir.join("fig.svg");
+    let o = svoray(&[
+        "bench",
+        "perlin:16",
+        "--table",
+        "--sizes",
+        "32x24,64x48",
+        "--frames",
+        "1",
+        "--figure",
+        fig.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("32x24") && text.contains("64x48") && text.contains("CPU GI 1 spp"), "{text}");
+    assert!(std::fs::read_to_string(&fig).unwrap().starts_with("<svg"));
+}
