@@ -20,7 +20,7 @@ mod render;
 
 pub use device::{AdapterSummary, GpuDevice, GpuError, list_adapters};
 pub use gi::{GpuPathTracer, atrous_shader_source, gi_shader_source};
-pub use render::{GpuFrame, GpuRenderer, GpuTimings};
+pub use render::{GpuFrame, GpuRenderer, GpuScene, GpuTimings};
 
 /// The WGSL declarations of the packed format's constants, as checked in.
 pub const FORMAT_WGSL: &str = include_str!("../shaders/generated/format.wgsl");

@@ -50,7 +50,7 @@ fn mode_index(m: Mode) -> u32 {
 /// Where a GPU frame's time went.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct GpuTimings {
-    /// Creating and filling buffers (the octree upload included), ms.
+    /// Creating and filling buffers (the octree's upload included when the frame did it), ms.
     pub upload_ms: f64,
     /// The compute pass alone, from timestamp queries, ms (`None` without them).
     pub gpu_ms: Option<f64>,
@@ -64,6 +64,12 @@ pub struct GpuFrame {
     pub frame: Frame,
     /// Timings.
     pub timings: GpuTimings,
+}
+
+/// A scene's buffers on the GPU, uploaded once for many frames.
+pub struct GpuScene {
+    cells: wgpu::Buffer,
+    emission: wgpu::Buffer,
 }
 
 /// The render pipeline, built once per device.
@@ -138,11 +144,9 @@ impl GpuRenderer {
         &self.gpu
     }
 
-    /// Renders one frame of a single-hit mode.
-    pub fn render(&self, scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<GpuFrame, GpuError> {
-        let wgpu_err = |e: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e };
-        svo_cpu::check_size(opts.width, opts.height).map_err(|e| wgpu_err(e.to_string()))?;
-        let basis = camera.basis(opts.width, opts.height).map_err(|e| wgpu_err(e.to_string()))?;
+    /// Uploads a scene's packed octree and material emissions, refusing one larger than the
+    /// adapter's largest storage binding.
+    pub fn upload(&self, scene: &Scene) -> Result<GpuScene, GpuError> {
         let device = &self.gpu.device;
         let cells = scene.octree.cells();
         let bytes = std::mem::size_of_val(cells) as u64;
@@ -150,6 +154,52 @@ impl GpuRenderer {
         if bytes > limit {
             return Err(GpuError::TooLarge { bytes, limit, adapter: self.gpu.summary.name.clone() });
         }
+        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let emission: Vec<f32> = (0..MAX_MATERIALS).map(|m| scene.materials.get(m as u8).emission).collect();
+        let init = |label, contents: &[u8]| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage: wgpu::BufferUsages::STORAGE,
+            })
+        };
+        let uploaded = GpuScene {
+            cells: init("octree", bytemuck::cast_slice(cells)),
+            emission: init("emission", bytemuck::cast_slice(&emission)),
+        };
+        if let Some(e) = pollster::block_on(oom.pop()) {
+            return Err(GpuError::Wgpu {
+                adapter: self.gpu.summary.name.clone(),
+                reason: format!("out of memory: {e}"),
+            });
+        }
+        Ok(uploaded)
+    }
+
+    /// Uploads the scene and renders one frame of a single-hit mode.
+    pub fn render(&self, scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<GpuFrame, GpuError> {
+        let t0 = Instant::now();
+        let uploaded = self.upload(scene)?;
+        let upload_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let mut out = self.render_uploaded(&uploaded, scene, camera, opts)?;
+        out.timings.upload_ms += upload_ms;
+        Ok(out)
+    }
+
+    /// Renders one frame of a single-hit mode of a scene already uploaded (`scene` gives its
+    /// extent and depth; its octree must be the one uploaded).
+    pub fn render_uploaded(
+        &self,
+        uploaded: &GpuScene,
+        scene: &Scene,
+        camera: &Camera,
+        opts: &RenderOptions,
+    ) -> Result<GpuFrame, GpuError> {
+        let wgpu_err = |e: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e };
+        svo_cpu::check_size(opts.width, opts.height).map_err(|e| wgpu_err(e.to_string()))?;
+        let basis = camera.basis(opts.width, opts.height).map_err(|e| wgpu_err(e.to_string()))?;
+        let device = &self.gpu.device;
+        let limit = self.gpu.max_binding().min(device.limits().max_buffer_size);
         let (w, h) = (opts.width, opts.height);
         let pixels = u64::from(w) * u64::from(h);
         if pixels * 12 > limit {
@@ -183,13 +233,11 @@ impl GpuRenderer {
             mode: mode_index(opts.mode),
             pad: [0; 3],
         };
-        let emission: Vec<f32> = (0..MAX_MATERIALS).map(|m| scene.materials.get(m as u8).emission).collect();
-        let init = |label, contents: &[u8], usage| {
-            device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
-        };
-        let cells_buf = init("octree", bytemuck::cast_slice(cells), wgpu::BufferUsages::STORAGE);
-        let params_buf = init("params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
-        let emission_buf = init("emission", bytemuck::cast_slice(&emission), wgpu::BufferUsages::STORAGE);
+        let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("params"),
+            contents: bytemuck::bytes_of(&params),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
         let out = |label, size| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -214,9 +262,9 @@ impl GpuRenderer {
             label: Some("svoray render"),
             layout: &self.layout,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: cells_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 0, resource: uploaded.cells.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 1, resource: params_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: emission_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: uploaded.emission.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: pixel_buf.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 4, resource: linear_buf.as_entire_binding() },
             ],

@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use std::time::Instant;
 use svo_cpu::denoise::AtrousParams;
 use svo_cpu::{Denoiser, GiSettings, Mode, PathTracer, RenderOptions};
-use svo_gpu::{GpuDevice, GpuPathTracer, GpuRenderer};
+use svo_gpu::{GpuDevice, GpuPathTracer, GpuRenderer, GpuScene};
 use svo_scene::{Camera, Scene, SceneSpec};
 
 /// The resolutions of the design's Table 1.
@@ -43,7 +43,9 @@ fn summarize(mut ms: Vec<f64>, rays: f64, gpu: Vec<f64>) -> Timing {
 /// Where frames run.
 enum Where<'a> {
     Cpu,
-    Gpu(&'a GpuDevice, Option<&'a GpuRenderer>),
+    /// The device, and for single-hit modes the renderer with the scene already uploaded (the
+    /// upload is not part of a frame).
+    Gpu(&'a GpuDevice, Option<(&'a GpuRenderer, &'a GpuScene)>),
 }
 
 /// Runs one warm-up frame and `frames` timed ones.
@@ -67,9 +69,9 @@ fn time_frames(
                 let m = if mode == BenchMode::Primary { Mode::Primary } else { Mode::Shaded };
                 svo_cpu::render(scene, cam, &single(m))?.stats.rays as f64
             }
-            (BenchMode::Primary | BenchMode::Shaded, Where::Gpu(_, Some(r))) => {
+            (BenchMode::Primary | BenchMode::Shaded, Where::Gpu(_, Some((r, uploaded)))) => {
                 let m = if mode == BenchMode::Primary { Mode::Primary } else { Mode::Shaded };
-                let out = r.render(scene, cam, &single(m))?;
+                let out = r.render_uploaded(uploaded, scene, cam, &single(m))?;
                 if i > 0
                     && let Some(g) = out.timings.gpu_ms
                 {
@@ -136,13 +138,15 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     let gpu = if args.device == "gpu" { Some(GpuDevice::open(args.adapter.as_deref())?) } else { None };
     let renderer = match &gpu {
-        Some(d) if matches!(args.mode, BenchMode::Primary | BenchMode::Shaded) => {
-            Some(GpuRenderer::new(GpuDevice::open(args.adapter.as_deref())?).map(|r| (r, d))?)
+        Some(_) if matches!(args.mode, BenchMode::Primary | BenchMode::Shaded) => {
+            let r = GpuRenderer::new(GpuDevice::open(args.adapter.as_deref())?)?;
+            let uploaded = r.upload(&scene)?;
+            Some((r, uploaded))
         }
         _ => None,
     };
     let at = match (&gpu, &renderer) {
-        (Some(d), Some((r, _))) => Where::Gpu(d, Some(r)),
+        (Some(d), Some((r, u))) => Where::Gpu(d, Some((r, u))),
         (Some(d), None) => Where::Gpu(d, None),
         _ => Where::Cpu,
     };
@@ -207,6 +211,10 @@ fn table(args: &BenchArgs, scene: &Scene, cam: &Camera, build_ms: f64, threads: 
         Some(_) => GpuRenderer::new(GpuDevice::open(args.adapter.as_deref())?).ok(),
         None => None,
     };
+    let uploaded = match &renderer {
+        Some(r) => Some(r.upload(scene)?),
+        None => None,
+    };
     let gpu_label = gpu.as_ref().map_or("no adapter".to_string(), |d| d.summary.label());
     let mut columns: Vec<(String, Column)> = vec![
         (
@@ -243,8 +251,8 @@ fn table(args: &BenchArgs, scene: &Scene, cam: &Camera, build_ms: f64, threads: 
             }),
         ));
     }
-    if let (Some(d), Some(r)) = (&gpu, &renderer) {
-        let at = Where::Gpu(d, Some(r));
+    if let (Some(d), Some(r), Some(u)) = (&gpu, &renderer, &uploaded) {
+        let at = Where::Gpu(d, Some((r, u)));
         columns.push((
             "GPU shaded".to_string(),
             Box::new(move |s| time_frames(scene, cam, BenchMode::Shaded, s, args.frames, &at, false)),
