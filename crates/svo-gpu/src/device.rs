@@ -101,6 +101,8 @@ pub fn list_adapters() -> Vec<AdapterSummary> {
 
 /// An opened GPU.
 pub struct GpuDevice {
+    /// The instance the adapter came from (window surfaces are made from it).
+    pub instance: wgpu::Instance,
     /// The adapter.
     pub adapter: wgpu::Adapter,
     /// Its device.
@@ -154,7 +156,7 @@ impl GpuDevice {
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device { adapter: summary.name.clone(), reason: e.to_string() })?;
-        Ok(GpuDevice { adapter, device, queue, summary, timestamps })
+        Ok(GpuDevice { instance: inst, adapter, device, queue, summary, timestamps })
     }
 
     /// The largest storage buffer binding, in bytes.

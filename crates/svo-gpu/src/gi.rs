@@ -233,6 +233,16 @@ impl<'a> GpuPathTracer<'a> {
         self.spp
     }
 
+    /// Image width.
+    pub fn width(&self) -> u32 {
+        self.params.width
+    }
+
+    /// Image height.
+    pub fn height(&self) -> u32 {
+        self.params.height
+    }
+
     /// Queues one more sample per pixel.
     pub fn add_sample(&mut self) {
         self.params.sample_index = self.spp;

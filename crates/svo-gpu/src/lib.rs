@@ -17,10 +17,12 @@
 mod device;
 mod gi;
 mod render;
+mod window;
 
 pub use device::{AdapterSummary, GpuDevice, GpuError, list_adapters};
 pub use gi::{GpuPathTracer, atrous_shader_source, gi_shader_source};
 pub use render::{GpuFrame, GpuRenderer, GpuScene, GpuTimings};
+pub use window::{BLIT_WGSL, WindowTarget};
 
 /// The WGSL declarations of the packed format's constants, as checked in.
 pub const FORMAT_WGSL: &str = include_str!("../shaders/generated/format.wgsl");
@@ -72,5 +74,6 @@ mod tests {
         validate(&render_shader_source());
         validate(&gi_shader_source());
         validate(&atrous_shader_source());
+        validate(BLIT_WGSL);
     }
 }

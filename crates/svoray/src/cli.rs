@@ -27,6 +27,8 @@ pub enum Command {
     Gpus,
     /// Time frames of one configuration, or the design's Table 1 with `--table`.
     Bench(Box<BenchArgs>),
+    /// Open an interactive window on a scene (GPU).
+    View(ViewArgs),
 }
 
 /// `svoray render`.
@@ -139,6 +141,40 @@ pub struct BenchArgs {
     /// Camera placement.
     #[command(flatten)]
     pub camera: CameraArgs,
+}
+
+/// `svoray view`.
+#[derive(Debug, Args)]
+pub struct ViewArgs {
+    /// The scene (default: the built-in terrain). A .vox file dropped on the window replaces it.
+    pub scene: Option<String>,
+    /// The first mode: shaded, steps, normals, gi, depth, primary (keys 1 to 6 switch).
+    #[arg(long, default_value = "shaded", value_parser = ["shaded", "steps", "normals", "gi", "depth", "primary"])]
+    pub mode: String,
+    /// Window size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Denoise gi while it converges (key N toggles).
+    #[arg(long)]
+    pub denoise: bool,
+    /// The GPU adapter: any part of its name.
+    #[arg(long)]
+    pub adapter: Option<String>,
+    /// Orbit yaw, degrees.
+    #[arg(long, default_value_t = 35.0, allow_hyphen_values = true)]
+    pub yaw: f32,
+    /// Orbit pitch, degrees.
+    #[arg(long, default_value_t = 30.0, allow_hyphen_values = true)]
+    pub pitch: f32,
+    /// Orbit distance, in multiples of the scene's largest extent.
+    #[arg(long, default_value_t = 1.6)]
+    pub dist: f32,
+    /// Render this many frames, then exit.
+    #[arg(long)]
+    pub frames: Option<u32>,
+    /// With --frames: save the last frame, as presented, to this PNG.
+    #[arg(long, requires = "frames")]
+    pub screenshot: Option<PathBuf>,
 }
 
 /// `svoray convert`.

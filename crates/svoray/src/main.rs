@@ -8,6 +8,7 @@ mod info;
 mod output;
 mod plot;
 mod render;
+mod view;
 
 use clap::Parser;
 use std::process::ExitCode;
@@ -38,6 +39,7 @@ fn main() -> ExitCode {
         cli::Command::Convert(args) => convert::run(args),
         cli::Command::Gpus => gpus(),
         cli::Command::Bench(args) => bench::run(*args),
+        cli::Command::View(args) => view::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,428 @@
+//! `svoray view`: the interactive viewer. A winit window shows the GPU renderer's frames; the
+//! camera flies (WASD, Q/E, right-drag to look, scroll for speed) or orbits (left-drag, scroll
+//! to zoom); keys switch modes, toggle denoising, reset accumulation, save screenshots and print
+//! the camera as `svoray render` flags. `--frames N --screenshot out.png` renders N frames and
+//! exits, for tests.
+
+use crate::cli::ViewArgs;
+use anyhow::{Context, Result, bail};
+use glam::Vec3;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+use svo_cpu::denoise::AtrousParams;
+use svo_cpu::{Frame, GiSettings, Mode, RenderOptions};
+use svo_gpu::{GpuDevice, GpuPathTracer, GpuRenderer, GpuScene, WindowTarget};
+use svo_scene::{Camera, Orbit, Scene, SceneSpec};
+use winit::application::ApplicationHandler;
+use winit::dpi::PhysicalSize;
+use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
+use winit::keyboard::{KeyCode, PhysicalKey};
+use winit::window::{Window, WindowId};
+
+/// What the window shows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum ViewMode {
+    Direct(Mode),
+    Gi,
+}
+
+impl ViewMode {
+    fn name(self) -> &'static str {
+        match self {
+            ViewMode::Direct(m) => m.name(),
+            ViewMode::Gi => "gi",
+        }
+    }
+}
+
+/// The camera: orbiting the scene's centre (as `svoray render`'s orbit flags), or flying.
+#[derive(Clone, Copy, Debug)]
+struct CameraState {
+    orbit: bool,
+    extent: glam::UVec3,
+    yaw: f32,
+    pitch: f32,
+    dist: f32,
+    eye: Vec3,
+    speed: f32,
+    fov: f32,
+}
+
+impl CameraState {
+    fn new(scene: &Scene, o: Orbit, fov: f32) -> Self {
+        let cam = Camera::orbit(scene.extent, o);
+        CameraState {
+            orbit: true,
+            extent: scene.extent,
+            yaw: o.yaw_deg,
+            pitch: o.pitch_deg,
+            dist: o.dist,
+            eye: cam.eye,
+            speed: scene.extent.max_element() as f32 * 0.5,
+            fov,
+        }
+    }
+
+    /// Unit direction from the eye towards where it looks.
+    fn forward(&self) -> Vec3 {
+        let (y, p) = (self.yaw.to_radians(), self.pitch.to_radians());
+        // The orbit eye sits at +dir from the centre, so the view looks along -dir.
+        -Vec3::new(p.cos() * y.cos(), p.cos() * y.sin(), p.sin())
+    }
+
+    fn camera(&self) -> Camera {
+        if self.orbit {
+            // Exactly the camera `svoray render` makes from the same orbit flags.
+            let mut c = Camera::orbit(self.extent, Orbit { yaw_deg: self.yaw, pitch_deg: self.pitch, dist: self.dist });
+            c.fov_deg = self.fov;
+            c
+        } else {
+            Camera { eye: self.eye, target: self.eye + self.forward(), up: Vec3::Z, fov_deg: self.fov }
+        }
+    }
+
+    /// The camera as `svoray render` flags.
+    fn flags(&self) -> String {
+        let c = self.camera();
+        format!(
+            "--eye {:.3},{:.3},{:.3} --target {:.3},{:.3},{:.3} --up 0,0,1 --fov {}",
+            c.eye.x, c.eye.y, c.eye.z, c.target.x, c.target.y, c.target.z, c.fov_deg
+        )
+    }
+}
+
+/// Everything that lives while the window is open.
+struct Viewer {
+    /// The scene as named on the command line (or dropped), for printed camera flags.
+    spec: String,
+    window: Arc<Window>,
+    gpu: &'static GpuDevice,
+    renderer: GpuRenderer,
+    target: WindowTarget,
+    scene: Scene,
+    uploaded: GpuScene,
+    cam: CameraState,
+    mode: ViewMode,
+    denoise: bool,
+    tracer: Option<GpuPathTracer<'static>>,
+    keys: std::collections::HashSet<KeyCode>,
+    drag: Option<MouseButton>,
+    cursor: Option<(f64, f64)>,
+    last_frame: Instant,
+    frame_ms: f64,
+    frames: u32,
+    message: Option<String>,
+}
+
+impl Viewer {
+    fn invalidate(&mut self) {
+        self.tracer = None;
+    }
+
+    fn load(&mut self, path: PathBuf) {
+        match svo_scene::load(&SceneSpec::File(path.clone())).map_err(anyhow::Error::from).and_then(|s| {
+            let up = self.renderer.upload(&s)?;
+            Ok((s, up))
+        }) {
+            Ok((s, up)) => {
+                self.spec = path.display().to_string();
+                self.cam = CameraState::new(&s, Orbit::default(), self.cam.fov);
+                self.scene = s;
+                self.uploaded = up;
+                self.message = None;
+                self.invalidate();
+            }
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                self.message = Some(format!("could not load {}: {e}", path.display()));
+            }
+        }
+    }
+
+    /// Renders one frame into the window; returns the presented pixels when asked.
+    fn frame(&mut self, screenshot: bool) -> Result<Option<Vec<u8>>> {
+        let (w, h) = self.target.size();
+        let cam = self.cam.camera();
+        let start = Instant::now();
+        let rgb = match self.mode {
+            ViewMode::Direct(mode) => {
+                let opts = RenderOptions { width: w, height: h, mode, ..Default::default() };
+                self.renderer.render_uploaded(&self.uploaded, &self.scene, &cam, &opts)?.frame.rgb
+            }
+            ViewMode::Gi => {
+                if self.tracer.as_ref().is_none_or(|t| t.width() != w || t.height() != h) {
+                    self.tracer = Some(GpuPathTracer::new(self.gpu, &self.scene, &cam, w, h, GiSettings::default())?);
+                }
+                let t = self.tracer.as_mut().expect("made above");
+                t.add_sample();
+                let radiance = if self.denoise { t.denoised(&AtrousParams::default())? } else { t.radiance()? };
+                Frame::from_radiance(w, h, &radiance, false).rgb
+            }
+        };
+        let shot = self.target.present(self.gpu, &rgb, screenshot)?;
+        self.frame_ms = start.elapsed().as_secs_f64() * 1e3;
+        self.frames += 1;
+        let spp = self.tracer.as_ref().map_or(String::new(), |t| format!(" — {} spp", t.spp()));
+        let denoise = if self.mode == ViewMode::Gi && self.denoise { " denoised" } else { "" };
+        let msg = self.message.as_deref().map_or(String::new(), |m| format!(" — {m}"));
+        self.window.set_title(&format!(
+            "svoray — {} — {}{denoise} — {:.1} ms ({:.0} fps){spp} — {}{msg}",
+            self.scene.name,
+            self.mode.name(),
+            self.frame_ms,
+            1e3 / self.frame_ms.max(1e-3),
+            self.gpu.summary.label()
+        ));
+        Ok(shot)
+    }
+
+    fn key(&mut self, code: KeyCode) {
+        let modes = [
+            (KeyCode::Digit1, ViewMode::Direct(Mode::Shaded)),
+            (KeyCode::Digit2, ViewMode::Direct(Mode::Steps)),
+            (KeyCode::Digit3, ViewMode::Direct(Mode::Normals)),
+            (KeyCode::Digit4, ViewMode::Gi),
+            (KeyCode::Digit5, ViewMode::Direct(Mode::Depth)),
+            (KeyCode::Digit6, ViewMode::Direct(Mode::Primary)),
+        ];
+        if let Some(&(_, m)) = modes.iter().find(|(k, _)| *k == code) {
+            self.mode = m;
+            self.invalidate();
+            return;
+        }
+        match code {
+            KeyCode::KeyN => self.denoise = !self.denoise,
+            KeyCode::KeyR => self.invalidate(),
+            KeyCode::Tab => {
+                if self.cam.orbit {
+                    self.cam.eye = self.cam.camera().eye;
+                }
+                self.cam.orbit = !self.cam.orbit;
+                self.invalidate();
+            }
+            KeyCode::KeyP => println!("svoray render {} {}", self.spec, self.cam.flags()),
+            KeyCode::F12 => match self.frame(true) {
+                Ok(Some(rgb)) => {
+                    let (w, h) = self.target.size();
+                    let name = format!("svoray-{}.png", std::process::id() as u64 * 1000 + u64::from(self.frames));
+                    match image::save_buffer(&name, &rgb, w, h, image::ColorType::Rgb8) {
+                        Ok(()) => println!("saved {name}"),
+                        Err(e) => eprintln!("error: {name}: {e}"),
+                    }
+                }
+                Ok(None) => {}
+                Err(e) => eprintln!("error: {e:#}"),
+            },
+            _ => {}
+        }
+    }
+
+    /// Moves a flying camera by the keys held, scaled by the time since the last frame.
+    fn fly(&mut self) {
+        let dt = self.last_frame.elapsed().as_secs_f32().min(0.1);
+        self.last_frame = Instant::now();
+        if self.cam.orbit {
+            return;
+        }
+        let f = self.cam.forward();
+        let right = f.cross(Vec3::Z).normalize_or(Vec3::X);
+        let mut v = Vec3::ZERO;
+        for (k, d) in [
+            (KeyCode::KeyW, f),
+            (KeyCode::KeyS, -f),
+            (KeyCode::KeyD, right),
+            (KeyCode::KeyA, -right),
+            (KeyCode::KeyE, Vec3::Z),
+            (KeyCode::KeyQ, -Vec3::Z),
+        ] {
+            if self.keys.contains(&k) {
+                v += d;
+            }
+        }
+        if v != Vec3::ZERO {
+            self.cam.eye += v.normalize() * self.cam.speed * dt;
+            self.invalidate();
+        }
+    }
+}
+
+/// The winit application: opens the window on `resumed`.
+struct App {
+    args: ViewArgs,
+    scene: Option<Scene>,
+    viewer: Option<Viewer>,
+    error: Option<anyhow::Error>,
+}
+
+impl App {
+    fn open(&mut self, el: &ActiveEventLoop) -> Result<()> {
+        let scene = self.scene.take().context("the scene is loaded once")?;
+        let (w, h) = self.args.size;
+        let attrs = Window::default_attributes()
+            .with_title(format!("svoray — {}", scene.name))
+            .with_inner_size(PhysicalSize::new(w, h));
+        let window = Arc::new(el.create_window(attrs).context("cannot open a window")?);
+        let gpu: &'static GpuDevice = Box::leak(Box::new(
+            GpuDevice::open(self.args.adapter.as_deref())
+                .context("svoray view draws with the GPU renderer and needs a GPU adapter")?,
+        ));
+        let size = window.inner_size();
+        let target = WindowTarget::new(gpu, window.clone(), size.width, size.height)?;
+        let renderer = GpuRenderer::new(GpuDevice::open(self.args.adapter.as_deref())?)?;
+        let uploaded = renderer.upload(&scene)?;
+        let orbit = Orbit { yaw_deg: self.args.yaw, pitch_deg: self.args.pitch, dist: self.args.dist };
+        let mode = match self.args.mode.as_str() {
+            "gi" => ViewMode::Gi,
+            m => ViewMode::Direct(Mode::from_name(m).context("unknown mode")?),
+        };
+        self.viewer = Some(Viewer {
+            spec: self.args.scene.clone().unwrap_or_else(|| SceneSpec::default_scene().to_string()),
+            window,
+            gpu,
+            renderer,
+            target,
+            cam: CameraState::new(&scene, orbit, 45.0),
+            scene,
+            uploaded,
+            mode,
+            denoise: self.args.denoise,
+            tracer: None,
+            keys: Default::default(),
+            drag: None,
+            cursor: None,
+            last_frame: Instant::now(),
+            frame_ms: 0.0,
+            frames: 0,
+            message: None,
+        });
+        Ok(())
+    }
+
+    fn fail(&mut self, el: &ActiveEventLoop, e: anyhow::Error) {
+        self.error = Some(e);
+        el.exit();
+    }
+}
+
+impl ApplicationHandler for App {
+    fn resumed(&mut self, el: &ActiveEventLoop) {
+        if self.viewer.is_none()
+            && let Err(e) = self.open(el)
+        {
+            self.fail(el, e);
+        }
+    }
+
+    fn window_event(&mut self, el: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        let Some(v) = self.viewer.as_mut() else { return };
+        match event {
+            WindowEvent::CloseRequested => el.exit(),
+            WindowEvent::Resized(size) => {
+                v.target.resize(v.gpu, size.width, size.height);
+                v.invalidate();
+            }
+            WindowEvent::DroppedFile(path) => v.load(path),
+            WindowEvent::KeyboardInput { event, .. } => {
+                if let PhysicalKey::Code(code) = event.physical_key {
+                    match event.state {
+                        ElementState::Pressed => {
+                            if !event.repeat {
+                                v.key(code);
+                            }
+                            v.keys.insert(code);
+                        }
+                        ElementState::Released => {
+                            v.keys.remove(&code);
+                        }
+                    }
+                    if code == KeyCode::Escape {
+                        el.exit();
+                    }
+                }
+            }
+            WindowEvent::MouseInput { state, button, .. } => {
+                v.drag = (state == ElementState::Pressed).then_some(button);
+            }
+            WindowEvent::CursorMoved { position, .. } => {
+                let p = (position.x, position.y);
+                if let (Some(b), Some(last)) = (v.drag, v.cursor) {
+                    let (dx, dy) = ((p.0 - last.0) as f32, (p.1 - last.1) as f32);
+                    let look = (b == MouseButton::Left && v.cam.orbit) || (b == MouseButton::Right && !v.cam.orbit);
+                    if look {
+                        v.cam.yaw -= dx * 0.3;
+                        v.cam.pitch = (v.cam.pitch + dy * 0.3).clamp(-89.0, 89.0);
+                        v.invalidate();
+                    }
+                }
+                v.cursor = Some(p);
+            }
+            WindowEvent::MouseWheel { delta, .. } => {
+                let s = match delta {
+                    MouseScrollDelta::LineDelta(_, y) => y,
+                    MouseScrollDelta::PixelDelta(p) => p.y as f32 / 40.0,
+                };
+                if v.cam.orbit {
+                    v.cam.dist = (v.cam.dist * 0.9f32.powf(s)).clamp(0.05, 20.0);
+                } else {
+                    v.cam.speed = (v.cam.speed * 1.2f32.powf(s)).max(0.1);
+                }
+                v.invalidate();
+            }
+            WindowEvent::RedrawRequested => {
+                v.fly();
+                let last = self.args.frames.is_some_and(|n| v.frames + 1 >= n);
+                let shot = last && self.args.screenshot.is_some();
+                match v.frame(shot) {
+                    Ok(Some(rgb)) => {
+                        let (w, h) = v.target.size();
+                        let path = self.args.screenshot.clone().expect("asked for");
+                        let mut shot = Frame::new(w, h);
+                        shot.rgb = rgb;
+                        if let Err(e) = crate::output::write_frame(&path, &shot, None) {
+                            return self.fail(el, e);
+                        }
+                        println!("wrote {}", path.display());
+                    }
+                    Ok(None) => {}
+                    Err(e) => return self.fail(el, e),
+                }
+                if last {
+                    el.exit();
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn about_to_wait(&mut self, _el: &ActiveEventLoop) {
+        if let Some(v) = &self.viewer {
+            v.window.request_redraw();
+        }
+    }
+}
+
+/// Runs `svoray view`.
+pub fn run(args: ViewArgs) -> Result<()> {
+    let spec = match &args.scene {
+        Some(s) => SceneSpec::parse(s)?,
+        None => SceneSpec::default_scene(),
+    };
+    if let Some(p) = &args.screenshot {
+        crate::output::check_output(p, &["png"], None)?;
+    }
+    if args.frames == Some(0) {
+        bail!("--frames must be at least 1");
+    }
+    let scene = svo_scene::load(&spec)?;
+    let event_loop =
+        EventLoop::new().context("cannot open a window: no display (set DISPLAY, or run under xvfb-run)")?;
+    event_loop.set_control_flow(ControlFlow::Poll);
+    let mut app = App { args, scene: Some(scene), viewer: None, error: None };
+    event_loop.run_app(&mut app).context("the window's event loop failed")?;
+    match app.error {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
