@@ -188,6 +188,23 @@ fn corpus_special_cases() {
             assert_eq!(s.octree.get(x, y, z), None);
         }
     }
+    // Its floor is one 128^2 plate, 6 thick, placed four times by translations (three of the
+    // copies also turned or mirrored about z: _r 52, 36, 20): together they must cover the
+    // 256 x 256 floor, 6 voxels thick everywhere. (The plate is symmetric under those flips, so
+    // this checks the translations and the pivot; the odd-size rounding of rotated models is
+    // the unit test `placement_rounds_about_the_pivot`.)
+
+    let all = s.octree.voxels();
+    let floor = all.iter().map(|(p, _)| p[2]).min().unwrap();
+    let mut per_column = std::collections::HashMap::new();
+    for ([x, y, z], _) in &all {
+        if (floor..floor + 6).contains(z) {
+            *per_column.entry((*x, *y)).or_insert(0u32) += 1;
+        }
+    }
+    assert_eq!(per_column.len(), 256 * 256, "the floor covers 256 x 256 columns without gaps");
+    let counts: std::collections::HashSet<u32> = per_column.values().copied().collect();
+    assert_eq!(counts, std::collections::HashSet::from([6]), "the floor is 6 voxels thick everywhere");
     // Metal and glass in dot_vox's material file.
     let g = load_vox(&dir.join("dot_vox/metal-material.vox")).unwrap();
     assert!(g.materials.len() >= 2);
