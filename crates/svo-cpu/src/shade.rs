@@ -100,8 +100,8 @@ pub(crate) struct Context<'a> {
 
 /// The distances the `depth` mode maps to white and black: the scene's bounding sphere seen
 /// from `eye`.
-pub fn depth_range(scene: &Scene, eye: Vec3) -> (f32, f32) {
-    let centre = scene.extent.as_vec3() * 0.5;
+pub fn depth_range(extent: glam::UVec3, eye: Vec3) -> (f32, f32) {
+    let centre = extent.as_vec3() * 0.5;
     let radius = centre.length();
     let d = eye.distance(centre);
     ((d - radius).max(0.0), d + radius)
@@ -119,7 +119,7 @@ const PRIMARY_BACKGROUND: [u8; 3] = [40, 40, 50];
 
 impl<'a> Context<'a> {
     pub(crate) fn new(scene: &'a Scene, basis: &'a CameraBasis, opts: &RenderOptions) -> Self {
-        let (near, far) = depth_range(scene, basis.eye());
+        let (near, far) = depth_range(scene.extent, basis.eye());
         Context {
             octree: &scene.octree,
             materials: &scene.materials,

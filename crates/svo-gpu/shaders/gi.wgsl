@@ -2,7 +2,7 @@
 // added into float accumulation buffers. The same materials, sky, sun and next-event
 // estimation; the random numbers are a per-pixel PCG hash stream (Jarzynski and Olano 2020), not
 // the CPU's PCG32, so the two agree in distribution, not bit for bit.
-// Expects format.wgsl and traverse.wgsl.
+// Expects format.wgsl, common.wgsl and traverse.wgsl.
 
 struct GiParams {
     eye: vec3<f32>,
@@ -55,18 +55,6 @@ fn pcg(v: u32) -> u32 {
 fn rand() -> f32 {
     rng_state = pcg(rng_state);
     return f32(rng_state >> 8u) * (1.0 / 16777216.0);
-}
-
-fn srgb_to_linear(c: f32) -> f32 {
-    if c <= 0.04045 {
-        return c / 12.92;
-    }
-    return pow((c + 0.055) / 1.055, 2.4);
-}
-
-fn voxel_albedo(cell: u32) -> vec3<f32> {
-    let c = vec3<f32>(f32((cell >> 16u) & 255u), f32((cell >> 8u) & 255u), f32(cell & 255u)) / 255.0;
-    return vec3<f32>(srgb_to_linear(c.x), srgb_to_linear(c.y), srgb_to_linear(c.z));
 }
 
 fn luminance(c: vec3<f32>) -> f32 {

@@ -1,5 +1,5 @@
 // The single-hit render modes, one invocation per pixel: crates/svo-cpu/src/shade.rs on the GPU.
-// Expects format.wgsl and traverse.wgsl before it.
+// Expects format.wgsl, common.wgsl and traverse.wgsl.
 
 struct Params {
     eye: vec3<f32>,
@@ -37,13 +37,6 @@ const MODE_DEPTH: u32 = 3u;
 const MODE_ALBEDO: u32 = 4u;
 const MODE_MASK: u32 = 5u;
 const MODE_STEPS: u32 = 6u;
-
-fn srgb_to_linear(c: f32) -> f32 {
-    if c <= 0.04045 {
-        return c / 12.92;
-    }
-    return pow((c + 0.055) / 1.055, 2.4);
-}
 
 fn linear_to_srgb_byte(l: f32) -> u32 {
     let x = clamp(l, 0.0, 1.0);
@@ -120,8 +113,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         case MODE_ALBEDO: {
             if h.hit {
                 rgb = voxel_rgb(h.cell);
-                let c = vec3<f32>(rgb) / 255.0;
-                lin = vec3<f32>(srgb_to_linear(c.x), srgb_to_linear(c.y), srgb_to_linear(c.z));
+                lin = voxel_albedo(h.cell);
             }
         }
         case MODE_NORMALS: {
@@ -141,8 +133,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             // shaded
             var radiance = background(dir);
             if h.hit {
-                let c = vec3<f32>(voxel_rgb(h.cell)) / 255.0;
-                let albedo = vec3<f32>(srgb_to_linear(c.x), srgb_to_linear(c.y), srgb_to_linear(c.z));
+                let albedo = voxel_albedo(h.cell);
                 let glow = albedo * emission[(h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE];
                 let n = h.normal;
                 if all(n == vec3<f32>(0.0)) {

@@ -159,6 +159,24 @@ impl GpuDevice {
         Ok(GpuDevice { instance: inst, adapter, device, queue, summary, timestamps })
     }
 
+    /// Waits for the queue and reads a `MAP_READ` buffer's whole contents.
+    pub fn read_mapped(&self, buf: &wgpu::Buffer) -> Result<Vec<u8>, GpuError> {
+        let lost = || GpuError::DeviceLost(self.summary.name.clone());
+        let slice = buf.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|_| lost())?;
+        rx.recv().map_err(|_| lost())?.map_err(|e| GpuError::Wgpu {
+            adapter: self.summary.name.clone(),
+            reason: format!("readback failed: {e}"),
+        })?;
+        let data = slice.get_mapped_range().map_err(|_| lost())?.to_vec();
+        buf.unmap();
+        Ok(data)
+    }
+
     /// The largest storage buffer binding, in bytes.
     pub fn max_binding(&self) -> u64 {
         self.device.limits().max_storage_buffer_binding_size

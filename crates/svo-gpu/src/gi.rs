@@ -3,13 +3,13 @@
 //! float buffers on the device.
 
 use crate::device::{GpuDevice, GpuError};
-use crate::{ATROUS_WGSL, FORMAT_WGSL, GI_WGSL, TRAVERSE_WGSL, WORKGROUP};
+use crate::scene::GpuScene;
+use crate::{ATROUS_WGSL, COMMON_WGSL, GI_WGSL, TRAVERSE_WGSL, WORKGROUP, source};
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
-use svo::{MAX_MATERIALS, Surface};
 use svo_cpu::denoise::AtrousParams;
 use svo_cpu::gi::{ABSORPTION_LENGTH, Features, GiSettings, SUN_COS};
-use svo_scene::{Camera, Scene};
+use svo_scene::Camera;
 use wgpu::util::DeviceExt;
 
 #[repr(C)]
@@ -55,24 +55,24 @@ struct AtrousUniform {
 }
 
 fn shader(device: &wgpu::Device, label: &str, body: &str) -> wgpu::ShaderModule {
-    let src = format!(
-        "{FORMAT_WGSL}\nconst WORKGROUP_X: u32 = {}u;\nconst WORKGROUP_Y: u32 = {}u;\n{body}",
-        WORKGROUP.0, WORKGROUP.1
-    );
     device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(label),
-        source: wgpu::ShaderSource::Wgsl(src.into()),
+        source: wgpu::ShaderSource::Wgsl(source(body).into()),
     })
+}
+
+fn gi_body() -> String {
+    format!("{COMMON_WGSL}\n{GI_WGSL}\n{TRAVERSE_WGSL}")
 }
 
 /// The WGSL source of the path tracer (for validation without a device).
 pub fn gi_shader_source() -> String {
-    format!("{FORMAT_WGSL}\nconst WORKGROUP_X: u32 = 8u;\nconst WORKGROUP_Y: u32 = 8u;\n{GI_WGSL}\n{TRAVERSE_WGSL}")
+    source(&gi_body())
 }
 
 /// The WGSL source of the denoiser passes.
 pub fn atrous_shader_source() -> String {
-    format!("{FORMAT_WGSL}\nconst WORKGROUP_X: u32 = 8u;\nconst WORKGROUP_Y: u32 = 8u;\n{ATROUS_WGSL}")
+    source(ATROUS_WGSL)
 }
 
 fn buffer_entry(binding: u32, ty: wgpu::BufferBindingType) -> wgpu::BindGroupLayoutEntry {
@@ -122,7 +122,7 @@ impl<'a> GpuPathTracer<'a> {
     /// Uploads the scene and builds the pipeline.
     pub fn new(
         gpu: &'a GpuDevice,
-        scene: &Scene,
+        scene: &GpuScene,
         camera: &Camera,
         width: u32,
         height: u32,
@@ -132,13 +132,8 @@ impl<'a> GpuPathTracer<'a> {
         svo_cpu::check_size(width, height).map_err(|e| err(e.to_string()))?;
         let basis = camera.basis(width, height).map_err(|e| err(e.to_string()))?;
         let device = &gpu.device;
-        let cells = scene.octree.cells();
-        let bytes = std::mem::size_of_val(cells) as u64;
         let pixels = u64::from(width) * u64::from(height);
         let limit = gpu.max_binding().min(device.limits().max_buffer_size);
-        if bytes > limit {
-            return Err(GpuError::TooLarge { bytes, limit, adapter: gpu.summary.name.clone() });
-        }
         if pixels * 32 > limit {
             return Err(err(format!(
                 "a {width}x{height} image needs {} bytes of buffers, over the {limit}-byte binding",
@@ -164,30 +159,18 @@ impl<'a> GpuPathTracer<'a> {
             zenith: sky.zenith.to_array(),
             height,
             horizon: sky.horizon.to_array(),
-            depth: scene.octree.depth(),
+            depth: scene.depth,
             sun_radiance: (sky.sun / (2.0 * std::f32::consts::PI * (1.0 - SUN_COS))).to_array(),
             max_bounces: settings.max_bounces,
             russian_roulette: u32::from(settings.russian_roulette),
             sample_index: 0,
             pad: [0; 2],
         };
-        let mut mats: Vec<[f32; 4]> = Vec::with_capacity(2 * MAX_MATERIALS as usize);
-        for id in 0..MAX_MATERIALS {
-            let m = scene.materials.get(id as u8);
-            mats.push(match m.surface {
-                Surface::Diffuse => [0.0; 4],
-                Surface::Metal { roughness, metalness } => [1.0, roughness, metalness, 0.0],
-                Surface::Glass { ior, roughness, transparency } => [2.0, ior, roughness, transparency],
-            });
-            mats.push([m.emission, 0.0, 0.0, 0.0]);
-        }
         let init = |label, contents: &[u8], usage| {
             device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
         };
-        let cells_buf = init("octree", bytemuck::cast_slice(cells), wgpu::BufferUsages::STORAGE);
         let params_buf =
             init("gi params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST);
-        let mats_buf = init("materials", bytemuck::cast_slice(&mats), wgpu::BufferUsages::STORAGE);
         let zeroed = |label, size| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -213,14 +196,14 @@ impl<'a> GpuPathTracer<'a> {
             label: Some("gi"),
             layout: &layout,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: cells_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 0, resource: scene.cells.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 1, resource: params_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: mats_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: scene.materials.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: accum.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 4, resource: feats.as_entire_binding() },
             ],
         });
-        let module = shader(device, "gi", &format!("{GI_WGSL}\n{TRAVERSE_WGSL}"));
+        let module = shader(device, "gi", &gi_body());
         let pipeline = pipeline(device, "gi", &module, &layout, "main");
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(err(e.to_string()));
@@ -276,17 +259,7 @@ impl<'a> GpuPathTracer<'a> {
         let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gi readback") });
         enc.copy_buffer_to_buffer(buf, 0, &staging, 0, buf.size());
         self.gpu.queue.submit([enc.finish()]);
-        let lost = || GpuError::DeviceLost(self.gpu.summary.name.clone());
-        let slice = staging.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        device.poll(wgpu::PollType::wait_indefinitely()).map_err(|_| lost())?;
-        rx.recv().map_err(|_| lost())?.map_err(|_| lost())?;
-        let data = bytemuck::cast_slice::<u8, [f32; 4]>(&slice.get_mapped_range().map_err(|_| lost())?).to_vec();
-        staging.unmap();
-        Ok(data)
+        Ok(bytemuck::cast_slice::<u8, [f32; 4]>(&self.gpu.read_mapped(&staging)?).to_vec())
     }
 
     /// The mean radiance per pixel.

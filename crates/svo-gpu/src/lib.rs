@@ -17,15 +17,19 @@
 mod device;
 mod gi;
 mod render;
+mod scene;
 mod window;
 
 pub use device::{AdapterSummary, GpuDevice, GpuError, list_adapters};
 pub use gi::{GpuPathTracer, atrous_shader_source, gi_shader_source};
-pub use render::{GpuFrame, GpuRenderer, GpuScene, GpuTimings};
+pub use render::{GpuFrame, GpuRenderer, GpuTimings};
+pub use scene::GpuScene;
 pub use window::{BLIT_WGSL, WindowTarget};
 
 /// The WGSL declarations of the packed format's constants, as checked in.
 pub const FORMAT_WGSL: &str = include_str!("../shaders/generated/format.wgsl");
+/// Helpers shared by the render and path-tracing shaders.
+pub const COMMON_WGSL: &str = include_str!("../shaders/common.wgsl");
 /// The traversal.
 pub const TRAVERSE_WGSL: &str = include_str!("../shaders/traverse.wgsl");
 /// The single-hit render modes.
@@ -39,12 +43,17 @@ pub const ATROUS_WGSL: &str = include_str!("../shaders/atrous.wgsl");
 /// constants).
 pub const WORKGROUP: (u32, u32) = (8, 8);
 
-/// The full source of the render shader: constants, traversal, modes.
-pub fn render_shader_source() -> String {
+/// A shader's full source: the format constants, the workgroup size as constants, then `body`.
+pub(crate) fn source(body: &str) -> String {
     format!(
-        "{FORMAT_WGSL}\nconst WORKGROUP_X: u32 = {}u;\nconst WORKGROUP_Y: u32 = {}u;\n{RENDER_WGSL}\n{TRAVERSE_WGSL}",
+        "{FORMAT_WGSL}\nconst WORKGROUP_X: u32 = {}u;\nconst WORKGROUP_Y: u32 = {}u;\n{body}",
         WORKGROUP.0, WORKGROUP.1
     )
+}
+
+/// The full source of the render shader: constants, shared helpers, modes, traversal.
+pub fn render_shader_source() -> String {
+    source(&format!("{COMMON_WGSL}\n{RENDER_WGSL}\n{TRAVERSE_WGSL}"))
 }
 
 #[cfg(test)]

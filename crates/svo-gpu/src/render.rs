@@ -1,10 +1,10 @@
 //! The single-hit render modes on the GPU: one compute pass over the image.
 
 use crate::device::{GpuDevice, GpuError};
+use crate::scene::GpuScene;
 use crate::{WORKGROUP, render_shader_source};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
-use svo::MAX_MATERIALS;
 use svo_cpu::shade::{depth_range, steps_scale};
 use svo_cpu::{Frame, FrameStats, Mode, RenderOptions};
 use svo_scene::{Camera, Scene};
@@ -64,12 +64,6 @@ pub struct GpuFrame {
     pub frame: Frame,
     /// Timings.
     pub timings: GpuTimings,
-}
-
-/// A scene's buffers on the GPU, uploaded once for many frames.
-pub struct GpuScene {
-    cells: wgpu::Buffer,
-    emission: wgpu::Buffer,
 }
 
 /// The render pipeline, built once per device.
@@ -144,36 +138,9 @@ impl GpuRenderer {
         &self.gpu
     }
 
-    /// Uploads a scene's packed octree and material emissions, refusing one larger than the
-    /// adapter's largest storage binding.
+    /// Uploads a scene for [`GpuRenderer::render_uploaded`].
     pub fn upload(&self, scene: &Scene) -> Result<GpuScene, GpuError> {
-        let device = &self.gpu.device;
-        let cells = scene.octree.cells();
-        let bytes = std::mem::size_of_val(cells) as u64;
-        let limit = self.gpu.max_binding().min(device.limits().max_buffer_size);
-        if bytes > limit {
-            return Err(GpuError::TooLarge { bytes, limit, adapter: self.gpu.summary.name.clone() });
-        }
-        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let emission: Vec<f32> = (0..MAX_MATERIALS).map(|m| scene.materials.get(m as u8).emission).collect();
-        let init = |label, contents: &[u8]| {
-            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some(label),
-                contents,
-                usage: wgpu::BufferUsages::STORAGE,
-            })
-        };
-        let uploaded = GpuScene {
-            cells: init("octree", bytemuck::cast_slice(cells)),
-            emission: init("emission", bytemuck::cast_slice(&emission)),
-        };
-        if let Some(e) = pollster::block_on(oom.pop()) {
-            return Err(GpuError::Wgpu {
-                adapter: self.gpu.summary.name.clone(),
-                reason: format!("out of memory: {e}"),
-            });
-        }
-        Ok(uploaded)
+        GpuScene::upload(&self.gpu, scene)
     }
 
     /// Uploads the scene and renders one frame of a single-hit mode.
@@ -181,17 +148,15 @@ impl GpuRenderer {
         let t0 = Instant::now();
         let uploaded = self.upload(scene)?;
         let upload_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let mut out = self.render_uploaded(&uploaded, scene, camera, opts)?;
+        let mut out = self.render_uploaded(&uploaded, camera, opts)?;
         out.timings.upload_ms += upload_ms;
         Ok(out)
     }
 
-    /// Renders one frame of a single-hit mode of a scene already uploaded (`scene` gives its
-    /// extent and depth; its octree must be the one uploaded).
+    /// Renders one frame of a single-hit mode of a scene already uploaded.
     pub fn render_uploaded(
         &self,
         uploaded: &GpuScene,
-        scene: &Scene,
         camera: &Camera,
         opts: &RenderOptions,
     ) -> Result<GpuFrame, GpuError> {
@@ -211,7 +176,7 @@ impl GpuRenderer {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let t0 = Instant::now();
-        let (near, far) = depth_range(scene, basis.eye());
+        let (near, far) = depth_range(uploaded.extent, basis.eye());
         let sky = &opts.sky;
         let params = Params {
             eye: basis.eye().to_array(),
@@ -223,13 +188,13 @@ impl GpuRenderer {
             up: basis.up().to_array(),
             far,
             sun_dir: sky.sun_dir.normalize_or(glam::Vec3::Z).to_array(),
-            steps_scale: steps_scale(scene.octree.depth()),
+            steps_scale: steps_scale(uploaded.depth),
             sun: sky.sun.to_array(),
             width: w,
             zenith: sky.zenith.to_array(),
             height: h,
             horizon: sky.horizon.to_array(),
-            depth: scene.octree.depth(),
+            depth: uploaded.depth,
             mode: mode_index(opts.mode),
             pad: [0; 3],
         };
@@ -314,22 +279,7 @@ impl GpuRenderer {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(wgpu_err(e.to_string()));
         }
-        let read = |buf: &wgpu::Buffer| -> Result<Vec<u8>, GpuError> {
-            let slice = buf.slice(..);
-            let (tx, rx) = std::sync::mpsc::channel();
-            slice.map_async(wgpu::MapMode::Read, move |r| {
-                let _ = tx.send(r);
-            });
-            device
-                .poll(wgpu::PollType::wait_indefinitely())
-                .map_err(|_| GpuError::DeviceLost(self.gpu.summary.name.clone()))?;
-            rx.recv()
-                .map_err(|_| GpuError::DeviceLost(self.gpu.summary.name.clone()))?
-                .map_err(|e| wgpu_err(format!("readback failed: {e}")))?;
-            let data = slice.get_mapped_range().map_err(|e| wgpu_err(format!("readback failed: {e:?}")))?.to_vec();
-            buf.unmap();
-            Ok(data)
-        };
+        let read = |buf: &wgpu::Buffer| self.gpu.read_mapped(buf);
         let packed = read(&pixel_read)?;
         let mut frame = Frame::new(w, h);
         for (dst, src) in frame.rgb.chunks_exact_mut(3).zip(packed.chunks_exact(4)) {

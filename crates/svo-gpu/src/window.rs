@@ -212,15 +212,7 @@ impl WindowTarget {
             None if screenshot => return Err(err("this surface cannot be read back (no COPY_SRC)".into())),
             None => None,
             Some(buf) => {
-                let slice = buf.slice(..);
-                let (tx, rx) = std::sync::mpsc::channel();
-                slice.map_async(wgpu::MapMode::Read, move |r| {
-                    let _ = tx.send(r);
-                });
-                let lost = || GpuError::DeviceLost(gpu.summary.name.clone());
-                device.poll(wgpu::PollType::wait_indefinitely()).map_err(|_| lost())?;
-                rx.recv().map_err(|_| lost())?.map_err(|_| lost())?;
-                let data = slice.get_mapped_range().map_err(|_| lost())?;
+                let data = gpu.read_mapped(&buf)?;
                 let bgra =
                     matches!(self.config.format, wgpu::TextureFormat::Bgra8Unorm | wgpu::TextureFormat::Bgra8UnormSrgb);
                 let mut out = Vec::with_capacity((w * h * 3) as usize);
@@ -233,8 +225,6 @@ impl WindowTarget {
                         }
                     }
                 }
-                drop(data);
-                buf.unmap();
                 Some(out)
             }
         };

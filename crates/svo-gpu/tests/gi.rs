@@ -5,7 +5,7 @@ use svo::glam::{UVec3, Vec3};
 use svo::{Material, MaterialTable, PackOptions, PackedOctree, Surface, Voxel};
 use svo_cpu::denoise::{AtrousParams, atrous};
 use svo_cpu::gi::{GiSettings, PathTracer, luminance};
-use svo_gpu::{GpuDevice, GpuPathTracer};
+use svo_gpu::{GpuDevice, GpuPathTracer, GpuScene};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 
 fn gpu() -> Option<GpuDevice> {
@@ -84,7 +84,8 @@ fn gpu_and_cpu_path_tracers_agree_per_region() {
         let (w, h, spp) = (48, 32, 64);
         let settings = GiSettings { seed: 9, ..GiSettings::default() };
         let mut c = PathTracer::new(&scene, &cam, w, h, settings).unwrap();
-        let mut gt = GpuPathTracer::new(&g, &scene, &cam, w, h, settings).unwrap();
+        let up = GpuScene::upload(&g, &scene).unwrap();
+        let mut gt = GpuPathTracer::new(&g, &up, &cam, w, h, settings).unwrap();
         for _ in 0..spp {
             c.add_sample();
             gt.add_sample();
@@ -112,7 +113,8 @@ fn gpu_atrous_matches_the_cpu_filter() {
     let Some(g) = gpu() else { return };
     let (scene, cam) = materials_room();
     let (w, h) = (64, 48);
-    let mut gt = GpuPathTracer::new(&g, &scene, &cam, w, h, GiSettings::default()).unwrap();
+    let up = GpuScene::upload(&g, &scene).unwrap();
+    let mut gt = GpuPathTracer::new(&g, &up, &cam, w, h, GiSettings::default()).unwrap();
     for _ in 0..4 {
         gt.add_sample();
     }

@@ -3,7 +3,7 @@
 
 use crate::cli::{BenchArgs, BenchMode};
 use crate::render::camera;
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use std::time::Instant;
 use svo_cpu::denoise::AtrousParams;
 use svo_cpu::{Denoiser, GiSettings, Mode, PathTracer, RenderOptions};
@@ -43,9 +43,9 @@ fn summarize(mut ms: Vec<f64>, rays: f64, gpu: Vec<f64>) -> Timing {
 /// Where frames run.
 enum Where<'a> {
     Cpu,
-    /// The device, and for single-hit modes the renderer with the scene already uploaded (the
-    /// upload is not part of a frame).
-    Gpu(&'a GpuDevice, Option<(&'a GpuRenderer, &'a GpuScene)>),
+    /// The renderer (and its device) with the scene already uploaded: the upload is not part of
+    /// a frame.
+    Gpu(&'a GpuRenderer, &'a GpuScene),
 }
 
 /// Runs one warm-up frame and `frames` timed ones.
@@ -69,9 +69,9 @@ fn time_frames(
                 let m = if mode == BenchMode::Primary { Mode::Primary } else { Mode::Shaded };
                 svo_cpu::render(scene, cam, &single(m))?.stats.rays as f64
             }
-            (BenchMode::Primary | BenchMode::Shaded, Where::Gpu(_, Some((r, uploaded)))) => {
+            (BenchMode::Primary | BenchMode::Shaded, Where::Gpu(r, uploaded)) => {
                 let m = if mode == BenchMode::Primary { Mode::Primary } else { Mode::Shaded };
-                let out = r.render_uploaded(uploaded, scene, cam, &single(m))?;
+                let out = r.render_uploaded(uploaded, cam, &single(m))?;
                 if i > 0
                     && let Some(g) = out.timings.gpu_ms
                 {
@@ -88,10 +88,10 @@ fn time_frames(
                 }
                 t.rays() as f64
             }
-            (BenchMode::Gi | BenchMode::GiDenoise, Where::Gpu(d, _)) => {
+            (BenchMode::Gi | BenchMode::GiDenoise, Where::Gpu(r, uploaded)) => {
                 let mut t = GpuPathTracer::new(
-                    d,
-                    scene,
+                    r.device(),
+                    uploaded,
                     cam,
                     w,
                     h,
@@ -105,7 +105,6 @@ fn time_frames(
                 }
                 f64::from(w) * f64::from(h)
             }
-            (_, Where::Gpu(_, None)) => unreachable!("single-hit GPU frames need a renderer"),
         };
         if i > 0 {
             ms.push(start.elapsed().as_secs_f64() * 1e3);
@@ -125,32 +124,25 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let scene = svo_scene::load(&spec)?;
     let build_ms = start.elapsed().as_secs_f64() * 1e3;
     let cam = camera(&args.camera, &scene);
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = args.threads {
-        anyhow::ensure!(n >= 1, "--threads must be at least 1");
-        pool = pool.num_threads(n);
-    }
-    let pool = pool.build().context("cannot start the worker threads")?;
+    let pool = crate::render::thread_pool(args.threads)?;
     let threads = pool.current_num_threads();
     let stats = scene.octree.stats();
     if args.table {
         return pool.install(|| table(&args, &scene, &cam, build_ms, threads));
     }
-    let gpu = if args.device == "gpu" { Some(GpuDevice::open(args.adapter.as_deref())?) } else { None };
-    let renderer = match &gpu {
-        Some(_) if matches!(args.mode, BenchMode::Primary | BenchMode::Shaded) => {
+    let gpu = match args.device.as_str() {
+        "gpu" => {
             let r = GpuRenderer::new(GpuDevice::open(args.adapter.as_deref())?)?;
             let uploaded = r.upload(&scene)?;
             Some((r, uploaded))
         }
         _ => None,
     };
-    let at = match (&gpu, &renderer) {
-        (Some(d), Some((r, u))) => Where::Gpu(d, Some((r, u))),
-        (Some(d), None) => Where::Gpu(d, None),
-        _ => Where::Cpu,
+    let at = match &gpu {
+        Some((r, u)) => Where::Gpu(r, u),
+        None => Where::Cpu,
     };
-    let device_label = gpu.as_ref().map_or(format!("CPU ({threads} threads)"), |d| d.summary.label());
+    let device_label = gpu.as_ref().map_or(format!("CPU ({threads} threads)"), |(r, _)| r.device().summary.label());
     let t = pool.install(|| time_frames(&scene, &cam, args.mode, args.size, args.frames, &at, args.float))?;
     let (w, h) = args.size;
     let mrays = t.rays / (t.median_ms / 1e3) / 1e6;
@@ -206,16 +198,14 @@ fn table(args: &BenchArgs, scene: &Scene, cam: &Camera, build_ms: f64, threads: 
     if sizes.is_empty() {
         bail!("--sizes is empty");
     }
-    let gpu = GpuDevice::open(args.adapter.as_deref()).ok();
-    let renderer = match &gpu {
-        Some(_) => GpuRenderer::new(GpuDevice::open(args.adapter.as_deref())?).ok(),
+    let gpu = match GpuDevice::open(args.adapter.as_deref()).ok().map(GpuRenderer::new).transpose()? {
+        Some(r) => {
+            let uploaded = r.upload(scene)?;
+            Some((r, uploaded))
+        }
         None => None,
     };
-    let uploaded = match &renderer {
-        Some(r) => Some(r.upload(scene)?),
-        None => None,
-    };
-    let gpu_label = gpu.as_ref().map_or("no adapter".to_string(), |d| d.summary.label());
+    let gpu_label = gpu.as_ref().map_or("no adapter".to_string(), |(r, _)| r.device().summary.label());
     let mut columns: Vec<(String, Column)> = vec![
         (
             "CPU shaded".into(),
@@ -251,8 +241,8 @@ fn table(args: &BenchArgs, scene: &Scene, cam: &Camera, build_ms: f64, threads: 
             }),
         ));
     }
-    if let (Some(d), Some(r), Some(u)) = (&gpu, &renderer, &uploaded) {
-        let at = Where::Gpu(d, Some((r, u)));
+    if let Some((r, u)) = &gpu {
+        let at = Where::Gpu(r, u);
         columns.push((
             "GPU shaded".to_string(),
             Box::new(move |s| time_frames(scene, cam, BenchMode::Shaded, s, args.frames, &at, false)),

@@ -7,8 +7,18 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 use std::time::Instant;
 use svo_cpu::{Denoiser, Frame, GiSettings, PathTracer, RenderOptions, Sky};
-use svo_gpu::{GpuDevice, GpuError, GpuPathTracer, GpuRenderer};
+use svo_gpu::{GpuDevice, GpuError, GpuPathTracer, GpuRenderer, GpuScene};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
+
+/// A pool of `threads` workers (default: all cores).
+pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        anyhow::ensure!(n >= 1, "--threads must be at least 1");
+        pool = pool.num_threads(n);
+    }
+    pool.build().context("cannot start the worker threads")
+}
 
 /// The camera the flags describe for a scene.
 pub fn camera(args: &CameraArgs, scene: &Scene) -> Camera {
@@ -59,12 +69,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         sky.zenith = zenith;
         sky.horizon = zenith * 0.4 + 0.6 * glam::Vec3::splat(zenith.max_element());
     }
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = args.threads {
-        anyhow::ensure!(n >= 1, "--threads must be at least 1");
-        pool = pool.num_threads(n);
-    }
-    let pool = pool.build().context("cannot start the worker threads")?;
+    let pool = thread_pool(args.threads)?;
     let threads = pool.current_num_threads();
     let (w, h) = args.size;
     // Naming an adapter asks for the GPU.
@@ -203,7 +208,8 @@ fn gi(
     let t_denoise;
     let radiance = match gpu {
         Some(dev) => {
-            let mut tracer = GpuPathTracer::new(dev, scene, cam, w, h, settings)?;
+            let uploaded = GpuScene::upload(dev, scene)?;
+            let mut tracer = GpuPathTracer::new(dev, &uploaded, cam, w, h, settings)?;
             let px = f64::from(w) * f64::from(h);
             let done = std::cell::Cell::new(0u32);
             let spp = run(

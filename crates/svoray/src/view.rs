@@ -99,13 +99,14 @@ struct Viewer {
     spec: String,
     window: Arc<Window>,
     gpu: &'static GpuDevice,
-    renderer: GpuRenderer,
+    renderer: &'static GpuRenderer,
     target: WindowTarget,
     scene: Scene,
     uploaded: GpuScene,
     cam: CameraState,
     mode: ViewMode,
     denoise: bool,
+    /// The path tracer of `gi`, borrowing `uploaded`: rebuilt whenever anything changes.
     tracer: Option<GpuPathTracer<'static>>,
     keys: std::collections::HashSet<KeyCode>,
     drag: Option<MouseButton>,
@@ -149,11 +150,12 @@ impl Viewer {
         let rgb = match self.mode {
             ViewMode::Direct(mode) => {
                 let opts = RenderOptions { width: w, height: h, mode, ..Default::default() };
-                self.renderer.render_uploaded(&self.uploaded, &self.scene, &cam, &opts)?.frame.rgb
+                self.renderer.render_uploaded(&self.uploaded, &cam, &opts)?.frame.rgb
             }
             ViewMode::Gi => {
                 if self.tracer.as_ref().is_none_or(|t| t.width() != w || t.height() != h) {
-                    self.tracer = Some(GpuPathTracer::new(self.gpu, &self.scene, &cam, w, h, GiSettings::default())?);
+                    self.tracer =
+                        Some(GpuPathTracer::new(self.gpu, &self.uploaded, &cam, w, h, GiSettings::default())?);
                 }
                 let t = self.tracer.as_mut().expect("made above");
                 t.add_sample();
@@ -264,13 +266,14 @@ impl App {
             .with_title(format!("svoray — {}", scene.name))
             .with_inner_size(PhysicalSize::new(w, h));
         let window = Arc::new(el.create_window(attrs).context("cannot open a window")?);
-        let gpu: &'static GpuDevice = Box::leak(Box::new(
+        // One device for the program's life: the renderer, the path tracer and the surface share it.
+        let renderer: &'static GpuRenderer = Box::leak(Box::new(GpuRenderer::new(
             GpuDevice::open(self.args.adapter.as_deref())
                 .context("svoray view draws with the GPU renderer and needs a GPU adapter")?,
-        ));
+        )?));
+        let gpu = renderer.device();
         let size = window.inner_size();
         let target = WindowTarget::new(gpu, window.clone(), size.width, size.height)?;
-        let renderer = GpuRenderer::new(GpuDevice::open(self.args.adapter.as_deref())?)?;
         let uploaded = renderer.upload(&scene)?;
         let orbit = Orbit { yaw_deg: self.args.yaw, pitch_deg: self.args.pitch, dist: self.args.dist };
         let mode = match self.args.mode.as_str() {

@@ -1,0 +1,65 @@
+//! A scene on the GPU: the packed octree uploaded unchanged, and the material tables the
+//! shaders read, uploaded once for many frames.
+
+use crate::device::{GpuDevice, GpuError};
+use glam::UVec3;
+use svo::{MAX_MATERIALS, Surface};
+use svo_scene::Scene;
+use wgpu::util::DeviceExt;
+
+/// A scene's buffers on the GPU.
+pub struct GpuScene {
+    /// The packed octree, as `array<u32>`.
+    pub(crate) cells: wgpu::Buffer,
+    /// Emission per material id (`array<f32>`, 253 entries), for the single-hit modes.
+    pub(crate) emission: wgpu::Buffer,
+    /// Two `vec4` per material id for the path tracer: (kind, p0, p1, p2), (emission, 0, 0, 0).
+    pub(crate) materials: wgpu::Buffer,
+    /// The octree's depth.
+    pub(crate) depth: u32,
+    /// The scene's declared extent.
+    pub(crate) extent: UVec3,
+}
+
+impl GpuScene {
+    /// Uploads a scene, refusing an octree larger than the adapter's largest storage binding.
+    pub fn upload(gpu: &GpuDevice, scene: &Scene) -> Result<Self, GpuError> {
+        let device = &gpu.device;
+        let cells = scene.octree.cells();
+        let bytes = std::mem::size_of_val(cells) as u64;
+        let limit = gpu.max_binding().min(device.limits().max_buffer_size);
+        if bytes > limit {
+            return Err(GpuError::TooLarge { bytes, limit, adapter: gpu.summary.name.clone() });
+        }
+        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let emission: Vec<f32> = (0..MAX_MATERIALS).map(|m| scene.materials.get(m as u8).emission).collect();
+        let mut materials: Vec<[f32; 4]> = Vec::with_capacity(2 * MAX_MATERIALS as usize);
+        for id in 0..MAX_MATERIALS {
+            let m = scene.materials.get(id as u8);
+            materials.push(match m.surface {
+                Surface::Diffuse => [0.0; 4],
+                Surface::Metal { roughness, metalness } => [1.0, roughness, metalness, 0.0],
+                Surface::Glass { ior, roughness, transparency } => [2.0, ior, roughness, transparency],
+            });
+            materials.push([m.emission, 0.0, 0.0, 0.0]);
+        }
+        let init = |label, contents: &[u8]| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage: wgpu::BufferUsages::STORAGE,
+            })
+        };
+        let uploaded = GpuScene {
+            cells: init("octree", bytemuck::cast_slice(cells)),
+            emission: init("emission", bytemuck::cast_slice(&emission)),
+            materials: init("materials", bytemuck::cast_slice(&materials)),
+            depth: scene.octree.depth(),
+            extent: scene.extent,
+        };
+        if let Some(e) = pollster::block_on(oom.pop()) {
+            return Err(GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason: format!("out of memory: {e}") });
+        }
+        Ok(uploaded)
+    }
+}
