@@ -10,6 +10,7 @@
 //!   (à-trous built in, Open Image Denoise with the feature `oidn`).
 //! - [`Frame`]: the 8-bit sRGB image and what the frame cost (rays, hits, traversal steps).
 
+mod beam;
 mod color;
 pub mod denoise;
 mod frame;
@@ -28,7 +29,7 @@ use rayon::prelude::*;
 use svo_scene::{Camera, CameraError, Scene};
 use thiserror::Error;
 
-/// Tile side in pixels.
+/// Tile side in pixels: the unit of work of a thread, and of the beam pre-pass.
 pub const TILE: u32 = 16;
 /// Largest image, in pixels, that a render accepts (1 GiB of 8-bit RGB would be far past it).
 pub const MAX_PIXELS: u64 = 1 << 28;
@@ -108,9 +109,11 @@ pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Fr
             let mut rgb = Vec::with_capacity(n);
             let mut linear = Vec::with_capacity(if opts.linear { n } else { 0 });
             let mut stats = FrameStats::default();
+            // One beam pre-pass per tile (8x8 beams measured slower: more pre-pass, little gain).
+            let start = ctx.tile_start(x0, y0, x1, y1);
             for y in y0..y1 {
                 for x in x0..x1 {
-                    let (bytes, value) = ctx.pixel(x, y, &mut stats);
+                    let (bytes, value) = ctx.pixel(x, y, start, &mut stats);
                     rgb.extend_from_slice(&bytes);
                     if opts.linear {
                         linear.extend_from_slice(&value.to_array());

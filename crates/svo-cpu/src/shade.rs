@@ -134,9 +134,29 @@ impl<'a> Context<'a> {
         }
     }
 
+    /// Where the primary rays of the tile `[x0, x1) x [y0, y1)` may start (the beam pre-pass):
+    /// `Some(t)`, or `None` when none of them can hit anything. The `steps` mode does not use it,
+    /// so that its heat map shows the plain walk.
+    pub(crate) fn tile_start(&self, x0: u32, y0: u32, x1: u32, y1: u32) -> Option<Option<f32>> {
+        if self.mode == Mode::Steps {
+            return None;
+        }
+        let corner = |x: u32, y: u32| self.basis.ray_at(x as f32, y as f32).dir;
+        let f = crate::beam::Frustum::new(
+            self.basis.eye(),
+            [corner(x0, y0), corner(x1, y0), corner(x1, y1), corner(x0, y1)],
+        );
+        // Down to single voxels: the tightest bound measured fastest (stopping at cells of 2 or 4
+        // voxels gave looser starts that cost more than the shorter descent saved).
+        let stop = self.octree.depth();
+        // A voxel's margin keeps the start clear of rounding in the fixed-point entry.
+        Some(crate::beam::tile_start(self.octree, &f, stop).map(|t| (t - 1.0).max(0.0)))
+    }
+
     /// Shades pixel `(x, y)`: its 8-bit sRGB colour and the linear value behind it (radiance for
-    /// `shaded`, distance for `depth`, the normal, the step count, 0/1 for `mask`).
-    pub(crate) fn pixel(&self, x: u32, y: u32, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
+    /// `shaded`, distance for `depth`, the normal, the step count, 0/1 for `mask`). `start` is the
+    /// tile's beam bound ([`Context::tile_start`]).
+    pub(crate) fn pixel(&self, x: u32, y: u32, start: Option<Option<f32>>, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
         let ray = self.basis.ray(x, y);
         stats.rays += 1;
         if self.mode == Mode::Steps {
@@ -146,10 +166,13 @@ impl<'a> Context<'a> {
             let rgb = if steps == 0 { [0, 0, 0] } else { turbo(steps as f32 / self.steps_scale) };
             return (rgb, Vec3::splat(steps as f32));
         }
-        let hit = if self.float_traversal {
-            self.octree.trace_float(&ray, Span::default())
+        let span = Span { t_min: start.flatten().unwrap_or(0.0), t_max: f32::INFINITY };
+        let hit = if start == Some(None) {
+            None
+        } else if self.float_traversal {
+            self.octree.trace_float(&ray, span)
         } else {
-            self.octree.trace(&ray, Span::default())
+            self.octree.trace(&ray, span)
         };
         if let Some(h) = &hit {
             stats.hits += 1;
