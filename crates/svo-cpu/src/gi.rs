@@ -20,11 +20,12 @@
 //!
 //! Shadow rays treat glass as opaque (no caustics through next-event estimation).
 
+use crate::beam::{Frustum, tile_start};
 use crate::color::rgb_to_linear;
 use crate::rng::Pcg32;
 use crate::sampling::{cosine_hemisphere, fresnel, in_unit_ball, reflect, refract};
 use crate::shade::Sky;
-use crate::{RenderError, check_size};
+use crate::{RenderError, TILE, check_size};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::f32::consts::PI;
@@ -91,12 +92,23 @@ pub struct PathTracer<'a> {
     sun_dir: Vec3,
     /// Sun radiance on its disc: irradiance over the disc's solid angle.
     sun_radiance: Vec3,
-    sum: Vec<Vec3>,
-    /// Sum of squared sample luminance, for the variance.
-    sum_sq: Vec<f32>,
-    features: Features,
+    /// Each 16x16 tile's beam bound for camera rays (see `beam.rs`).
+    tile_starts: Vec<Option<f32>>,
+    /// Per pixel, the sums over its samples.
+    sums: Vec<PixelSums>,
     spp: u32,
     rays: u64,
+}
+
+/// A pixel's sums over its samples.
+#[derive(Clone, Copy, Debug, Default)]
+struct PixelSums {
+    radiance: Vec3,
+    /// Squared luminance, for the variance.
+    lum_sq: f32,
+    albedo: Vec3,
+    normal: Vec3,
+    depth: f32,
 }
 
 /// One sample's result.
@@ -121,6 +133,15 @@ impl<'a> PathTracer<'a> {
         let basis = camera.basis(width, height)?;
         let n = width as usize * height as usize;
         let solid_angle = 2.0 * PI * (1.0 - SUN_COS);
+        let mut tile_starts = Vec::new();
+        for ty in (0..height).step_by(TILE as usize) {
+            for tx in (0..width).step_by(TILE as usize) {
+                let (x1, y1) = ((tx + TILE).min(width), (ty + TILE).min(height));
+                let c = |x: u32, y: u32| basis.ray_at(x as f32, y as f32).dir;
+                let f = Frustum::new(basis.eye(), [c(tx, ty), c(x1, ty), c(x1, y1), c(tx, y1)]);
+                tile_starts.push(tile_start(&scene.octree, &f, scene.octree.depth()).map(|t| (t - 1.0).max(0.0)));
+            }
+        }
         Ok(PathTracer {
             octree: &scene.octree,
             materials: &scene.materials,
@@ -128,14 +149,8 @@ impl<'a> PathTracer<'a> {
             settings,
             sun_dir: settings.sky.sun_dir.normalize_or(Vec3::Z),
             sun_radiance: settings.sky.sun / solid_angle,
-            sum: vec![Vec3::ZERO; n],
-            sum_sq: vec![0.0; n],
-            features: Features {
-                albedo: vec![Vec3::ZERO; n],
-                normal: vec![Vec3::ZERO; n],
-                depth: vec![0.0; n],
-                variance: Vec::new(),
-            },
+            tile_starts,
+            sums: vec![PixelSums::default(); n],
             spp: 0,
             rays: 0,
         })
@@ -164,25 +179,29 @@ impl<'a> PathTracer<'a> {
     /// Adds one sample to every pixel.
     pub fn add_sample(&mut self) {
         let w = self.basis.width() as usize;
+        let tiles_x = self.basis.width().div_ceil(TILE) as usize;
         let s = self.spp;
+        // Each pixel adds its own sample into its own sums, in sample order: thread-count proof.
+        let mut sums = std::mem::take(&mut self.sums);
         let this = &*self;
-        let samples: Vec<Sample> = (0..self.sum.len())
-            .into_par_iter()
-            .map(|i| {
+        let rays: u64 = sums
+            .par_iter_mut()
+            .enumerate()
+            .map(|(i, acc)| {
                 let mut rng = Pcg32::for_sample(this.settings.seed, i as u64, u64::from(s));
-                let (x, y) = ((i % w) as f32 + rng.next_f32(), (i / w) as f32 + rng.next_f32());
-                this.path(this.basis.ray_at(x, y), &mut rng)
+                let (px, py) = (i % w, i / w);
+                let (x, y) = (px as f32 + rng.next_f32(), py as f32 + rng.next_f32());
+                let start = this.tile_starts[py / TILE as usize * tiles_x + px / TILE as usize];
+                let smp = this.path(this.basis.ray_at(x, y), start, &mut rng);
+                acc.radiance += smp.radiance;
+                acc.lum_sq += luminance(smp.radiance).powi(2);
+                acc.albedo += smp.albedo;
+                acc.normal += smp.normal;
+                acc.depth += smp.depth;
+                u64::from(smp.rays)
             })
-            .collect();
-        let mut rays = 0u64;
-        for (i, smp) in samples.into_iter().enumerate() {
-            self.sum[i] += smp.radiance;
-            self.sum_sq[i] += luminance(smp.radiance).powi(2);
-            self.features.albedo[i] += smp.albedo;
-            self.features.normal[i] += smp.normal;
-            self.features.depth[i] += smp.depth;
-            rays += u64::from(smp.rays);
-        }
+            .sum();
+        self.sums = sums;
         self.rays += rays;
         self.spp += 1;
     }
@@ -190,7 +209,7 @@ impl<'a> PathTracer<'a> {
     /// The mean radiance per pixel (linear), row-major from the top.
     pub fn radiance(&self) -> Vec<Vec3> {
         let k = 1.0 / self.spp.max(1) as f32;
-        self.sum.iter().map(|&s| s * k).collect()
+        self.sums.iter().map(|p| p.radiance * k).collect()
     }
 
     /// The guide buffers, averaged over the samples so far.
@@ -198,18 +217,17 @@ impl<'a> PathTracer<'a> {
         let n = self.spp.max(1) as f32;
         let k = 1.0 / n;
         let variance = self
-            .sum
+            .sums
             .iter()
-            .zip(&self.sum_sq)
-            .map(|(&s, &sq)| {
-                let m = luminance(s) * k;
-                (sq * k - m * m).max(0.0) / (n - 1.0).max(1.0)
+            .map(|p| {
+                let m = luminance(p.radiance) * k;
+                (p.lum_sq * k - m * m).max(0.0) / (n - 1.0).max(1.0)
             })
             .collect();
         Features {
-            albedo: self.features.albedo.iter().map(|&a| a * k).collect(),
-            normal: self.features.normal.iter().map(|&n| n * k).collect(),
-            depth: self.features.depth.iter().map(|&d| d * k).collect(),
+            albedo: self.sums.iter().map(|p| p.albedo * k).collect(),
+            normal: self.sums.iter().map(|p| p.normal * k).collect(),
+            depth: self.sums.iter().map(|p| p.depth * k).collect(),
             variance,
         }
     }
@@ -225,7 +243,8 @@ impl<'a> PathTracer<'a> {
     }
 
     /// One path from a camera ray.
-    fn path(&self, mut ray: Ray, rng: &mut Pcg32) -> Sample {
+    /// One path from a camera ray; `start` is its tile's beam bound (`None`: it hits nothing).
+    fn path(&self, mut ray: Ray, start: Option<f32>, rng: &mut Pcg32) -> Sample {
         let mut out = Sample { radiance: Vec3::ZERO, albedo: Vec3::ONE, normal: Vec3::ZERO, depth: SKY_DEPTH, rays: 0 };
         let mut throughput = Vec3::ONE;
         let mut specular = true;
@@ -233,6 +252,10 @@ impl<'a> PathTracer<'a> {
         for bounce in 0..self.settings.max_bounces {
             let hit = match pending.take() {
                 Some(h) => Some(h),
+                None if bounce == 0 => start.and_then(|t_min| {
+                    out.rays += 1;
+                    self.octree.trace(&ray, Span { t_min, t_max: f32::INFINITY })
+                }),
                 None => {
                     out.rays += 1;
                     self.octree.trace(&ray, Span::default())
