@@ -96,6 +96,9 @@ pub(crate) struct Context<'a> {
     far: f32,
     /// Steps that map to the top of the heat map.
     steps_scale: f32,
+    /// Screen coordinates of the pixel centres, per column and per row.
+    screen_x: Vec<f32>,
+    screen_y: Vec<f32>,
 }
 
 /// The distances the `depth` mode maps to white and black: the scene's bounding sphere seen
@@ -131,6 +134,8 @@ impl<'a> Context<'a> {
             near,
             far,
             steps_scale: steps_scale(scene.octree.depth()),
+            screen_x: (0..basis.width()).map(|x| basis.screen_x(x as f32 + 0.5)).collect(),
+            screen_y: (0..basis.height()).map(|y| basis.screen_y(y as f32 + 0.5)).collect(),
         }
     }
 
@@ -157,7 +162,7 @@ impl<'a> Context<'a> {
     /// `shaded`, distance for `depth`, the normal, the step count, 0/1 for `mask`). `start` is the
     /// tile's beam bound ([`Context::tile_start`]).
     pub(crate) fn pixel(&self, x: u32, y: u32, start: Option<Option<f32>>, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
-        let ray = self.basis.ray(x, y);
+        let ray = self.basis.ray_through(self.screen_x[x as usize], self.screen_y[y as usize]);
         stats.rays += 1;
         if self.mode == Mode::Steps {
             let steps = self.octree.trace_steps(&ray, Span::default());

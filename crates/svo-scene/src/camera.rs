@@ -124,8 +124,25 @@ impl CameraBasis {
     /// The ray through image position `(x, y)` in pixels (`(0, 0)` the top-left corner).
     #[inline]
     pub fn ray_at(&self, x: f32, y: f32) -> Ray {
-        let sx = (2.0 * x / self.width as f32 - 1.0) * self.tan_half * self.aspect;
-        let sy = (1.0 - 2.0 * y / self.height as f32) * self.tan_half;
+        self.ray_through(self.screen_x(x), self.screen_y(y))
+    }
+
+    /// The horizontal screen coordinate of image column position `x` (pixels).
+    #[inline]
+    pub fn screen_x(&self, x: f32) -> f32 {
+        (2.0 * x / self.width as f32 - 1.0) * self.tan_half * self.aspect
+    }
+
+    /// The vertical screen coordinate of image row position `y` (pixels, 0 at the top).
+    #[inline]
+    pub fn screen_y(&self, y: f32) -> f32 {
+        (1.0 - 2.0 * y / self.height as f32) * self.tan_half
+    }
+
+    /// The ray through screen coordinates from [`CameraBasis::screen_x`] and
+    /// [`CameraBasis::screen_y`] (a renderer can compute those once per column and row).
+    #[inline]
+    pub fn ray_through(&self, sx: f32, sy: f32) -> Ray {
         let d = self.forward + self.right * sx + self.up * sy;
         Ray::new(self.eye, d * (1.0 / d.length()))
     }
