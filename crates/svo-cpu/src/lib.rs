@@ -2,7 +2,9 @@
 //!
 //! Renders a [`svo_scene::Scene`] through a [`svo_scene::Camera`] by tracing the packed octree
 //! with [`svo::PackedOctree::trace`], one primary ray per pixel, in 16x16 tiles spread over
-//! rayon's thread pool (install a pool of N threads around [`render`] to choose the count).
+//! rayon's thread pool (install a pool of N threads around [`render`] to choose the count). Each
+//! tile first runs a beam pre-pass (`beam.rs`): a conservative distance before which its frustum
+//! holds no voxel, where its primary rays then start; tiles that see no voxel skip traversal.
 //!
 //! - [`Mode`]: what a pixel shows (the modes are in [`shade`]).
 //! - [`RenderOptions`]: image size, mode, sun and sky.

@@ -8,8 +8,10 @@
 //! - [`GpuRenderer`]: the single-hit render modes of `svo-cpu` (`shaded`, `primary`, `normals`,
 //!   `depth`, `albedo`, `mask`, `steps`) as one compute pass, with GPU time from timestamp
 //!   queries where the adapter has them, reported apart from upload and readback.
+//! - [`GpuScene`]: a scene uploaded once (octree and material tables) for many frames.
 //! - [`GpuPathTracer`]: `--mode gi` on the GPU, progressive, with the à-trous denoiser as GPU
 //!   passes.
+//! - [`WindowTarget`]: a window surface that shows frames and reads back what it showed.
 //! - Shaders: `shaders/traverse.wgsl` repeats `svo::traverse` step for step; `shaders/render.wgsl`
 //!   the shading of `svo_cpu::shade`; both read the packed format's constants from
 //!   `shaders/generated/format.wgsl`, generated from `svo::format` and checked by a test.
