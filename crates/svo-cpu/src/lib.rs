@@ -8,7 +8,7 @@
 //!
 //! - [`Mode`]: what a pixel shows (the modes are in [`shade`]).
 //! - [`RenderOptions`]: image size, mode, sun and sky.
-//! - [`PathTracer`]: progressive Monte Carlo global illumination (`gi`), and [`denoise`]
+//! - [`PathTracer`]: progressive Monte Carlo global illumination (`gi`), and [`denoise()`]
 //!   (à-trous built in, Open Image Denoise with the feature `oidn`).
 //! - [`Frame`]: the 8-bit sRGB image and what the frame cost (rays, hits, traversal steps).
 
