@@ -4,14 +4,14 @@
 //!
 //! - [`Octree`]: the editable pointer-based octree (insert, get, remove voxels).
 //! - [`PackedOctree`]: the runtime format, a flat `u32` array of 9-cell grids (bits in
-//!   [`format`], drawn in `docs/FORMAT.md`), built from an [`Octree`] or straight from voxels in
+//!   [`format`](mod@format), drawn in `docs/FORMAT.md`), built from an [`Octree`] or straight from voxels in
 //!   Morton order; it uploads unchanged to a GPU storage buffer.
 //! - Traversal of the packed octree: [`PackedOctree::trace`] (first hit),
 //!   [`PackedOctree::occluded`] (any hit, for shadows), [`PackedOctree::trace_exit`] (where a ray
 //!   inside solid voxels leaves them), in 32-bit fixed point ([`traverse`]), and
 //!   [`PackedOctree::trace_float`], the float-coordinate variant kept for comparison.
 //! - [`MaterialTable`]: what each voxel material id means (diffuse, metal, glass, emission).
-//! - [`reference`]: a dense grid and an Amanatides–Woo DDA, the oracle for the tests.
+//! - [`reference`](mod@reference): a dense grid and an Amanatides–Woo DDA, the oracle for the tests.
 //!
 //! Coordinates: voxel `(i, j, k)` fills `[i, i+1] x [j, j+1] x [k, k+1]` of a cube of side
 //! `2^depth`, `depth` in `1..=MAX_DEPTH`.
