@@ -80,47 +80,14 @@ pub fn run(args: RenderArgs) -> Result<()> {
     } else {
         args.device.as_str()
     };
+    let gpu = choose_gpu(device, args.adapter.as_deref())?;
     let frame = match args.mode {
         RenderMode::Direct(mode) => {
             let opts = RenderOptions { width: w, height: h, mode, sky, linear: ext == "exr", float_traversal: false };
-            if device != "cpu" {
-                // `auto` passes over software adapters (lavapipe, llvmpipe): the CPU renderer is
-                // faster than a rasteriser emulated on the same cores.
-                let software_ok = device == "gpu";
-                match render_gpu(&scene, &cam, &opts, args.adapter.as_deref(), software_ok) {
-                    Ok(frame) => {
-                        write_frame(&args.output, &frame, protect)?;
-                        println!("wrote {}", display(&args.output));
-                        return Ok(());
-                    }
-                    Err(e) if device == "gpu" => return Err(e.into()),
-                    Err(e) => println!("note: {e}; rendering on the CPU instead"),
-                }
-            }
-            let start = Instant::now();
-            let frame = pool.install(|| svo_cpu::render(&scene, &cam, &opts))?;
-            let took = start.elapsed();
-            let s = frame.stats;
-            println!(
-                "rendered {w}x{h} {} on the CPU ({threads} threads) in {:.1} ms: {:.2} Mrays/s, {:.1}% hit, {:.1} steps/ray (max {})",
-                mode.name(),
-                took.as_secs_f64() * 1e3,
-                s.rays as f64 / took.as_secs_f64() / 1e6,
-                100.0 * s.hits as f64 / (f64::from(w) * f64::from(h)),
-                s.steps as f64 / (f64::from(w) * f64::from(h)),
-                s.max_steps
-            );
-            frame
-        }
-        RenderMode::Gi => {
-            let gpu = match device {
-                "cpu" => None,
-                _ => match GpuDevice::open(args.adapter.as_deref()) {
-                    Ok(d) if device == "gpu" || !d.summary.is_software() => Some(d),
-                    Ok(d) => {
-                        println!("note: {}; rendering on the CPU instead", GpuError::OnlySoftware(d.summary.label()));
-                        None
-                    }
+            let on_gpu = match gpu {
+                None => None,
+                Some(d) => match render_gpu(d, &scene, &cam, &opts) {
+                    Ok(frame) => Some(frame),
                     Err(e) if device == "gpu" => return Err(e.into()),
                     Err(e) => {
                         println!("note: {e}; rendering on the CPU instead");
@@ -128,28 +95,56 @@ pub fn run(args: RenderArgs) -> Result<()> {
                     }
                 },
             };
-            pool.install(|| gi(&scene, &cam, &args.gi, sky, (w, h), ext == "exr", gpu.as_ref()))?
+            match on_gpu {
+                Some(frame) => frame,
+                None => {
+                    let start = Instant::now();
+                    let frame = pool.install(|| svo_cpu::render(&scene, &cam, &opts))?;
+                    let took = start.elapsed();
+                    let s = frame.stats;
+                    println!(
+                        "rendered {w}x{h} {} on the CPU ({threads} threads) in {:.1} ms: {:.2} Mrays/s, {:.1}% hit, {:.1} steps/ray (max {})",
+                        mode.name(),
+                        took.as_secs_f64() * 1e3,
+                        s.rays as f64 / took.as_secs_f64() / 1e6,
+                        100.0 * s.hits as f64 / (f64::from(w) * f64::from(h)),
+                        s.steps as f64 / (f64::from(w) * f64::from(h)),
+                        s.max_steps
+                    );
+                    frame
+                }
+            }
         }
+        RenderMode::Gi => pool.install(|| gi(&scene, &cam, &args.gi, sky, (w, h), ext == "exr", gpu.as_ref()))?,
     };
     write_frame(&args.output, &frame, protect)?;
     println!("wrote {}", display(&args.output));
     Ok(())
 }
 
-/// One frame on the GPU, with its timings printed.
-fn render_gpu(
-    scene: &Scene,
-    cam: &Camera,
-    opts: &RenderOptions,
-    adapter: Option<&str>,
-    software_ok: bool,
-) -> Result<Frame, GpuError> {
-    let start = Instant::now();
-    let device = GpuDevice::open(adapter)?;
-    if device.summary.is_software() && !software_ok {
-        return Err(GpuError::OnlySoftware(device.summary.label()));
+/// The GPU that `--device` (with `--adapter`) asks for, or `None` for the CPU. `auto` passes
+/// over software adapters (lavapipe, llvmpipe: a GPU emulated on the same cores is slower than the
+/// CPU renderer) and notes why it falls back; `gpu` takes any adapter and fails without one.
+fn choose_gpu(device: &str, adapter: Option<&str>) -> Result<Option<GpuDevice>> {
+    if device == "cpu" {
+        return Ok(None);
     }
-    let renderer = GpuRenderer::new(device)?;
+    let fallback = |why: String| {
+        println!("note: {why}; rendering on the CPU instead");
+        Ok(None)
+    };
+    match GpuDevice::open(adapter) {
+        Ok(d) if device == "gpu" || !d.summary.is_software() => Ok(Some(d)),
+        Ok(d) => fallback(GpuError::OnlySoftware(d.summary.label()).to_string()),
+        Err(e) if device == "gpu" => Err(e.into()),
+        Err(e) => fallback(e.to_string()),
+    }
+}
+
+/// One frame on the GPU, with its timings printed.
+fn render_gpu(gpu: GpuDevice, scene: &Scene, cam: &Camera, opts: &RenderOptions) -> Result<Frame, GpuError> {
+    let start = Instant::now();
+    let renderer = GpuRenderer::new(gpu)?;
     let setup = start.elapsed();
     let out = renderer.render(scene, cam, opts)?;
     let t = out.timings;
