@@ -4,7 +4,7 @@
 
 use crate::device::{GpuDevice, GpuError};
 use crate::scene::GpuScene;
-use crate::{ATROUS_WGSL, COMMON_WGSL, GI_WGSL, TRAVERSE_WGSL, WORKGROUP, source};
+use crate::{ATROUS_WGSL, COMMON_WGSL, GI_WGSL, TRAVERSE_WGSL, WORKGROUP, buffer_entry, source};
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 use svo_cpu::denoise::AtrousParams;
@@ -73,15 +73,6 @@ pub fn gi_shader_source() -> String {
 /// The WGSL source of the denoiser passes.
 pub fn atrous_shader_source() -> String {
     source(ATROUS_WGSL)
-}
-
-fn buffer_entry(binding: u32, ty: wgpu::BufferBindingType) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
-        count: None,
-    }
 }
 
 fn pipeline(

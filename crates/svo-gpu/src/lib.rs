@@ -45,6 +45,16 @@ pub const ATROUS_WGSL: &str = include_str!("../shaders/atrous.wgsl");
 /// constants).
 pub const WORKGROUP: (u32, u32) = (8, 8);
 
+/// A compute-stage buffer binding of a bind group layout.
+pub(crate) fn buffer_entry(binding: u32, ty: wgpu::BufferBindingType) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
+        count: None,
+    }
+}
+
 /// A shader's full source: the format constants, the workgroup size as constants, then `body`.
 pub(crate) fn source(body: &str) -> String {
     format!(

@@ -2,12 +2,13 @@
 
 use crate::device::{GpuDevice, GpuError};
 use crate::scene::GpuScene;
-use crate::{WORKGROUP, render_shader_source};
+use crate::{WORKGROUP, buffer_entry, render_shader_source};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
 use svo_cpu::shade::{depth_range, steps_scale};
 use svo_cpu::{Frame, FrameStats, Mode, RenderOptions};
 use svo_scene::{Camera, Scene};
+use wgpu::BufferBindingType as B;
 use wgpu::util::DeviceExt;
 
 /// The shader's `Params` uniform (std140: each vec3 padded by the scalar after it; 144 bytes).
@@ -73,19 +74,6 @@ pub struct GpuRenderer {
     pipeline: wgpu::ComputePipeline,
 }
 
-fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only },
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
-    }
-}
-
 impl GpuRenderer {
     /// Compiles the shader and builds the pipeline; shader errors come back as [`GpuError`].
     pub fn new(gpu: GpuDevice) -> Result<Self, GpuError> {
@@ -98,20 +86,11 @@ impl GpuRenderer {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("svoray render"),
             entries: &[
-                storage(0, true),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<Params>() as u64),
-                    },
-                    count: None,
-                },
-                storage(2, true),
-                storage(3, false),
-                storage(4, false),
+                buffer_entry(0, B::Storage { read_only: true }),
+                buffer_entry(1, B::Uniform),
+                buffer_entry(2, B::Storage { read_only: true }),
+                buffer_entry(3, B::Storage { read_only: false }),
+                buffer_entry(4, B::Storage { read_only: false }),
             ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {

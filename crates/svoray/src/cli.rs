@@ -160,15 +160,9 @@ pub struct ViewArgs {
     /// The GPU adapter: any part of its name.
     #[arg(long)]
     pub adapter: Option<String>,
-    /// Orbit yaw, degrees.
-    #[arg(long, default_value_t = 35.0, allow_hyphen_values = true)]
-    pub yaw: f32,
-    /// Orbit pitch, degrees.
-    #[arg(long, default_value_t = 30.0, allow_hyphen_values = true)]
-    pub pitch: f32,
-    /// Orbit distance, in multiples of the scene's largest extent.
-    #[arg(long, default_value_t = 1.6)]
-    pub dist: f32,
+    /// The orbit around the scene's centre.
+    #[command(flatten)]
+    pub orbit: OrbitArgs,
     /// Render this many frames, then exit.
     #[arg(long)]
     pub frames: Option<u32>,
@@ -233,6 +227,14 @@ pub struct CameraArgs {
     /// Vertical field of view, degrees.
     #[arg(long, default_value_t = 45.0)]
     pub fov: f32,
+    /// The orbit around the scene's centre.
+    #[command(flatten)]
+    pub orbit: OrbitArgs,
+}
+
+/// The orbit camera: around the scene's centre, at `dist` times its largest extent.
+#[derive(Debug, Args, Clone, Copy)]
+pub struct OrbitArgs {
     /// Orbit yaw, degrees.
     #[arg(long, default_value_t = 35.0, allow_hyphen_values = true)]
     pub yaw: f32,
@@ -242,6 +244,13 @@ pub struct CameraArgs {
     /// Orbit distance, in multiples of the scene's largest extent.
     #[arg(long, default_value_t = 1.6)]
     pub dist: f32,
+}
+
+impl OrbitArgs {
+    /// As the scene crate's orbit.
+    pub fn orbit(&self) -> svo_scene::Orbit {
+        svo_scene::Orbit { yaw_deg: self.yaw, pitch_deg: self.pitch, dist: self.dist }
+    }
 }
 
 /// `svoray info`.

@@ -8,7 +8,7 @@ use std::path::Path;
 use std::time::Instant;
 use svo_cpu::{Denoiser, Frame, GiSettings, PathTracer, RenderOptions, Sky};
 use svo_gpu::{GpuDevice, GpuError, GpuPathTracer, GpuRenderer, GpuScene};
-use svo_scene::{Camera, Orbit, Scene, SceneSpec};
+use svo_scene::{Camera, Scene, SceneSpec};
 
 /// A pool of `threads` workers (default: all cores).
 pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
@@ -22,7 +22,7 @@ pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 
 /// The camera the flags describe for a scene.
 pub fn camera(args: &CameraArgs, scene: &Scene) -> Camera {
-    let mut cam = Camera::orbit(scene.extent, Orbit { yaw_deg: args.yaw, pitch_deg: args.pitch, dist: args.dist });
+    let mut cam = Camera::orbit(scene.extent, args.orbit.orbit());
     if let Some(eye) = args.eye {
         cam.eye = eye;
     }

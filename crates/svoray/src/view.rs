@@ -275,7 +275,7 @@ impl App {
         let size = window.inner_size();
         let target = WindowTarget::new(gpu, window.clone(), size.width, size.height)?;
         let uploaded = renderer.upload(&scene)?;
-        let orbit = Orbit { yaw_deg: self.args.yaw, pitch_deg: self.args.pitch, dist: self.args.dist };
+        let orbit = self.args.orbit.orbit();
         let mode = match self.args.mode.as_str() {
             "gi" => ViewMode::Gi,
             m => ViewMode::Direct(Mode::from_name(m).context("unknown mode")?),
