@@ -120,37 +120,30 @@ impl PackedOctree {
 
     /// The voxel at `(x, y, z)`, found by descending from the root. `None` outside the cube.
     pub fn get(&self, x: u32, y: u32, z: u32) -> Option<Voxel> {
-        let side = self.side();
-        if u64::from(x) >= side || u64::from(y) >= side || u64::from(z) >= side {
-            return None;
+        let grid = self.get_grid(x, y, z, self.depth - 1)?;
+        match decode(self.cells[grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, 0))]) {
+            Cell::Voxel(v) => Some(v),
+            _ => None,
         }
-        let mut grid = 0u32;
-        for level in 0..self.depth {
-            let b = self.depth - 1 - level;
-            let o = ((x >> b) & 1) | ((y >> b) & 1) << 1 | ((z >> b) & 1) << 2;
-            let c = self.cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
-            match decode(c) {
-                Cell::Empty => return None,
-                Cell::Voxel(v) => return Some(v),
-                Cell::Branch { .. } | Cell::Far { .. } => grid = self.child_grid(grid, o, c),
-            }
-        }
-        None
     }
 
     /// The mip cell of the grid at tree level `level` holding voxel `(x, y, z)`, if that grid exists.
     pub fn mip_at(&self, x: u32, y: u32, z: u32, level: u32) -> Option<Mip> {
-        if level >= self.depth || u64::from(x.max(y).max(z)) >= self.side() {
+        if level >= self.depth {
             return None;
         }
         self.get_grid(x, y, z, level).map(|g| decode_mip(self.cells[g as usize * CELLS_PER_GRID]))
     }
 
+    /// The grid at tree level `level` holding voxel `(x, y, z)`; `None` outside the cube or where
+    /// an empty cell (or a voxel, above the leaf level) ends the descent first.
     fn get_grid(&self, x: u32, y: u32, z: u32, level: u32) -> Option<u32> {
+        if u64::from(x.max(y).max(z)) >= self.side() {
+            return None;
+        }
         let mut grid = 0u32;
         for l in 0..level {
-            let b = self.depth - 1 - l;
-            let o = ((x >> b) & 1) | ((y >> b) & 1) << 1 | ((z >> b) & 1) << 2;
+            let o = octant_of(x, y, z, self.depth - 1 - l);
             let c = self.cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
             match decode(c) {
                 Cell::Branch { .. } | Cell::Far { .. } => grid = self.child_grid(grid, o, c),
@@ -212,6 +205,12 @@ impl PackedOctree {
         let cells = bytes[12..].chunks_exact(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
         Self::from_cells(depth, cells)
     }
+}
+
+/// The octant of voxel `(x, y, z)` in the grid whose octant bit is bit `b` of the coordinates.
+#[inline]
+fn octant_of(x: u32, y: u32, z: u32, b: u32) -> u32 {
+    ((x >> b) & 1) | ((y >> b) & 1) << 1 | ((z >> b) & 1) << 2
 }
 
 /// The child grid of octant `octant` of `grid`, whose cell is `cell` (a branch or far branch).
