@@ -10,6 +10,7 @@
 
 use glam::Vec3;
 use svo::PackedOctree;
+use svo_scene::CameraBasis;
 use svo::format::{CELLS_PER_GRID, TYPE_EMPTY, cell_type, is_voxel, octant_cell};
 
 /// The frustum of a tile: the eye and the inward normals of its four side planes.
@@ -30,6 +31,13 @@ impl Frustum {
         Frustum { eye, planes }
     }
 
+    /// The frustum of the pixel rectangle `[x0, x1) x [y0, y1)` of a camera: through its corners,
+    /// so it holds every ray through the rectangle, jittered ones included.
+    pub(crate) fn of_tile(basis: &CameraBasis, x0: u32, y0: u32, x1: u32, y1: u32) -> Self {
+        let corner = |x: u32, y: u32| basis.ray_at(x as f32, y as f32).dir;
+        Frustum::new(basis.eye(), [corner(x0, y0), corner(x1, y0), corner(x1, y1), corner(x0, y1)])
+    }
+
     /// Whether the box `[lo, hi]` lies wholly outside one of the side planes (then the frustum
     /// misses it; the converse is not exact, which only makes the bound looser).
     fn misses(&self, lo: Vec3, hi: Vec3) -> bool {
@@ -43,6 +51,15 @@ impl Frustum {
     fn distance(&self, lo: Vec3, hi: Vec3) -> f32 {
         (lo - self.eye).max(self.eye - hi).max(Vec3::ZERO).length()
     }
+}
+
+/// Where the rays through the pixel rectangle `[x0, x1) x [y0, y1)` may start: a voxel before the
+/// nearest voxel box in its frustum (the margin keeps the start clear of rounding in the
+/// fixed-point entry), or `None` when they cannot hit anything. The descent goes down to single
+/// voxels: the tightest bound measured fastest (stopping at cells of 2 or 4 voxels gave looser
+/// starts that cost more than the shorter descent saved).
+pub(crate) fn tile_bound(oct: &PackedOctree, basis: &CameraBasis, x0: u32, y0: u32, x1: u32, y1: u32) -> Option<f32> {
+    tile_start(oct, &Frustum::of_tile(basis, x0, y0, x1, y1), oct.depth()).map(|t| (t - 1.0).max(0.0))
 }
 
 /// The distance before which no voxel lies in the frustum, or `None` when the frustum touches
@@ -111,9 +128,8 @@ mod tests {
             let b = cam.basis(w, h).unwrap();
             for ty in (0..h).step_by(tile as usize) {
                 for tx in (0..w).step_by(tile as usize) {
-                    let c = |x: u32, y: u32| b.ray_at(x as f32, y as f32).dir;
-                    let corners = [c(tx, ty), c(tx + tile, ty), c(tx + tile, ty + tile), c(tx, ty + tile)];
-                    let start = tile_start(&scene.octree, &Frustum::new(b.eye(), corners), scene.octree.depth());
+                    let f = Frustum::of_tile(&b, tx, ty, tx + tile, ty + tile);
+                    let start = tile_start(&scene.octree, &f, scene.octree.depth());
                     let mut any = false;
                     for y in ty..ty + tile {
                         for x in tx..tx + tile {

@@ -20,7 +20,7 @@
 //!
 //! Shadow rays treat glass as opaque (no caustics through next-event estimation).
 
-use crate::beam::{Frustum, tile_start};
+use crate::beam::tile_bound;
 use crate::color::rgb_to_linear;
 use crate::rng::Pcg32;
 use crate::sampling::{cosine_hemisphere, fresnel, in_unit_ball, reflect, refract};
@@ -137,9 +137,7 @@ impl<'a> PathTracer<'a> {
         for ty in (0..height).step_by(TILE as usize) {
             for tx in (0..width).step_by(TILE as usize) {
                 let (x1, y1) = ((tx + TILE).min(width), (ty + TILE).min(height));
-                let c = |x: u32, y: u32| basis.ray_at(x as f32, y as f32).dir;
-                let f = Frustum::new(basis.eye(), [c(tx, ty), c(x1, ty), c(x1, y1), c(tx, y1)]);
-                tile_starts.push(tile_start(&scene.octree, &f, scene.octree.depth()).map(|t| (t - 1.0).max(0.0)));
+                tile_starts.push(tile_bound(&scene.octree, &basis, tx, ty, x1, y1));
             }
         }
         Ok(PathTracer {

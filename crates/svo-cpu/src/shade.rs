@@ -146,16 +146,7 @@ impl<'a> Context<'a> {
         if self.mode == Mode::Steps {
             return None;
         }
-        let corner = |x: u32, y: u32| self.basis.ray_at(x as f32, y as f32).dir;
-        let f = crate::beam::Frustum::new(
-            self.basis.eye(),
-            [corner(x0, y0), corner(x1, y0), corner(x1, y1), corner(x0, y1)],
-        );
-        // Down to single voxels: the tightest bound measured fastest (stopping at cells of 2 or 4
-        // voxels gave looser starts that cost more than the shorter descent saved).
-        let stop = self.octree.depth();
-        // A voxel's margin keeps the start clear of rounding in the fixed-point entry.
-        Some(crate::beam::tile_start(self.octree, &f, stop).map(|t| (t - 1.0).max(0.0)))
+        Some(crate::beam::tile_bound(self.octree, self.basis, x0, y0, x1, y1))
     }
 
     /// Shades pixel `(x, y)`: its 8-bit sRGB colour and the linear value behind it (radiance for
