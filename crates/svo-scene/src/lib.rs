@@ -24,6 +24,14 @@ use glam::UVec3;
 use svo::PackedOctree;
 use thiserror::Error;
 
+/// The depth of the smallest octree holding `extent` (at least 1), or `None` past
+/// [`svo::MAX_DEPTH`].
+pub fn depth_for(extent: UVec3) -> Option<u32> {
+    let side = extent.max_element().next_power_of_two().max(2);
+    let depth = side.trailing_zeros();
+    (depth <= svo::MAX_DEPTH).then_some(depth)
+}
+
 /// A scene ready to render.
 #[derive(Clone, Debug)]
 pub struct Scene {

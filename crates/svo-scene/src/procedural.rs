@@ -19,15 +19,16 @@ const BRICK: u32 = 16;
 /// Bricks evaluated per parallel batch.
 const BATCH: usize = 512;
 
-/// Generates and packs a scene of the given extent from a brick function, which returns the
-/// voxels of the brick at `origin` (side `side`) as (Morton code within the brick, voxel) in
-/// increasing code order.
-fn generate<F>(name: String, extent: UVec3, brick: F) -> Result<Scene, SceneError>
+/// Generates and packs a scene of the given extent: a voxel wherever `field` (sampled at voxel
+/// centres) is positive, coloured by `color` from the brick's sampled field, the voxel's index in
+/// the brick and its position.
+fn generate<F, C>(name: String, extent: UVec3, field: F, color: C) -> Result<Scene, SceneError>
 where
-    F: Fn(UVec3, u32) -> Vec<(u64, Voxel)> + Sync,
+    F: Fn(Vec3) -> f32 + Sync,
+    C: Fn(&Apron, [usize; 3], UVec3) -> Vec3 + Sync,
 {
-    let side = extent.max_element().next_power_of_two().max(2);
-    let depth = side.trailing_zeros();
+    let depth = crate::depth_for(extent).ok_or_else(|| SceneError::BadSpec(format!("{name} is too large")))?;
+    let side = 1u32 << depth;
     let b = BRICK.min(side);
     let per_axis = u64::from(side / b);
     let bricks: Vec<u64> = (0..per_axis.pow(3))
@@ -42,7 +43,17 @@ where
             .par_iter()
             .map(|&c| {
                 let origin = UVec3::from(morton::decode(c)) * b;
-                brick(origin, b).into_iter().map(|(local, v)| ((c << shift) | local, v)).collect()
+                let sampled = Apron::sample(origin, b, &field);
+                let mut out = Vec::new();
+                for local in 0..u64::from(b).pow(3) {
+                    let [x, y, z] = morton::decode(local).map(|c| c as usize);
+                    let p = origin + UVec3::new(x as u32, y as u32, z as u32);
+                    if p.cmpge(extent).any() || sampled.at(x + 1, y + 1, z + 1) <= 0.0 {
+                        continue;
+                    }
+                    out.push(((c << shift) | local, to_voxel(color(&sampled, [x, y, z], p), 0)));
+                }
+                out
             })
             .collect();
         done.into_iter().flatten()
@@ -132,21 +143,10 @@ pub fn perlin(size: u32, seed: u32) -> Result<Scene, SceneError> {
         (noise.get(q) + 0.5 * noise.get(q2)) as f32 - 0.18
     };
     let extent = UVec3::splat(size);
-    generate(format!("perlin:{size}:{seed}"), extent, |origin, side| {
-        let field = Apron::sample(origin, side, density);
-        let mut out = Vec::new();
-        for local in 0..u64::from(side).pow(3) {
-            let [x, y, z] = morton::decode(local).map(|c| c as usize);
-            let p = origin + UVec3::new(x as u32, y as u32, z as u32);
-            if p.cmpge(extent).any() || field.at(x + 1, y + 1, z + 1) <= 0.0 {
-                continue;
-            }
-            // The surface normal points down the density gradient.
-            let n = (-field.gradient([x, y, z])).normalize_or(Vec3::Z);
-            let c = landscape_color(p.z as f32 / size as f32, 1.0 - n.z.abs(), jitter(p));
-            out.push((local, to_voxel(c, 0)));
-        }
-        out
+    generate(format!("perlin:{size}:{seed}"), extent, density, |field, local, p| {
+        // The surface normal points down the density gradient.
+        let n = (-field.gradient(local)).normalize_or(Vec3::Z);
+        landscape_color(p.z as f32 / size as f32, 1.0 - n.z.abs(), jitter(p))
     })
 }
 
@@ -168,36 +168,26 @@ pub fn terrain(size: u32, seed: u32) -> Result<Scene, SceneError> {
         cave_noise.get(q).abs() as f32
     };
     let extent = UVec3::new(size, size, top);
-    generate(format!("terrain:{size}:{seed}"), extent, |origin, side| {
-        // Solid where below the height field and outside a cave; positive is solid.
-        let field = Apron::sample(origin, side, |p| {
-            let h = height(p.x, p.y) - p.z;
-            if h > 3.0 && p.z > 1.0 && cave(p) < 0.07 { -1.0 } else { h }
-        });
-        let mut out = Vec::new();
-        for local in 0..u64::from(side).pow(3) {
-            let [x, y, z] = morton::decode(local).map(|c| c as usize);
-            let p = origin + UVec3::new(x as u32, y as u32, z as u32);
-            if p.cmpge(extent).any() || field.at(x + 1, y + 1, z + 1) <= 0.0 {
-                continue;
-            }
-            let c = p.as_vec3() + Vec3::splat(0.5);
-            let h = height(c.x, c.y);
-            let depth_below = h - c.z;
-            let j = jitter(p);
-            let color = if depth_below < 1.5 {
-                let gx = height(c.x + 1.0, c.y) - height(c.x - 1.0, c.y);
-                let gy = height(c.x, c.y + 1.0) - height(c.x, c.y - 1.0);
-                let slope = 1.0 - 1.0 / (1.0 + 0.25 * (gx * gx + gy * gy)).sqrt();
-                landscape_color(c.z / top as f32, slope, j)
-            } else if depth_below < 5.0 {
-                Vec3::new(0.45, 0.32, 0.20) * (1.0 + 0.15 * j)
-            } else {
-                Vec3::new(0.42, 0.41, 0.43) * (1.0 + 0.2 * j)
-            };
-            out.push((local, to_voxel(color, 0)));
+    // Solid where below the height field and outside a cave; positive is solid.
+    let solid = |p: Vec3| {
+        let h = height(p.x, p.y) - p.z;
+        if h > 3.0 && p.z > 1.0 && cave(p) < 0.07 { -1.0 } else { h }
+    };
+    generate(format!("terrain:{size}:{seed}"), extent, solid, |_, _, p| {
+        let c = p.as_vec3() + Vec3::splat(0.5);
+        let h = height(c.x, c.y);
+        let depth_below = h - c.z;
+        let j = jitter(p);
+        if depth_below < 1.5 {
+            let gx = height(c.x + 1.0, c.y) - height(c.x - 1.0, c.y);
+            let gy = height(c.x, c.y + 1.0) - height(c.x, c.y - 1.0);
+            let slope = 1.0 - 1.0 / (1.0 + 0.25 * (gx * gx + gy * gy)).sqrt();
+            landscape_color(c.z / top as f32, slope, j)
+        } else if depth_below < 5.0 {
+            Vec3::new(0.45, 0.32, 0.20) * (1.0 + 0.15 * j)
+        } else {
+            Vec3::new(0.42, 0.41, 0.43) * (1.0 + 0.2 * j)
         }
-        out
     })
 }
 

@@ -421,14 +421,12 @@ fn build_scene(
         hi = IVec3::ZERO;
     }
     let extent = (hi - lo + 1).as_uvec3();
-    let side = extent.max_element().next_power_of_two().max(2);
-    if side > 1 << MAX_DEPTH {
-        return Err(format!(
+    let depth = crate::depth_for(extent).ok_or_else(|| {
+        format!(
             "the scene spans {} x {} x {} voxels, more than the largest octree (2^{MAX_DEPTH} a side)",
             extent.x, extent.y, extent.z
-        ));
-    }
-    let depth = side.trailing_zeros();
+        )
+    })?;
     let mut table = MaterialTable::default();
     let mut ids: HashMap<u8, u8> = HashMap::new();
     let mut voxel_of = |index: u8| -> Result<Voxel, String> {
