@@ -4,12 +4,14 @@
 
 use crate::device::{GpuDevice, GpuError};
 use crate::scene::GpuScene;
-use crate::{ATROUS_WGSL, COMMON_WGSL, GI_WGSL, TRAVERSE_WGSL, WORKGROUP, buffer_entry, source};
+use crate::{
+    ATROUS_WGSL, COMMON_WGSL, GI_WGSL, TRAVERSE_WGSL, WORKGROUP, buffer_entry, compute_pipeline, shader, source,
+};
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 use svo_cpu::denoise::AtrousParams;
 use svo_cpu::gi::{ABSORPTION_LENGTH, Features, GiSettings, SUN_COS};
-use svo_scene::Camera;
+use svo_scene::{Camera, CameraBasis};
 use wgpu::util::DeviceExt;
 
 #[repr(C)]
@@ -39,6 +41,22 @@ struct GiParams {
 }
 const _: () = assert!(std::mem::size_of::<GiParams>() == 160);
 
+impl GiParams {
+    fn set_camera(&mut self, basis: &CameraBasis) {
+        self.eye = basis.eye().to_array();
+        self.tan_half = basis.tan_half();
+        self.forward = basis.forward().to_array();
+        self.aspect = basis.aspect();
+        self.right = basis.right().to_array();
+        self.up = basis.up().to_array();
+    }
+}
+
+/// The shader's 32-bit seed from the settings' 64-bit one.
+fn fold_seed(seed: u64) -> u32 {
+    seed as u32 ^ (seed >> 32) as u32
+}
+
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 struct AtrousUniform {
@@ -54,13 +72,6 @@ struct AtrousUniform {
     pad: [f32; 3],
 }
 
-fn shader(device: &wgpu::Device, label: &str, body: &str) -> wgpu::ShaderModule {
-    device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some(label),
-        source: wgpu::ShaderSource::Wgsl(source(body).into()),
-    })
-}
-
 fn gi_body() -> String {
     format!("{COMMON_WGSL}\n{GI_WGSL}\n{TRAVERSE_WGSL}")
 }
@@ -73,28 +84,6 @@ pub fn gi_shader_source() -> String {
 /// The WGSL source of the denoiser passes.
 pub fn atrous_shader_source() -> String {
     source(ATROUS_WGSL)
-}
-
-fn pipeline(
-    device: &wgpu::Device,
-    label: &str,
-    module: &wgpu::ShaderModule,
-    layout: &wgpu::BindGroupLayout,
-    entry: &str,
-) -> wgpu::ComputePipeline {
-    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some(label),
-        bind_group_layouts: &[Some(layout)],
-        immediate_size: 0,
-    });
-    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some(label),
-        layout: Some(&pl),
-        module,
-        entry_point: Some(entry),
-        compilation_options: Default::default(),
-        cache: None,
-    })
 }
 
 /// A progressive path-traced image on the GPU.
@@ -134,17 +123,17 @@ impl<'a> GpuPathTracer<'a> {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let sky = settings.sky;
         let sun_dir = sky.sun_dir.normalize_or(Vec3::Z);
-        let params = GiParams {
-            eye: basis.eye().to_array(),
-            tan_half: basis.tan_half(),
-            forward: basis.forward().to_array(),
-            aspect: basis.aspect(),
-            right: basis.right().to_array(),
+        let mut params = GiParams {
+            eye: [0.0; 3],
+            tan_half: 0.0,
+            forward: [0.0; 3],
+            aspect: 0.0,
+            right: [0.0; 3],
             sun_cos: SUN_COS,
-            up: basis.up().to_array(),
+            up: [0.0; 3],
             absorption_length: ABSORPTION_LENGTH,
             sun_dir: sun_dir.to_array(),
-            seed: settings.seed as u32 ^ (settings.seed >> 32) as u32,
+            seed: fold_seed(settings.seed),
             sun: sky.sun.to_array(),
             width,
             zenith: sky.zenith.to_array(),
@@ -157,6 +146,7 @@ impl<'a> GpuPathTracer<'a> {
             sample_index: 0,
             pad: [0; 2],
         };
+        params.set_camera(&basis);
         let init = |label, contents: &[u8], usage| {
             device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
         };
@@ -166,7 +156,7 @@ impl<'a> GpuPathTracer<'a> {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
                 size,
-                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             })
         };
@@ -195,11 +185,28 @@ impl<'a> GpuPathTracer<'a> {
             ],
         });
         let module = shader(device, "gi", &gi_body());
-        let pipeline = pipeline(device, "gi", &module, &layout, "main");
+        let pipeline = compute_pipeline(device, "gi", &module, &layout, "main");
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(err(e.to_string()));
         }
         Ok(GpuPathTracer { gpu, params, params_buf, accum, feats, bind, pipeline, spp: 0 })
+    }
+
+    /// Starts over from a new camera (or the same one) and seed, at 0 samples, keeping the
+    /// pipeline and buffers: what a viewer does when the view changes.
+    pub fn restart(&mut self, camera: &Camera, seed: u64) -> Result<(), GpuError> {
+        let basis = camera
+            .basis(self.params.width, self.params.height)
+            .map_err(|e| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e.to_string() })?;
+        self.params.set_camera(&basis);
+        self.params.seed = fold_seed(seed);
+        let mut enc =
+            self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gi restart") });
+        enc.clear_buffer(&self.accum, 0, None);
+        enc.clear_buffer(&self.feats, 0, None);
+        self.gpu.queue.submit([enc.finish()]);
+        self.spp = 0;
+        Ok(())
     }
 
     /// Samples per pixel so far.
@@ -315,9 +322,9 @@ impl<'a> GpuPathTracer<'a> {
             ],
         });
         let module = shader(device, "atrous", ATROUS_WGSL);
-        let prepare = pipeline(device, "atrous prepare", &module, &layout, "prepare");
-        let filter = pipeline(device, "atrous filter", &module, &layout, "filter_pass");
-        let finish = pipeline(device, "atrous finish", &module, &layout, "finish");
+        let prepare = compute_pipeline(device, "atrous prepare", &module, &layout, "prepare");
+        let filter = compute_pipeline(device, "atrous filter", &module, &layout, "filter_pass");
+        let finish = compute_pipeline(device, "atrous finish", &module, &layout, "finish");
         let uniform = |step: u32, falloff: f32| AtrousUniform {
             width: w,
             height: h,

@@ -63,9 +63,45 @@ pub(crate) fn source(body: &str) -> String {
     )
 }
 
-/// The full source of the render shader: constants, shared helpers, modes, traversal.
+/// Compiles a shader from [`source`]`(body)`.
+pub(crate) fn shader(device: &wgpu::Device, label: &str, body: &str) -> wgpu::ShaderModule {
+    device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(label),
+        source: wgpu::ShaderSource::Wgsl(source(body).into()),
+    })
+}
+
+/// A compute pipeline of one bind group layout and one entry point of `module`.
+pub(crate) fn compute_pipeline(
+    device: &wgpu::Device,
+    label: &str,
+    module: &wgpu::ShaderModule,
+    layout: &wgpu::BindGroupLayout,
+    entry: &str,
+) -> wgpu::ComputePipeline {
+    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(label),
+        bind_group_layouts: &[Some(layout)],
+        immediate_size: 0,
+    });
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(label),
+        layout: Some(&pl),
+        module,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
+    })
+}
+
+/// The render shader after the constants: shared helpers, modes, traversal.
+pub(crate) fn render_body() -> String {
+    format!("{COMMON_WGSL}\n{RENDER_WGSL}\n{TRAVERSE_WGSL}")
+}
+
+/// The full source of the render shader (for validation without a device).
 pub fn render_shader_source() -> String {
-    source(&format!("{COMMON_WGSL}\n{RENDER_WGSL}\n{TRAVERSE_WGSL}"))
+    source(&render_body())
 }
 
 #[cfg(test)]

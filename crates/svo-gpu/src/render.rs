@@ -2,7 +2,7 @@
 
 use crate::device::{GpuDevice, GpuError};
 use crate::scene::GpuScene;
-use crate::{WORKGROUP, buffer_entry, render_shader_source};
+use crate::{WORKGROUP, buffer_entry, compute_pipeline, render_body, shader};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
 use svo_cpu::shade::{depth_range, steps_scale};
@@ -79,10 +79,7 @@ impl GpuRenderer {
     pub fn new(gpu: GpuDevice) -> Result<Self, GpuError> {
         let device = &gpu.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("svoray render"),
-            source: wgpu::ShaderSource::Wgsl(render_shader_source().into()),
-        });
+        let module = shader(device, "svoray render", &render_body());
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("svoray render"),
             entries: &[
@@ -93,19 +90,7 @@ impl GpuRenderer {
                 buffer_entry(4, B::Storage { read_only: false }),
             ],
         });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("svoray render"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("svoray render"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
+        let pipeline = compute_pipeline(device, "svoray render", &module, &layout, "main");
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason: e.to_string() });
         }

@@ -130,3 +130,26 @@ fn gpu_atrous_matches_the_cpu_filter() {
     assert!(change > 0.01, "the filter does something");
     assert!(diff < 0.01 * change, "GPU and CPU filters differ by {diff}");
 }
+
+/// Restarting from another camera gives exactly what a new tracer from that camera gives.
+#[test]
+fn restart_equals_a_fresh_tracer() {
+    let Some(g) = gpu() else { return };
+    let (scene, cam) = materials_room();
+    let other = Camera { eye: Vec3::new(6.0, -10.0, 20.0), ..cam };
+    let up = GpuScene::upload(&g, &scene).unwrap();
+    let settings = GiSettings { seed: 9, ..GiSettings::default() };
+    let mut reused = GpuPathTracer::new(&g, &up, &cam, 40, 30, settings).unwrap();
+    for _ in 0..3 {
+        reused.add_sample();
+    }
+    reused.restart(&other, 9).unwrap();
+    let mut fresh = GpuPathTracer::new(&g, &up, &other, 40, 30, settings).unwrap();
+    for _ in 0..3 {
+        reused.add_sample();
+        fresh.add_sample();
+    }
+    assert_eq!(reused.spp(), 3);
+    assert_eq!(reused.radiance().unwrap(), fresh.radiance().unwrap());
+    assert_eq!(reused.features().unwrap().albedo, fresh.features().unwrap().albedo);
+}
