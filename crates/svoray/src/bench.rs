@@ -48,7 +48,18 @@ enum Where<'a> {
     Gpu(&'a GpuRenderer, &'a GpuScene),
 }
 
-/// Runs one warm-up frame and `frames` timed ones.
+/// How a configuration is traced: the walk of primary rays, the denoiser of `gi-denoise`.
+#[derive(Clone, Copy)]
+struct Variant {
+    float: bool,
+    denoiser: Denoiser,
+}
+
+/// The fixed-point walk and the à-trous denoiser.
+const PLAIN: Variant = Variant { float: false, denoiser: Denoiser::Atrous };
+
+/// Runs one warm-up frame and `frames` timed ones. GPU path tracing builds its pipeline in the
+/// warm-up frame and restarts it for each timed one.
 fn time_frames(
     scene: &Scene,
     cam: &Camera,
@@ -56,12 +67,14 @@ fn time_frames(
     (w, h): (u32, u32),
     frames: u32,
     at: &Where,
-    float_traversal: bool,
+    variant: Variant,
 ) -> Result<Timing> {
     let mut ms = Vec::new();
     let mut gpu_ms = Vec::new();
     let mut rays = 0.0;
-    let single = |m: Mode| RenderOptions { width: w, height: h, mode: m, float_traversal, ..Default::default() };
+    let single =
+        |m: Mode| RenderOptions { width: w, height: h, mode: m, float_traversal: variant.float, ..Default::default() };
+    let mut gpu_tracer: Option<GpuPathTracer> = None;
     for i in 0..=frames {
         let start = Instant::now();
         let frame_rays = match (mode, at) {
@@ -84,19 +97,25 @@ fn time_frames(
                     PathTracer::new(scene, cam, w, h, GiSettings { seed: u64::from(i), ..GiSettings::default() })?;
                 t.add_sample();
                 if mode == BenchMode::GiDenoise {
-                    svo_cpu::denoise(Denoiser::Atrous, &t.radiance(), &t.features(), w, h)?;
+                    svo_cpu::denoise(variant.denoiser, &t.radiance(), &t.features(), w, h)?;
                 }
                 t.rays() as f64
             }
             (BenchMode::Gi | BenchMode::GiDenoise, Where::Gpu(r, uploaded)) => {
-                let mut t = GpuPathTracer::new(
-                    r.device(),
-                    uploaded,
-                    cam,
-                    w,
-                    h,
-                    GiSettings { seed: u64::from(i), ..GiSettings::default() },
-                )?;
+                let t = match &mut gpu_tracer {
+                    Some(t) => {
+                        t.restart(cam, u64::from(i))?;
+                        t
+                    }
+                    None => gpu_tracer.insert(GpuPathTracer::new(
+                        r.device(),
+                        uploaded,
+                        cam,
+                        w,
+                        h,
+                        GiSettings { seed: u64::from(i), ..GiSettings::default() },
+                    )?),
+                };
                 t.add_sample();
                 if mode == BenchMode::GiDenoise {
                     t.denoised(&AtrousParams::default())?;
@@ -143,7 +162,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
         None => Where::Cpu,
     };
     let device_label = gpu.as_ref().map_or(format!("CPU ({threads} threads)"), |(r, _)| r.device().summary.label());
-    let t = pool.install(|| time_frames(&scene, &cam, args.mode, args.size, args.frames, &at, args.float))?;
+    let t = pool.install(|| {
+        time_frames(&scene, &cam, args.mode, args.size, args.frames, &at, Variant { float: args.float, ..PLAIN })
+    })?;
     let (w, h) = args.size;
     let mrays = t.rays / (t.median_ms / 1e3) / 1e6;
     if args.json {
@@ -209,43 +230,29 @@ fn table(args: &BenchArgs, scene: &Scene, cam: &Camera, build_ms: f64, threads: 
     let mut columns: Vec<(String, Column)> = vec![
         (
             "CPU shaded".into(),
-            Box::new(|s| time_frames(scene, cam, BenchMode::Shaded, s, args.frames, &Where::Cpu, false)),
+            Box::new(|s| time_frames(scene, cam, BenchMode::Shaded, s, args.frames, &Where::Cpu, PLAIN)),
         ),
         (
             "CPU GI 1 spp".into(),
-            Box::new(|s| time_frames(scene, cam, BenchMode::Gi, s, args.frames, &Where::Cpu, false)),
+            Box::new(|s| time_frames(scene, cam, BenchMode::Gi, s, args.frames, &Where::Cpu, PLAIN)),
         ),
         (
             "CPU GI + à-trous".into(),
-            Box::new(|s| time_frames(scene, cam, BenchMode::GiDenoise, s, args.frames, &Where::Cpu, false)),
+            Box::new(|s| time_frames(scene, cam, BenchMode::GiDenoise, s, args.frames, &Where::Cpu, PLAIN)),
         ),
     ];
     if cfg!(feature = "oidn") {
+        let oidn = Variant { denoiser: Denoiser::Oidn, ..PLAIN };
         columns.push((
             "CPU GI + OIDN".into(),
-            Box::new(|(w, h)| {
-                let mut ms = Vec::new();
-                let mut rays = 0.0;
-                for i in 0..=args.frames {
-                    let start = Instant::now();
-                    let mut t =
-                        PathTracer::new(scene, cam, w, h, GiSettings { seed: u64::from(i), ..GiSettings::default() })?;
-                    t.add_sample();
-                    svo_cpu::denoise(Denoiser::Oidn, &t.radiance(), &t.features(), w, h)?;
-                    if i > 0 {
-                        ms.push(start.elapsed().as_secs_f64() * 1e3);
-                        rays = t.rays() as f64;
-                    }
-                }
-                Ok(summarize(ms, rays, Vec::new()))
-            }),
+            Box::new(move |s| time_frames(scene, cam, BenchMode::GiDenoise, s, args.frames, &Where::Cpu, oidn)),
         ));
     }
     if let Some((r, u)) = &gpu {
         let at = Where::Gpu(r, u);
         columns.push((
             "GPU shaded".to_string(),
-            Box::new(move |s| time_frames(scene, cam, BenchMode::Shaded, s, args.frames, &at, false)),
+            Box::new(move |s| time_frames(scene, cam, BenchMode::Shaded, s, args.frames, &at, PLAIN)),
         ));
     }
     let mut rows: Vec<Vec<Timing>> = Vec::new();
@@ -256,8 +263,9 @@ fn table(args: &BenchArgs, scene: &Scene, cam: &Camera, build_ms: f64, threads: 
             row.push(f(s)?);
         }
         rows.push(row);
-        let fixed = time_frames(scene, cam, BenchMode::Primary, s, args.frames, &Where::Cpu, false)?;
-        let float = time_frames(scene, cam, BenchMode::Primary, s, args.frames, &Where::Cpu, true)?;
+        let fixed = time_frames(scene, cam, BenchMode::Primary, s, args.frames, &Where::Cpu, PLAIN)?;
+        let float =
+            time_frames(scene, cam, BenchMode::Primary, s, args.frames, &Where::Cpu, Variant { float: true, ..PLAIN })?;
         int_float.push((fixed.median_ms, float.median_ms));
     }
     println!(

@@ -106,8 +106,11 @@ struct Viewer {
     cam: CameraState,
     mode: ViewMode,
     denoise: bool,
-    /// The path tracer of `gi`, borrowing `uploaded`: rebuilt whenever anything changes.
+    /// The path tracer of `gi`, bound to `uploaded`'s buffers: restarted when the view changes,
+    /// rebuilt for a new size or scene.
     tracer: Option<GpuPathTracer<'static>>,
+    /// The view changed since gi last accumulated.
+    restart: bool,
     keys: std::collections::HashSet<KeyCode>,
     drag: Option<MouseButton>,
     cursor: Option<(f64, f64)>,
@@ -118,8 +121,9 @@ struct Viewer {
 }
 
 impl Viewer {
+    /// Something changed the view: gi starts accumulating again (same pipeline and buffers).
     fn invalidate(&mut self) {
-        self.tracer = None;
+        self.restart = true;
     }
 
     fn load(&mut self, path: PathBuf) {
@@ -133,7 +137,8 @@ impl Viewer {
                 self.scene = s;
                 self.uploaded = up;
                 self.message = None;
-                self.invalidate();
+                // The path tracer is bound to the old scene's buffers.
+                self.tracer = None;
             }
             Err(e) => {
                 eprintln!("error: {e:#}");
@@ -156,7 +161,10 @@ impl Viewer {
                 if self.tracer.as_ref().is_none_or(|t| t.width() != w || t.height() != h) {
                     self.tracer =
                         Some(GpuPathTracer::new(self.gpu, &self.uploaded, &cam, w, h, GiSettings::default())?);
+                } else if self.restart {
+                    self.tracer.as_mut().expect("checked above").restart(&cam, GiSettings::default().seed)?;
                 }
+                self.restart = false;
                 let t = self.tracer.as_mut().expect("made above");
                 t.add_sample();
                 let radiance = if self.denoise { t.denoised(&AtrousParams::default())? } else { t.radiance()? };
@@ -166,7 +174,10 @@ impl Viewer {
         let shot = self.target.present(self.gpu, &rgb, screenshot)?;
         self.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         self.frames += 1;
-        let spp = self.tracer.as_ref().map_or(String::new(), |t| format!(" — {} spp", t.spp()));
+        let spp = match (&self.tracer, self.mode) {
+            (Some(t), ViewMode::Gi) => format!(" — {} spp", t.spp()),
+            _ => String::new(),
+        };
         let denoise = if self.mode == ViewMode::Gi && self.denoise { " denoised" } else { "" };
         let msg = self.message.as_deref().map_or(String::new(), |m| format!(" — {m}"));
         self.window.set_title(&format!(
@@ -292,6 +303,7 @@ impl App {
             mode,
             denoise: self.args.denoise,
             tracer: None,
+            restart: false,
             keys: Default::default(),
             drag: None,
             cursor: None,
