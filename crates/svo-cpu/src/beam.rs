@@ -10,8 +10,8 @@
 
 use glam::Vec3;
 use svo::PackedOctree;
-use svo_scene::CameraBasis;
 use svo::format::{CELLS_PER_GRID, TYPE_EMPTY, cell_type, is_voxel, octant_cell};
+use svo_scene::CameraBasis;
 
 /// The frustum of a tile: the eye and the inward normals of its four side planes.
 pub(crate) struct Frustum {

@@ -31,6 +31,19 @@ impl SceneSpec {
         SceneSpec::Terrain { size: 256, seed: 7 }
     }
 
+    /// The named scene, or the default one when none is named.
+    pub fn parse_or_default(s: Option<&str>) -> Result<Self, SceneError> {
+        s.map_or(Ok(Self::default_scene()), Self::parse)
+    }
+
+    /// The file the scene is read from, if it is one (so outputs never overwrite it).
+    pub fn file(&self) -> Option<&std::path::Path> {
+        match self {
+            SceneSpec::File(p) => Some(p),
+            _ => None,
+        }
+    }
+
     /// Parses `perlin:N[:seed]`, `terrain:N[:seed]` or a path.
     pub fn parse(s: &str) -> Result<Self, SceneError> {
         let generator = |name: &str, rest: &str| -> Result<(u32, u32), SceneError> {

@@ -135,10 +135,7 @@ fn time_frames(
 
 /// Runs `svoray bench`.
 pub fn run(args: BenchArgs) -> Result<()> {
-    let spec = match &args.scene {
-        Some(s) => SceneSpec::parse(s)?,
-        None => SceneSpec::default_scene(),
-    };
+    let spec = SceneSpec::parse_or_default(args.scene.as_deref())?;
     let start = Instant::now();
     let scene = svo_scene::load(&spec)?;
     let build_ms = start.elapsed().as_secs_f64() * 1e3;

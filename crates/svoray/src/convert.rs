@@ -8,10 +8,7 @@ use svo_scene::SceneSpec;
 /// Runs `svoray convert`.
 pub fn run(args: ConvertArgs) -> Result<()> {
     let spec = SceneSpec::parse(&args.scene)?;
-    let protect = match &spec {
-        SceneSpec::File(p) => Some(p.as_path()),
-        _ => None,
-    };
+    let protect = spec.file();
     check_output(&args.output, &["vox"], protect)?;
     let scene = svo_scene::load(&spec)?;
     let bytes = svo_scene::write_vox(&scene)?;

@@ -36,14 +36,8 @@ pub fn camera(args: &CameraArgs, scene: &Scene) -> Camera {
 
 /// Runs `svoray render`.
 pub fn run(args: RenderArgs) -> Result<()> {
-    let spec = match &args.scene {
-        Some(s) => SceneSpec::parse(s)?,
-        None => SceneSpec::default_scene(),
-    };
-    let protect = match &spec {
-        SceneSpec::File(p) => Some(p.as_path()),
-        _ => None,
-    };
+    let spec = SceneSpec::parse_or_default(args.scene.as_deref())?;
+    let protect = spec.file();
     let ext = check_output(&args.output, &["png", "exr"], protect)?;
     let start = Instant::now();
     let scene = svo_scene::load(&spec)?;

@@ -420,10 +420,7 @@ impl ApplicationHandler for App {
 
 /// Runs `svoray view`.
 pub fn run(args: ViewArgs) -> Result<()> {
-    let spec = match &args.scene {
-        Some(s) => SceneSpec::parse(s)?,
-        None => SceneSpec::default_scene(),
-    };
+    let spec = SceneSpec::parse_or_default(args.scene.as_deref())?;
     if let Some(p) = &args.screenshot {
         crate::output::check_output(p, &["png"], None)?;
     }
