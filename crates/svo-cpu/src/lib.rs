@@ -28,6 +28,7 @@ pub use shade::{Mode, Sky};
 
 use glam::UVec3;
 use rayon::prelude::*;
+use svo::Ray;
 use svo_scene::{Camera, CameraError, Scene};
 use thiserror::Error;
 
@@ -113,12 +114,27 @@ pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Fr
             let mut stats = FrameStats::default();
             // One beam pre-pass per tile (8x8 beams measured slower: more pre-pass, little gain).
             let start = ctx.tile_start(x0, y0, x1, y1);
-            for y in y0..y1 {
-                for x in x0..x1 {
-                    let (bytes, value) = ctx.pixel(x, y, start, &mut stats);
-                    rgb.extend_from_slice(&bytes);
-                    if opts.linear {
-                        linear.extend_from_slice(&value.to_array());
+            let mut put = |(bytes, value): ([u8; 3], glam::Vec3)| {
+                rgb.extend_from_slice(&bytes);
+                if opts.linear {
+                    linear.extend_from_slice(&value.to_array());
+                }
+            };
+            if ctx.batched() {
+                // The tile's rays walked together, eight at a time, then shaded in order.
+                let rays: Vec<Ray> =
+                    (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).map(|(x, y)| ctx.ray(x, y)).collect();
+                let mut hits = vec![None; rays.len()];
+                if start != Some(None) {
+                    scene.octree.trace_batch(&rays, shade::Context::span(start), &mut hits);
+                }
+                for (ray, hit) in rays.iter().zip(&hits) {
+                    put(ctx.shade(ray, hit.as_ref(), &mut stats));
+                }
+            } else {
+                for y in y0..y1 {
+                    for x in x0..x1 {
+                        put(ctx.pixel(x, y, start, &mut stats));
                     }
                 }
             }

@@ -149,34 +149,56 @@ impl<'a> Context<'a> {
         Some(crate::beam::tile_bound(self.octree, self.basis, x0, y0, x1, y1))
     }
 
-    /// Shades pixel `(x, y)`: its 8-bit sRGB colour and the linear value behind it (radiance for
-    /// `shaded`, distance for `depth`, the normal, the step count, 0/1 for `mask`). `start` is the
-    /// tile's beam bound ([`Context::tile_start`]).
+    /// The primary ray of pixel `(x, y)`, through its centre.
+    pub(crate) fn ray(&self, x: u32, y: u32) -> Ray {
+        self.basis.ray_through(self.screen_x[x as usize], self.screen_y[y as usize])
+    }
+
+    /// Whether the tile's rays are traced together ([`PackedOctree::trace_batch`]) before
+    /// shading: every mode but the heat map (which shows the plain walk) and the float walk.
+    pub(crate) fn batched(&self) -> bool {
+        self.mode != Mode::Steps && !self.float_traversal
+    }
+
+    /// Shades pixel `(x, y)` by tracing its ray (`start` is the tile's beam bound,
+    /// [`Context::tile_start`]); see [`Context::shade`].
     pub(crate) fn pixel(&self, x: u32, y: u32, start: Option<Option<f32>>, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
-        let ray = self.basis.ray_through(self.screen_x[x as usize], self.screen_y[y as usize]);
-        stats.rays += 1;
+        let ray = self.ray(x, y);
         if self.mode == Mode::Steps {
+            stats.rays += 1;
             let steps = self.octree.trace_steps(&ray, Span::default());
             stats.steps += u64::from(steps);
             stats.max_steps = stats.max_steps.max(steps);
             let rgb = if steps == 0 { [0, 0, 0] } else { turbo(steps as f32 / self.steps_scale) };
             return (rgb, Vec3::splat(steps as f32));
         }
-        let span = Span { t_min: start.flatten().unwrap_or(0.0), t_max: f32::INFINITY };
         let hit = if start == Some(None) {
             None
         } else if self.float_traversal {
-            self.octree.trace_float(&ray, span)
+            self.octree.trace_float(&ray, Self::span(start))
         } else {
-            self.octree.trace(&ray, span)
+            self.octree.trace(&ray, Self::span(start))
         };
-        if let Some(h) = &hit {
+        self.shade(&ray, hit.as_ref(), stats)
+    }
+
+    /// The span of a tile's primary rays: from the beam bound on.
+    pub(crate) fn span(start: Option<Option<f32>>) -> Span {
+        Span { t_min: start.flatten().unwrap_or(0.0), t_max: f32::INFINITY }
+    }
+
+    /// What the pixel of primary ray `ray` shows, given its first hit: its 8-bit sRGB colour and
+    /// the linear value behind it (radiance for `shaded`, distance for `depth`, the normal, 0/1
+    /// for `mask`). Not for the `steps` mode.
+    pub(crate) fn shade(&self, ray: &Ray, hit: Option<&Hit>, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
+        stats.rays += 1;
+        if let Some(h) = hit {
             stats.hits += 1;
             stats.steps += u64::from(h.steps);
             stats.max_steps = stats.max_steps.max(h.steps);
         }
         let bytes = |rgb: [u8; 3]| (rgb, Vec3::from_array(rgb.map(|c| c as f32 / 255.0)));
-        match (self.mode, &hit) {
+        match (self.mode, hit) {
             (Mode::Primary, None) => bytes(PRIMARY_BACKGROUND),
             (Mode::Primary, Some(h)) => bytes(primary(h)),
             (Mode::Mask, h) => bytes(if h.is_some() { [255; 3] } else { [0; 3] }),
@@ -193,7 +215,7 @@ impl<'a> Context<'a> {
             (Mode::Shaded, h) => {
                 let radiance = match h {
                     None => self.sky.background(ray.dir),
-                    Some(h) => self.shaded(&ray, h, stats),
+                    Some(h) => self.shaded(ray, h, stats),
                 };
                 (linear_to_rgb(aces(radiance)), radiance)
             }

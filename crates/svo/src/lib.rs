@@ -8,7 +8,8 @@
 //!   Morton order; it uploads unchanged to a GPU storage buffer.
 //! - Traversal of the packed octree: [`PackedOctree::trace`] (first hit),
 //!   [`PackedOctree::occluded`] (any hit, for shadows), [`PackedOctree::trace_exit`] (where a ray
-//!   inside solid voxels leaves them), in 32-bit fixed point ([`traverse`]), and
+//!   inside solid voxels leaves them), in 32-bit fixed point ([`traverse`]);
+//!   [`PackedOctree::trace_batch`], the same first hits for many rays, eight walked side by side; and
 //!   [`PackedOctree::trace_float`], the float-coordinate variant kept for comparison.
 //! - [`MaterialTable`]: what each voxel material id means (diffuse, metal, glass, emission).
 //! - [`reference`](mod@reference): a dense grid and an Amanatides–Woo DDA, the oracle for the tests.
@@ -27,6 +28,7 @@ mod packed;
 mod ray;
 pub mod reference;
 pub mod traverse;
+mod traverse_batch;
 mod traverse_float;
 mod voxel;
 mod writer;

@@ -295,6 +295,32 @@ fn compare(ray: &Ray, span: Span, dense: &DenseGrid, r: Option<RefHit>, h: Optio
 
 const RAYS_PER_SCENE: usize = 250;
 
+/// `trace_batch` returns, bit for bit, the hits of `trace` ray by ray (steps included), with the
+/// whole span and with a shared clipped one, near and far pointers.
+fn batch_matches_single_rays(
+    packed: &PackedOctree,
+    far: &PackedOctree,
+    n: f64,
+    seed: u64,
+) -> Result<(), TestCaseError> {
+    let mut rng = Rng(seed ^ 0xba7c4);
+    let rays: Vec<Ray> = (0..RAYS_PER_SCENE).map(|_| random_ray(&mut rng, n).0).collect();
+    let clipped = Span { t_min: (rng.f64() * n * 0.5) as f32, t_max: (rng.f64() * n * 3.0) as f32 };
+    for span in [Span::default(), clipped] {
+        for oct in [packed, far] {
+            // Batch lengths that leave lanes idle at the end, and one shorter than the lanes.
+            for len in [rays.len(), 5] {
+                let mut hits = vec![None; len];
+                oct.trace_batch(&rays[..len], span, &mut hits);
+                for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
+                    prop_assert_eq!(*hit, oct.trace(ray, span), "ray {} {:?} {:?}", i, ray, span);
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 50, ..ProptestConfig::default() })]
 
@@ -326,6 +352,7 @@ proptest! {
                 .map_err(|e| TestCaseError::fail(format!("float walk, ray {i} {ray:?} {span:?}: {e}")))?;
         }
         prop_assert!(ties * 100 <= generic.max(100), "{} of {} generic rays were ties", ties, generic);
+        batch_matches_single_rays(&packed, &far, n, seed)?;
     }
 
     /// The inverse walk leaves solid voxels where the first-hit walk of the complement scene
