@@ -1,0 +1,384 @@
+//! The AVX2 kernel: eight lanes in 256-bit registers, and the eight-ray setup both kernels use.
+//! AVX2 lacks unsigned conversions, leading-zero counts and scatters; the helpers below build
+//! them from what it has, exactly where exactness matters.
+
+use super::lanes::{Lanes, NO_AXIS, RayStart};
+use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
+use crate::packed::PackedOctree;
+use crate::ray::{Hit, Ray, Span};
+use crate::traverse::setup;
+use std::arch::x86_64::*;
+
+const LANES: usize = 8;
+type U = [u32; LANES];
+type F = [f32; LANES];
+
+/// The AVX2 kernel.
+pub(super) struct Kernel;
+
+impl super::lanes::Kernel<LANES> for Kernel {
+    #[inline]
+    unsafe fn step(cells: &[u32], s: &mut Lanes<LANES>) -> (u32, u32, U) {
+        // SAFETY: the caller guarantees the features.
+        unsafe { step(cells, s) }
+    }
+
+    #[inline]
+    unsafe fn put(field: &mut U, lane: usize, v: u32) {
+        // SAFETY: the caller guarantees AVX2.
+        unsafe { put(field, lane, v) }
+    }
+}
+
+/// The batch walk with this kernel.
+#[target_feature(enable = "avx2")]
+pub(super) fn trace_all(oct: &PackedOctree, rays: &[Ray], span: Span, hits: &mut [Option<Hit>]) {
+    // SAFETY: compiled for (and only called on CPUs with) the kernel's features; the caller
+    // checked the buffer's size.
+    unsafe { super::lanes::drive::<Kernel, LANES>(oct, rays, span, hits) }
+}
+
+#[target_feature(enable = "avx2")]
+fn put(field: &mut U, lane: usize, v: u32) {
+    let here = _mm256_cmpeq_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), splat(lane as u32));
+    st(field, select(here, splat(v), ld(field)));
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn ld(a: &U) -> __m256i {
+    // SAFETY: `a` is 32 readable bytes.
+    unsafe { _mm256_loadu_si256(a.as_ptr().cast()) }
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn st(a: &mut U, v: __m256i) {
+    // SAFETY: `a` is 32 writable bytes.
+    unsafe { _mm256_storeu_si256(a.as_mut_ptr().cast(), v) }
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn ldf(a: &F) -> __m256 {
+    // SAFETY: `a` is 32 readable bytes.
+    unsafe { _mm256_loadu_ps(a.as_ptr()) }
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn stf(a: &mut F, v: __m256) {
+    // SAFETY: `a` is 32 writable bytes.
+    unsafe { _mm256_storeu_ps(a.as_mut_ptr(), v) }
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn splat(v: u32) -> __m256i {
+    _mm256_set1_epi32(v as i32)
+}
+
+/// `a ? b : c` lane by lane, for masks of all ones or zeros.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn select(mask: __m256i, b: __m256i, c: __m256i) -> __m256i {
+    _mm256_blendv_epi8(c, b, mask)
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn select_ps(mask: __m256i, b: __m256, c: __m256) -> __m256 {
+    _mm256_blendv_ps(c, b, _mm256_castsi256_ps(mask))
+}
+
+/// `v as f32` for unsigned lanes, rounded as the scalar conversion rounds: both halves
+/// convert exactly and the one addition rounds once.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn u32_to_f32(v: __m256i) -> __m256 {
+    let hi = _mm256_cvtepi32_ps(_mm256_srli_epi32::<16>(v));
+    let lo = _mm256_cvtepi32_ps(_mm256_and_si256(v, splat(0xFFFF)));
+    _mm256_add_ps(_mm256_mul_ps(hi, _mm256_set1_ps(65536.0)), lo)
+}
+
+/// `x as u32` for lanes `x >= 0` (not NaN): truncated, saturating at `u32::MAX`.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn f32_to_u32(x: __m256) -> __m256i {
+    let two31 = _mm256_set1_ps(2147483648.0);
+    let big = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GE_OQ>(x, two31));
+    let huge = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GE_OQ>(x, _mm256_set1_ps(4294967296.0)));
+    let low = _mm256_sub_ps(x, _mm256_and_ps(_mm256_castsi256_ps(big), two31));
+    let v = _mm256_xor_si256(_mm256_cvttps_epi32(low), _mm256_and_si256(big, splat(1 << 31)));
+    _mm256_or_si256(v, huge)
+}
+
+/// `a.saturating_add(b)` for unsigned lanes.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn saturating_add(a: __m256i, b: __m256i) -> __m256i {
+    let sum = _mm256_add_epi32(a, b);
+    let fits = _mm256_cmpeq_epi32(_mm256_max_epu32(sum, a), sum);
+    select(fits, sum, splat(u32::MAX))
+}
+
+/// A lower bound on `leading_zeros` of each lane (exact unless rounding to float carries
+/// into the next power of two, which can only make it one smaller): from the float
+/// exponent. Popping to a shallower ancestor than needed changes nothing but one more
+/// descent.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn leading_zeros_at_most(v: __m256i) -> __m256i {
+    let exponent = _mm256_and_si256(_mm256_srli_epi32::<23>(_mm256_castps_si256(_mm256_cvtepi32_ps(v))), splat(0xFF));
+    let lz = _mm256_sub_epi32(splat(158), exponent);
+    // Lanes with the top bit set read as negative: no leading zeros.
+    select(_mm256_cmpgt_epi32(_mm256_setzero_si256(), v), _mm256_setzero_si256(), lz)
+}
+
+/// One step of every busy lane: `traverse::march`'s loop body, its branches turned into
+/// selections. Returns the lanes that finished (bit `i` for lane `i`), those of them that
+/// stopped on a voxel, and the cell each lane stood on.
+#[target_feature(enable = "avx2")]
+fn step(cells: &[u32], s: &mut Lanes<LANES>) -> (u32, u32, U) {
+    let one = splat(1);
+    let busy = ld(&s.busy);
+    let level = ld(&s.level);
+    let grid = ld(&s.grid);
+    let pos = [ld(&s.pos[0]), ld(&s.pos[1]), ld(&s.pos[2])];
+    let origin = [ld(&s.origin[0]), ld(&s.origin[1]), ld(&s.origin[2])];
+
+    // Descend one level, or find the cell the lane stands on.
+    let b = _mm256_sub_epi32(splat(31), level);
+    let bit = |p: __m256i| _mm256_and_si256(_mm256_srlv_epi32(p, b), one);
+    let octant = _mm256_or_si256(
+        bit(pos[0]),
+        _mm256_or_si256(_mm256_slli_epi32::<1>(bit(pos[1])), _mm256_slli_epi32::<2>(bit(pos[2]))),
+    );
+    let octant = _mm256_xor_si256(octant, ld(&s.mirror));
+    // Indices clamped into the buffer (which `trace_batch` keeps under 2^31 cells), so that
+    // idle lanes and damaged buffers cannot read outside it.
+    let last = splat((cells.len() - 1) as u32);
+    let index = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32::<3>(grid), grid), _mm256_add_epi32(octant, one));
+    let index = _mm256_min_epu32(index, last);
+    // SAFETY: every index is at most `cells.len() - 1`.
+    let cell = unsafe { _mm256_i32gather_epi32::<4>(cells.as_ptr().cast(), index) };
+    let ty = _mm256_srli_epi32::<{ TYPE_SHIFT as i32 }>(cell);
+    let is_far = _mm256_cmpeq_epi32(ty, splat(TYPE_FAR));
+    let is_branch = _mm256_or_si256(_mm256_cmpeq_epi32(ty, one), is_far);
+    let is_voxel = _mm256_cmpgt_epi32(ty, splat(TYPE_FAR));
+    let mut child = _mm256_add_epi32(grid, _mm256_and_si256(cell, splat(PAYLOAD_MASK)));
+    let far_lanes = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_and_si256(is_far, busy))) as u32;
+    if far_lanes != 0 {
+        let (mut c, mut o) = ([0u32; LANES], [0u32; LANES]);
+        st(&mut c, child);
+        st(&mut o, octant);
+        for i in 0..LANES {
+            if far_lanes >> i & 1 == 1 {
+                c[i] = cells[c[i] as usize * 9 + 1 + o[i] as usize];
+            }
+        }
+        child = ld(&c);
+    }
+
+    // Advance: leave the cell of side 2^(31 - level) through its exit face.
+    let next_level = _mm256_add_epi32(level, one);
+    let mask = _mm256_srlv_epi32(splat(u32::MAX), next_level);
+    let hi = [_mm256_or_si256(pos[0], mask), _mm256_or_si256(pos[1], mask), _mm256_or_si256(pos[2], mask)];
+    let inv = [ldf(&s.inv[0]), ldf(&s.inv[1]), ldf(&s.inv[2])];
+    let exit_t = |a: usize| {
+        let d = u32_to_f32(_mm256_sub_epi32(hi[a], origin[a]));
+        _mm256_mul_ps(_mm256_add_ps(d, _mm256_set1_ps(1.0)), inv[a])
+    };
+    let tt = [exit_t(0), exit_t(1), exit_t(2)];
+    let le = |a: __m256, b: __m256| _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(a, b));
+    let x_first = _mm256_and_si256(le(tt[0], tt[1]), le(tt[0], tt[2]));
+    let y_first = _mm256_andnot_si256(x_first, le(tt[1], tt[2]));
+    let z_first = _mm256_andnot_si256(_mm256_or_si256(x_first, y_first), splat(u32::MAX));
+    let first = [x_first, y_first, z_first];
+    let t_next = select_ps(x_first, tt[0], select_ps(y_first, tt[1], tt[2]));
+    let hi_axis = select(x_first, hi[0], select(y_first, hi[1], hi[2]));
+    let axis = select(x_first, splat(0), select(y_first, one, splat(2)));
+    let beyond = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(t_next, ldf(&s.t_max)));
+    let ends = _mm256_or_si256(beyond, _mm256_cmpeq_epi32(hi_axis, splat(u32::MAX)));
+    let dfx = [ldf(&s.dfx[0]), ldf(&s.dfx[1]), ldf(&s.dfx[2])];
+    let mut next = [_mm256_setzero_si256(); 3];
+    let mut diff = _mm256_setzero_si256();
+    for a in 0..3 {
+        let along = saturating_add(origin[a], f32_to_u32(_mm256_mul_ps(t_next, dfx[a])));
+        let along = _mm256_min_epu32(_mm256_max_epu32(along, pos[a]), hi[a]);
+        next[a] = select(first[a], _mm256_add_epi32(hi[a], one), along);
+        diff = _mm256_or_si256(diff, _mm256_xor_si256(pos[a], next[a]));
+    }
+    // Pop: the deepest grid holding both positions is at level = leading zeros of the difference.
+    let popped = _mm256_min_epi32(level, leading_zeros_at_most(diff));
+
+    // The lane stacks: push the child one level up (dead data for lanes that do not
+    // descend), then read the grid each lane pops to.
+    let (mut up, mut c) = ([0u32; LANES], [0u32; LANES]);
+    st(&mut up, _mm256_min_epu32(next_level, splat(MAX_DEPTH)));
+    st(&mut c, child);
+    for i in 0..LANES {
+        s.stack[up[i] as usize][i] = c[i];
+    }
+    // Scalar loads, not a gather: they take their data straight from the stores above.
+    let mut row = [0u32; LANES];
+    st(&mut row, _mm256_min_epu32(popped, splat(MAX_DEPTH)));
+    // Built in registers: a vector load of eight single-lane stores would stall.
+    let g = |i: usize| s.stack[row[i] as usize][i] as i32;
+    let popped_grid = _mm256_setr_epi32(g(0), g(1), g(2), g(3), g(4), g(5), g(6), g(7));
+
+    let descends = _mm256_and_si256(busy, is_branch);
+    let visits = _mm256_andnot_si256(is_branch, busy);
+    let stops = _mm256_and_si256(visits, is_voxel);
+    let empty = _mm256_andnot_si256(is_voxel, visits);
+    let leaves = _mm256_and_si256(empty, ends);
+    let advances = _mm256_andnot_si256(ends, empty);
+    let steps = _mm256_sub_epi32(ld(&s.steps), visits);
+    st(&mut s.steps, steps);
+    st(&mut s.grid, select(descends, child, select(advances, popped_grid, grid)));
+    st(&mut s.level, select(descends, next_level, select(advances, popped, level)));
+    for a in 0..3 {
+        st(&mut s.pos[a], select(advances, next[a], pos[a]));
+    }
+    let t = select_ps(advances, t_next, ldf(&s.t));
+    stf(&mut s.t, t);
+    let axis = select(advances, axis, ld(&s.axis));
+    st(&mut s.axis, axis);
+    let done = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_or_si256(stops, leaves))) as u32;
+    let hit = _mm256_movemask_ps(_mm256_castsi256_ps(stops)) as u32;
+    let mut cell_out = [0u32; LANES];
+    st(&mut cell_out, cell);
+    (done, hit, cell_out)
+}
+
+/// [`setup`] of eight rays at once, for rays whose origin and direction are finite and
+/// whose direction has no zero component (the others, and spans with NaN or infinite
+/// `t_min`, go through the scalar `setup`): the same float operations in the same order,
+/// so the same starts bit for bit. Writes `out[i]` and returns the mask of rays that
+/// reach the cube within the span.
+#[target_feature(enable = "avx2")]
+pub(super) fn setup8(rays: &[Ray], span: Span, depth: u32, out: &mut [RayStart]) -> u32 {
+    let scale_fx = (1u64 << (32 - depth)) as f32;
+    let (mut o, mut d) = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
+    for (i, r) in rays.iter().enumerate() {
+        for a in 0..3 {
+            o[a][i] = r.origin[a];
+            d[a][i] = r.dir[a];
+        }
+    }
+    let inf = _mm256_set1_ps(f32::INFINITY);
+    let abs = |v: __m256| _mm256_and_ps(v, _mm256_castsi256_ps(splat(0x7FFF_FFFF)));
+    let o = [ldf(&o[0]), ldf(&o[1]), ldf(&o[2])];
+    let d = [ldf(&d[0]), ldf(&d[1]), ldf(&d[2])];
+    let m = _mm256_max_ps(_mm256_max_ps(abs(d[0]), abs(d[1])), abs(d[2]));
+    let dn = [_mm256_div_ps(d[0], m), _mm256_div_ps(d[1], m), _mm256_div_ps(d[2], m)];
+    let mut usual = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_TRUE_UQ>(inf, inf));
+    for a in 0..3 {
+        let finite =
+            _mm256_and_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(abs(o[a]), inf), _mm256_cmp_ps::<_CMP_LT_OQ>(abs(d[a]), inf));
+        // Zero after the division too (an underflow): the scalar code's parallel-axis case.
+        let nonzero = _mm256_cmp_ps::<_CMP_NEQ_OQ>(dn[a], _mm256_setzero_ps());
+        usual = _mm256_and_si256(usual, _mm256_castps_si256(_mm256_and_ps(finite, nonzero)));
+    }
+    let t_lo = _mm256_mul_ps(_mm256_set1_ps(span.t_min), m);
+    let t_hi = _mm256_mul_ps(_mm256_set1_ps(span.t_max), m);
+    let n = _mm256_set1_ps((1u64 << depth) as f32);
+    let zero = _mm256_setzero_ps();
+    let (mut near, mut far, mut near_axis) = (_mm256_set1_ps(f32::NEG_INFINITY), inf, splat(NO_AXIS));
+    let mut negative = [_mm256_setzero_si256(); 3];
+    for a in 0..3 {
+        let inv = _mm256_div_ps(_mm256_set1_ps(1.0), dn[a]);
+        let t0 = _mm256_mul_ps(_mm256_sub_ps(zero, o[a]), inv);
+        let t1 = _mm256_mul_ps(_mm256_sub_ps(n, o[a]), inv);
+        let up = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(dn[a], zero));
+        negative[a] = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LT_OQ>(dn[a], zero));
+        let tn = select_ps(up, t0, t1);
+        let tf = select_ps(up, t1, t0);
+        // `tn > near` and `far.min(tf)` as the scalar code has them, NaN included.
+        let nearer = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(tn, near));
+        near = select_ps(nearer, tn, near);
+        near_axis = select(nearer, splat(a as u32), near_axis);
+        let closer = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LT_OQ>(tf, far));
+        far = select_ps(closer, tf, far);
+    }
+    let entered = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GE_OQ>(near, t_lo));
+    let entry = select(entered, near_axis, splat(NO_AXIS));
+    let t_start = select_ps(_mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(near, t_lo)), near, t_lo);
+    let misses = _mm256_or_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(t_start, far), _mm256_cmp_ps::<_CMP_GT_OQ>(t_start, t_hi));
+    let hits = _mm256_andnot_si256(_mm256_castps_si256(misses), usual);
+
+    // The start point in f64, four lanes at a time, mirrored in fixed point.
+    let scale = _mm256_set1_pd(f64::from(1u32 << (31 - depth)) * 2.0);
+    let full = _mm256_set1_pd((1u64 << 32) as f64);
+    let two31 = _mm256_set1_pd(2147483648.0);
+    let mut fx = [_mm256_setzero_si256(); 3];
+    for a in 0..3 {
+        let half = |h: __m128, hd: __m128, ht: __m128, neg: __m128i| {
+            let w = _mm256_add_pd(_mm256_cvtps_pd(h), _mm256_mul_pd(_mm256_cvtps_pd(hd), _mm256_cvtps_pd(ht)));
+            let w = _mm256_min_pd(_mm256_max_pd(_mm256_mul_pd(w, scale), _mm256_setzero_pd()), full);
+            let down = _mm256_round_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(w);
+            let up = _mm256_round_pd::<{ _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC }>(w);
+            let neg = _mm256_cvtepi32_epi64(neg);
+            let v = _mm256_blendv_pd(down, _mm256_sub_pd(full, up), _mm256_castsi256_pd(neg));
+            let v = _mm256_min_pd(v, _mm256_set1_pd(u32::MAX as f64));
+            _mm_xor_si128(_mm256_cvttpd_epi32(_mm256_sub_pd(v, two31)), _mm_set1_epi32(i32::MIN))
+        };
+        let lo = half(
+            _mm256_castps256_ps128(o[a]),
+            _mm256_castps256_ps128(dn[a]),
+            _mm256_castps256_ps128(t_start),
+            _mm256_castsi256_si128(negative[a]),
+        );
+        let hi = half(
+            _mm256_extractf128_ps::<1>(o[a]),
+            _mm256_extractf128_ps::<1>(dn[a]),
+            _mm256_extractf128_ps::<1>(t_start),
+            _mm256_extracti128_si256::<1>(negative[a]),
+        );
+        let v = _mm256_set_m128i(hi, lo);
+        // The entry face's coordinate is exactly the cube's boundary.
+        fx[a] = _mm256_andnot_si256(_mm256_cmpeq_epi32(entry, splat(a as u32)), v);
+    }
+    let mirror = _mm256_or_si256(
+        _mm256_and_si256(negative[0], splat(1)),
+        _mm256_or_si256(_mm256_and_si256(negative[1], splat(2)), _mm256_and_si256(negative[2], splat(4))),
+    );
+    let scale_fx = _mm256_set1_ps(scale_fx);
+    let dfx =
+        [_mm256_mul_ps(abs(dn[0]), scale_fx), _mm256_mul_ps(abs(dn[1]), scale_fx), _mm256_mul_ps(abs(dn[2]), scale_fx)];
+    let one_f = _mm256_set1_ps(1.0);
+    let inv = [_mm256_div_ps(one_f, dfx[0]), _mm256_div_ps(one_f, dfx[1]), _mm256_div_ps(one_f, dfx[2])];
+
+    let mut lanes_u = [[0u32; LANES]; 5];
+    let mut lanes_f = [[0f32; LANES]; 9];
+    for a in 0..3 {
+        st(&mut lanes_u[a], fx[a]);
+        stf(&mut lanes_f[a], dfx[a]);
+        stf(&mut lanes_f[3 + a], inv[a]);
+    }
+    st(&mut lanes_u[3], mirror);
+    st(&mut lanes_u[4], entry);
+    stf(&mut lanes_f[6], t_start);
+    stf(&mut lanes_f[7], m);
+    stf(&mut lanes_f[8], _mm256_sub_ps(t_hi, t_start));
+    let usual = _mm256_movemask_ps(_mm256_castsi256_ps(usual)) as u32;
+    let mut reached = _mm256_movemask_ps(_mm256_castsi256_ps(hits)) as u32;
+    for (i, (r, ray)) in out.iter_mut().zip(rays).enumerate() {
+        if usual >> i & 1 == 1 {
+            *r = RayStart {
+                fx: [lanes_u[0][i], lanes_u[1][i], lanes_u[2][i]],
+                mirror: lanes_u[3][i],
+                dfx: [lanes_f[0][i], lanes_f[1][i], lanes_f[2][i]],
+                inv: [lanes_f[3][i], lanes_f[4][i], lanes_f[5][i]],
+                t_start: lanes_f[6][i],
+                t_scale: lanes_f[7][i],
+                t_max: lanes_f[8][i],
+                axis: lanes_u[4][i],
+            };
+        } else if let Some(s) = setup(ray, span, depth) {
+            *r = RayStart::new(&s, depth);
+            reached |= 1 << i;
+        }
+    }
+    reached & ((1u32 << rays.len()) - 1)
+}

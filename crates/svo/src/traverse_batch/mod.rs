@@ -1,0 +1,163 @@
+//! First hits of many rays at once: the fixed-point walk of [`traverse`](crate::traverse), run in
+//! SIMD lanes side by side (16 with AVX-512, 8 with AVX2), so that one instruction steps many rays.
+//!
+//! Each lane walks its own ray exactly as [`PackedOctree::trace`] does (same setup, same float
+//! formulas, same descend/advance/pop), so a batch returns the very hits, bit for bit, that the
+//! rays traced one by one return. What differs is the schedule:
+//!
+//! - the rays are set up eight at a time ([`avx2`]'s `setup8`), then each walk starts in its
+//!   first cell, found by a scalar descent that reuses the previous ray's ancestors (rays of a
+//!   batch start close together, so the lanes skip the steps from the root every ray takes);
+//! - every iteration moves every busy lane by one step: a lane on a branch descends one level, a
+//!   lane on an empty cell advances to the next cell and pops, a lane on a voxel is finished;
+//! - a lane that finishes (hit, left the cube, span over) takes the batch's next ray at once, so
+//!   lanes do not wait for the slowest ray of a packet; only the last few rays of a batch run
+//!   with idle lanes beside them;
+//! - two packets of lanes are stepped in turn, so that the out-of-order core overlaps the
+//!   latency of one packet's step (the cell gather, above all) with the other's work;
+//! - the ancestor stacks live side by side (`stack[level][lane]`); a lane only ever reads
+//!   levels at or below its own.
+//!
+//! The kernels are chosen at run time (x86-64 only). Without AVX2, or for a buffer over 2^31
+//! cells (past 32-bit gather indices), the rays are traced one by one with
+//! [`PackedOctree::trace`]: the same hits either way.
+
+use crate::packed::PackedOctree;
+use crate::ray::{Hit, Ray, Span};
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+#[cfg(target_arch = "x86_64")]
+mod lanes;
+
+impl PackedOctree {
+    /// The first voxel along each ray within `span`, into `hits` (one per ray): the same hits as
+    /// [`PackedOctree::trace`] of each ray, found many rays at a time (see the module doc).
+    /// Coherent rays (a tile of primary rays) gain the most.
+    ///
+    /// # Panics
+    /// If `hits` is not as long as `rays`.
+    pub fn trace_batch(&self, rays: &[Ray], span: Span, hits: &mut [Option<Hit>]) {
+        assert_eq!(rays.len(), hits.len(), "one hit slot per ray");
+        #[cfg(target_arch = "x86_64")]
+        if self.cells().len() <= i32::MAX as usize {
+            match lanes::Isa::detect() {
+                // SAFETY: the kernel's features were detected.
+                Some(lanes::Isa::Avx512) => return unsafe { avx512::trace_all(self, rays, span, hits) },
+                // SAFETY: as above.
+                Some(lanes::Isa::Avx2) => return unsafe { avx2::trace_all(self, rays, span, hits) },
+                None => {}
+            }
+        }
+        for (ray, hit) in rays.iter().zip(hits) {
+            *hit = self.trace(ray, span);
+        }
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::lanes::Isa;
+    use super::{avx2, avx512};
+    use crate::{Hit, Octree, PackOptions, PackedOctree, Ray, Span, Voxel};
+    use glam::Vec3;
+
+    struct Rng(u64);
+
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            self.0
+        }
+        fn unit(&mut self) -> f32 {
+            (self.next() >> 40) as f32 / (1u64 << 24) as f32
+        }
+    }
+
+    /// Rays of the kinds that reach every branch of the setup and the walk: from outside and
+    /// inside, axis-parallel (zero components), along boundary planes, tiny and huge.
+    fn rays(rng: &mut Rng, n: f32, count: usize) -> Vec<Ray> {
+        (0..count)
+            .map(|i| {
+                let mut o = Vec3::new(rng.unit(), rng.unit(), rng.unit()) * n * 3.0 - n;
+                let mut d = Vec3::new(rng.unit(), rng.unit(), rng.unit()) * 2.0 - 1.0;
+                match i % 6 {
+                    1 => d[i % 3] = 0.0,
+                    2 => o = o.floor(),
+                    3 => d *= 1e-30,
+                    4 => d *= 1e20,
+                    _ => {}
+                }
+                if i % 5 == 0 {
+                    d = (Vec3::splat(n / 2.0) - o) + d;
+                }
+                Ray::new(o, d)
+            })
+            .collect()
+    }
+
+    /// Every kernel this CPU runs finds, bit for bit, the hits `trace` finds ray by ray.
+    #[test]
+    fn every_kernel_matches_single_rays() {
+        let isas: Vec<Isa> = [Isa::Avx512, Isa::Avx2]
+            .into_iter()
+            .filter(|isa| match isa {
+                Isa::Avx512 => {
+                    std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512cd")
+                }
+                Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            })
+            .filter(|_| std::arch::is_x86_feature_detected!("avx2"))
+            .collect();
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        let (mut checked, mut hits) = (0, 0);
+        for scene in 0..24 {
+            let depth = 1 + scene % 7;
+            let side = 1u32 << depth;
+            let density = [0.02, 0.2, 0.6][scene as usize % 3];
+            let mut tree = Octree::new(depth).unwrap();
+            for x in 0..side {
+                for y in 0..side {
+                    for z in 0..side {
+                        if rng.unit() < density {
+                            tree.insert(x, y, z, Voxel::new([x as u8, y as u8, z as u8], (x % 3) as u8).unwrap())
+                                .unwrap();
+                        }
+                    }
+                }
+            }
+            let near = PackedOctree::from_octree(&tree).unwrap();
+            let far = PackedOctree::from_octree_with(&tree, PackOptions { max_near_offset: 2 }).unwrap();
+            let rays = rays(&mut rng, side as f32, 300);
+            let clipped = Span { t_min: side as f32 * 0.3, t_max: side as f32 * 2.0 };
+            for oct in [&near, &far] {
+                for span in [Span::default(), clipped, Span { t_min: f32::NEG_INFINITY, t_max: f32::NAN }] {
+                    let want: Vec<Option<Hit>> = rays.iter().map(|r| oct.trace(r, span)).collect();
+                    hits += want.iter().flatten().count();
+                    for &isa in &isas {
+                        for len in [rays.len(), 5] {
+                            let mut got = vec![None; len];
+                            // SAFETY: the features were detected above; the buffers are small.
+                            unsafe {
+                                match isa {
+                                    Isa::Avx512 => avx512::trace_all(oct, &rays[..len], span, &mut got),
+                                    Isa::Avx2 => avx2::trace_all(oct, &rays[..len], span, &mut got),
+                                }
+                            }
+                            for i in 0..len {
+                                assert_eq!(got[i], want[i], "{isa:?}, depth {depth}, ray {i} {:?} {span:?}", rays[i]);
+                            }
+                            checked += len;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(hits > 5000, "only {hits} hits to compare");
+        assert!(isas.is_empty() || checked > 0);
+    }
+}
