@@ -109,32 +109,36 @@ pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Fr
             let (x0, y0) = ((i % tiles_x) * TILE, (i / tiles_x) * TILE);
             let (x1, y1) = ((x0 + TILE).min(opts.width), (y0 + TILE).min(opts.height));
             let n = ((x1 - x0) * (y1 - y0) * 3) as usize;
-            let mut rgb = Vec::with_capacity(n);
-            let mut linear = Vec::with_capacity(if opts.linear { n } else { 0 });
+            let mut rgb = vec![0u8; n];
+            let mut linear = vec![0f32; if opts.linear { n } else { 0 }];
             let mut stats = FrameStats::default();
             // One beam pre-pass per tile (8x8 beams measured slower: more pre-pass, little gain).
             let start = ctx.tile_start(x0, y0, x1, y1);
-            let mut put = |(bytes, value): ([u8; 3], glam::Vec3)| {
-                rgb.extend_from_slice(&bytes);
+            let mut put = |i: usize, (bytes, value): ([u8; 3], glam::Vec3)| {
+                rgb[i * 3..i * 3 + 3].copy_from_slice(&bytes);
                 if opts.linear {
-                    linear.extend_from_slice(&value.to_array());
+                    linear[i * 3..i * 3 + 3].copy_from_slice(&value.to_array());
                 }
             };
             if ctx.batched() {
-                // The tile's rays walked together, eight at a time, then shaded in order.
-                let rays: Vec<Ray> =
-                    (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).map(|(x, y)| ctx.ray(x, y)).collect();
+                // The tile's rays walked together, many at a time, then shaded in order.
+                let mut rays: Vec<Ray> = Vec::with_capacity(n / 3);
+                for y in y0..y1 {
+                    ctx.row_rays(x0, x1, y, &mut rays);
+                }
                 let mut hits = vec![None; rays.len()];
                 if start != Some(None) {
                     scene.octree.trace_batch(&rays, shade::Context::span(start), &mut hits);
                 }
-                for (ray, hit) in rays.iter().zip(&hits) {
-                    put(ctx.shade(ray, hit.as_ref(), &mut stats));
+                for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
+                    put(i, ctx.shade(ray, hit.as_ref(), &mut stats));
                 }
             } else {
+                let mut i = 0;
                 for y in y0..y1 {
                     for x in x0..x1 {
-                        put(ctx.pixel(x, y, start, &mut stats));
+                        put(i, ctx.pixel(x, y, start, &mut stats));
+                        i += 1;
                     }
                 }
             }

@@ -88,6 +88,8 @@ pub(crate) struct Context<'a> {
     materials: &'a MaterialTable,
     basis: &'a CameraBasis,
     mode: Mode,
+    /// Whether the frame keeps linear values ([`RenderOptions::linear`]).
+    linear: bool,
     float_traversal: bool,
     sky: Sky,
     sun_dir: Vec3,
@@ -128,6 +130,7 @@ impl<'a> Context<'a> {
             materials: &scene.materials,
             basis,
             mode: opts.mode,
+            linear: opts.linear,
             float_traversal: opts.float_traversal,
             sky: opts.sky,
             sun_dir: opts.sky.sun_dir.normalize_or(Vec3::Z),
@@ -152,6 +155,11 @@ impl<'a> Context<'a> {
     /// The primary ray of pixel `(x, y)`, through its centre.
     pub(crate) fn ray(&self, x: u32, y: u32) -> Ray {
         self.basis.ray_through(self.screen_x[x as usize], self.screen_y[y as usize])
+    }
+
+    /// The primary rays of pixels `x0..x1` of row `y` ([`Context::ray`] of each), appended to `out`.
+    pub(crate) fn row_rays(&self, x0: u32, x1: u32, y: u32, out: &mut Vec<Ray>) {
+        self.basis.rays_through(&self.screen_x[x0 as usize..x1 as usize], self.screen_y[y as usize], out);
     }
 
     /// Whether the tile's rays are traced together ([`PackedOctree::trace_batch`]) before
@@ -190,6 +198,7 @@ impl<'a> Context<'a> {
     /// What the pixel of primary ray `ray` shows, given its first hit: its 8-bit sRGB colour and
     /// the linear value behind it (radiance for `shaded`, distance for `depth`, the normal, 0/1
     /// for `mask`). Not for the `steps` mode.
+    #[inline]
     pub(crate) fn shade(&self, ray: &Ray, hit: Option<&Hit>, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
         stats.rays += 1;
         if let Some(h) = hit {
@@ -197,7 +206,8 @@ impl<'a> Context<'a> {
             stats.steps += u64::from(h.steps);
             stats.max_steps = stats.max_steps.max(h.steps);
         }
-        let bytes = |rgb: [u8; 3]| (rgb, Vec3::from_array(rgb.map(|c| c as f32 / 255.0)));
+        // The linear value of an 8-bit mode only when the frame keeps it.
+        let bytes = |rgb: [u8; 3]| (rgb, if self.linear { Vec3::from_array(rgb.map(|c| c as f32 / 255.0)) } else { Vec3::ZERO });
         match (self.mode, hit) {
             (Mode::Primary, None) => bytes(PRIMARY_BACKGROUND),
             (Mode::Primary, Some(h)) => bytes(primary(h)),

@@ -147,6 +147,17 @@ impl CameraBasis {
         Ray::new(self.eye, d * (1.0 / d.length()))
     }
 
+    /// The rays [`CameraBasis::ray_through`] gives for screen coordinates `(sx, sy)`, each `sx` of
+    /// `xs` in turn, appended to `out`: the same rays bit for bit, in a loop the compiler can
+    /// vectorise (a renderer's row of pixels).
+    pub fn rays_through(&self, xs: &[f32], sy: f32, out: &mut Vec<Ray>) {
+        let up = self.up * sy;
+        out.extend(xs.iter().map(|&sx| {
+            let d = self.forward + self.right * sx + up;
+            Ray::new(self.eye, d * (1.0 / d.length()))
+        }));
+    }
+
     /// Image width.
     pub fn width(&self) -> u32 {
         self.width

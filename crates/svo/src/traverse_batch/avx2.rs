@@ -44,6 +44,27 @@ fn put(field: &mut U, lane: usize, v: u32) {
     st(field, select(here, splat(v), ld(field)));
 }
 
+/// `v`, hidden from the optimiser, so that a store of it stays a whole-vector store. (LLVM would
+/// turn a store of `select(mask, new, load(p))` to `p` into a masked store, and the next
+/// step's load of `p` cannot take its data from a masked store: it waits until the store is
+/// done.)
+#[inline]
+#[target_feature(enable = "avx2")]
+fn opaque(mut v: __m256i) -> __m256i {
+    // SAFETY: an empty template: nothing runs.
+    unsafe { std::arch::asm!("/* {0} */", inout(ymm_reg) v, options(pure, nomem, nostack, preserves_flags)) };
+    v
+}
+
+/// [`opaque`] for float lanes.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn opaque_f(mut v: __m256) -> __m256 {
+    // SAFETY: as above.
+    unsafe { std::arch::asm!("/* {0} */", inout(ymm_reg) v, options(pure, nomem, nostack, preserves_flags)) };
+    v
+}
+
 #[inline]
 #[target_feature(enable = "avx2")]
 fn ld(a: &U) -> __m256i {
@@ -54,6 +75,7 @@ fn ld(a: &U) -> __m256i {
 #[inline]
 #[target_feature(enable = "avx2")]
 fn st(a: &mut U, v: __m256i) {
+    let v = opaque(v);
     // SAFETY: `a` is 32 writable bytes.
     unsafe { _mm256_storeu_si256(a.as_mut_ptr().cast(), v) }
 }
@@ -68,6 +90,7 @@ fn ldf(a: &F) -> __m256 {
 #[inline]
 #[target_feature(enable = "avx2")]
 fn stf(a: &mut F, v: __m256) {
+    let v = opaque_f(v);
     // SAFETY: `a` is 32 writable bytes.
     unsafe { _mm256_storeu_ps(a.as_mut_ptr(), v) }
 }

@@ -38,6 +38,27 @@ pub(super) fn trace_all(oct: &PackedOctree, rays: &[Ray], span: Span, hits: &mut
     unsafe { super::lanes::drive::<Kernel, LANES>(oct, rays, span, hits) }
 }
 
+/// `v`, hidden from the optimiser, so that a store of it stays a whole-vector store. (LLVM would
+/// turn a store of `select(mask, new, load(p))` to `p` into a masked store, and the next
+/// step's load of `p` cannot take its data from a masked store: it waits until the store is
+/// done.)
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn opaque(mut v: __m512i) -> __m512i {
+    // SAFETY: an empty template: nothing runs.
+    unsafe { std::arch::asm!("/* {0} */", inout(zmm_reg) v, options(pure, nomem, nostack, preserves_flags)) };
+    v
+}
+
+/// [`opaque`] for float lanes.
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn opaque_f(mut v: __m512) -> __m512 {
+    // SAFETY: as above.
+    unsafe { std::arch::asm!("/* {0} */", inout(zmm_reg) v, options(pure, nomem, nostack, preserves_flags)) };
+    v
+}
+
 #[inline]
 #[target_feature(enable = "avx512f")]
 fn ld(a: &U) -> __m512i {
@@ -48,6 +69,7 @@ fn ld(a: &U) -> __m512i {
 #[inline]
 #[target_feature(enable = "avx512f")]
 fn st(a: &mut U, v: __m512i) {
+    let v = opaque(v);
     // SAFETY: `a` is 64 writable bytes.
     unsafe { _mm512_storeu_epi32(a.as_mut_ptr().cast(), v) }
 }
@@ -62,6 +84,7 @@ fn ldf(a: &F) -> __m512 {
 #[inline]
 #[target_feature(enable = "avx512f")]
 fn stf(a: &mut F, v: __m512) {
+    let v = opaque_f(v);
     // SAFETY: `a` is 64 writable bytes.
     unsafe { _mm512_storeu_ps(a.as_mut_ptr(), v) }
 }
@@ -84,44 +107,60 @@ fn lane_index() -> __m512i {
     _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)
 }
 
-/// One step of every busy lane (see [`super::lanes::Kernel::step`]).
+/// One step of every busy lane (see [`super::lanes::Kernel::step`]): first every lane descends
+/// to the leaf cell holding its position (a short loop of gathers that runs only as long as
+/// some lane still stands on a branch), then every lane on an empty leaf advances.
 #[target_feature(enable = "avx512f,avx512cd")]
 fn step(cells: &[u32], s: &mut Lanes<LANES>) -> (u32, u32, U) {
     let one = splat(1);
     let busy = _mm512_test_epi32_mask(ld(&s.busy), ld(&s.busy));
-    let level = ld(&s.level);
-    let grid = ld(&s.grid);
+    let mut level = ld(&s.level);
+    let mut grid = ld(&s.grid);
     let pos = [ld(&s.pos[0]), ld(&s.pos[1]), ld(&s.pos[2])];
     let origin = [ld(&s.origin[0]), ld(&s.origin[1]), ld(&s.origin[2])];
-
-    // Descend one level, or find the cell the lane stands on.
-    let b = _mm512_sub_epi32(splat(31), level);
-    let bit = |p: __m512i| _mm512_and_si512(_mm512_srlv_epi32(p, b), one);
-    let octant = _mm512_or_si512(
-        bit(pos[0]),
-        _mm512_or_si512(_mm512_slli_epi32::<1>(bit(pos[1])), _mm512_slli_epi32::<2>(bit(pos[2]))),
-    );
-    let octant = _mm512_xor_si512(octant, ld(&s.mirror));
+    let mirror = ld(&s.mirror);
+    let stack = s.stack.as_mut_ptr().cast::<i32>();
+    let slot = |row: __m512i| {
+        _mm512_add_epi32(_mm512_slli_epi32::<4>(_mm512_min_epu32(row, splat(MAX_DEPTH))), lane_index())
+    };
+    const _: () = assert!(STACK_ROWS == MAX_DEPTH as usize + 1);
     // Indices clamped into the buffer (under 2^31 cells, checked by `trace_batch`), so that
     // idle lanes and damaged buffers cannot read outside it.
     let last = splat((cells.len() - 1) as u32);
-    let index = _mm512_add_epi32(_mm512_add_epi32(_mm512_slli_epi32::<3>(grid), grid), _mm512_add_epi32(octant, one));
-    let index = _mm512_min_epu32(index, last);
-    // SAFETY: every index is at most `cells.len() - 1`.
-    let cell = unsafe { _mm512_i32gather_epi32::<4>(index, cells.as_ptr().cast()) };
-    let ty = _mm512_srli_epi32::<{ TYPE_SHIFT }>(cell);
-    let is_far = _mm512_cmpeq_epi32_mask(ty, splat(TYPE_FAR));
-    let is_branch = _mm512_cmpeq_epi32_mask(ty, one) | is_far;
-    let is_voxel = _mm512_cmpgt_epu32_mask(ty, splat(TYPE_FAR));
-    let mut child = _mm512_add_epi32(grid, _mm512_and_si512(cell, splat(PAYLOAD_MASK)));
-    let far = is_far & busy;
-    if far != 0 {
-        let index =
-            _mm512_add_epi32(_mm512_add_epi32(_mm512_slli_epi32::<3>(child), child), _mm512_add_epi32(octant, one));
-        let index = _mm512_min_epu32(index, last);
-        // SAFETY: as above.
-        child = unsafe { _mm512_mask_i32gather_epi32::<4>(child, far, index, cells.as_ptr().cast()) };
-    }
+    let cell_index = |grid: __m512i, octant: __m512i| {
+        let index = _mm512_add_epi32(_mm512_add_epi32(_mm512_slli_epi32::<3>(grid), grid), _mm512_add_epi32(octant, one));
+        _mm512_min_epu32(index, last)
+    };
+
+    // Descend to the leaf holding each lane's position.
+    let cell = loop {
+        let b = _mm512_sub_epi32(splat(31), level);
+        let bit = |p: __m512i| _mm512_and_si512(_mm512_srlv_epi32(p, b), one);
+        let octant = _mm512_or_si512(
+            bit(pos[0]),
+            _mm512_or_si512(_mm512_slli_epi32::<1>(bit(pos[1])), _mm512_slli_epi32::<2>(bit(pos[2]))),
+        );
+        let octant = _mm512_xor_si512(octant, mirror);
+        // SAFETY: every index is at most `cells.len() - 1`.
+        let cell = unsafe { _mm512_i32gather_epi32::<4>(cell_index(grid, octant), cells.as_ptr().cast()) };
+        let ty = _mm512_srli_epi32::<{ TYPE_SHIFT }>(cell);
+        let is_far = _mm512_cmpeq_epi32_mask(ty, splat(TYPE_FAR)) & busy;
+        let descends = (_mm512_cmpeq_epi32_mask(ty, one) & busy) | is_far;
+        if descends == 0 {
+            break cell;
+        }
+        let mut child = _mm512_add_epi32(grid, _mm512_and_si512(cell, splat(PAYLOAD_MASK)));
+        if is_far != 0 {
+            let index = cell_index(child, octant);
+            // SAFETY: as above.
+            child = unsafe { _mm512_mask_i32gather_epi32::<4>(child, is_far, index, cells.as_ptr().cast()) };
+        }
+        level = _mm512_mask_add_epi32(level, descends, level, one);
+        grid = _mm512_mask_mov_epi32(grid, descends, child);
+        // SAFETY: `slot` is `row * 16 + lane` with `row <= MAX_DEPTH`, inside `stack`.
+        unsafe { _mm512_mask_i32scatter_epi32::<4>(stack, descends, slot(level), child) };
+    };
+    let is_voxel = _mm512_cmpgt_epu32_mask(_mm512_srli_epi32::<{ TYPE_SHIFT }>(cell), splat(TYPE_FAR));
 
     // Advance: leave the cell of side 2^(31 - level) through its exit face.
     let next_level = _mm512_add_epi32(level, one);
@@ -160,28 +199,19 @@ fn step(cells: &[u32], s: &mut Lanes<LANES>) -> (u32, u32, U) {
     // Pop: the deepest grid holding both positions is at level = leading zeros of the difference.
     let popped = _mm512_min_epu32(level, _mm512_lzcnt_epi32(diff));
 
-    let descends = busy & is_branch;
-    let visits = busy & !is_branch;
-    let stops = visits & is_voxel;
-    let empty = visits & !is_voxel;
+    let stops = busy & is_voxel;
+    let empty = busy & !is_voxel;
     let leaves = empty & ends;
     let advances = empty & !ends;
-    // The lane stacks: push the child of the lanes that descend, read the grid of those that
-    // pop above their own level (the others stay in their grid).
-    let stack = s.stack.as_mut_ptr().cast::<i32>();
-    let slot =
-        |row: __m512i| _mm512_add_epi32(_mm512_slli_epi32::<4>(_mm512_min_epu32(row, splat(MAX_DEPTH))), lane_index());
-    const _: () = assert!(STACK_ROWS == MAX_DEPTH as usize + 1);
-    // SAFETY: `slot` is `row * 16 + lane` with `row <= MAX_DEPTH`, inside `stack`.
-    unsafe { _mm512_mask_i32scatter_epi32::<4>(stack, descends, slot(next_level), child) };
+    // The grid of the lanes that pop above their own level (the others stay in theirs).
     let pops = advances & _mm512_cmplt_epu32_mask(popped, level);
     // SAFETY: as above.
     let popped_grid = unsafe { _mm512_mask_i32gather_epi32::<4>(grid, pops, slot(popped), stack.cast_const()) };
 
     let steps = ld(&s.steps);
-    st(&mut s.steps, _mm512_mask_add_epi32(steps, visits, steps, one));
-    st(&mut s.grid, _mm512_mask_mov_epi32(_mm512_mask_mov_epi32(grid, advances, popped_grid), descends, child));
-    st(&mut s.level, _mm512_mask_mov_epi32(_mm512_mask_mov_epi32(level, advances, popped), descends, next_level));
+    st(&mut s.steps, _mm512_mask_add_epi32(steps, busy, steps, one));
+    st(&mut s.grid, _mm512_mask_mov_epi32(grid, advances, popped_grid));
+    st(&mut s.level, _mm512_mask_mov_epi32(level, advances, popped));
     for a in 0..3 {
         st(&mut s.pos[a], _mm512_mask_mov_epi32(pos[a], advances, next[a]));
     }
