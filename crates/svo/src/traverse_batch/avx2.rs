@@ -2,7 +2,7 @@
 //! AVX2 lacks unsigned conversions, leading-zero counts and scatters; the helpers below build
 //! them from what it has, exactly where exactness matters.
 
-use super::lanes::{Lanes, NO_AXIS, RayStart};
+use super::lanes::{Lanes, NO_AXIS, PACKETS, Starts};
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
@@ -18,9 +18,9 @@ pub(super) struct Kernel;
 
 impl super::lanes::Kernel<LANES> for Kernel {
     #[inline]
-    unsafe fn step(cells: &[u32], s: &mut Lanes<LANES>) -> (u32, u32, U) {
+    unsafe fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
         // SAFETY: the caller guarantees the features.
-        unsafe { step(cells, s) }
+        std::array::from_fn(|k| unsafe { step(cells, &mut s[k]) })
     }
 
     #[inline]
@@ -280,7 +280,7 @@ fn step(cells: &[u32], s: &mut Lanes<LANES>) -> (u32, u32, U) {
 /// so the same starts bit for bit. Writes `out[i]` and returns the mask of rays that
 /// reach the cube within the span.
 #[target_feature(enable = "avx2")]
-pub(super) fn setup8(rays: &[Ray], span: Span, depth: u32, out: &mut [RayStart]) -> u32 {
+pub(super) fn setup8(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at: usize) -> u32 {
     let scale_fx = (1u64 << (32 - depth)) as f32;
     let (mut o, mut d) = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
     for (i, r) in rays.iter().enumerate() {
@@ -372,34 +372,25 @@ pub(super) fn setup8(rays: &[Ray], span: Span, depth: u32, out: &mut [RayStart])
     let one_f = _mm256_set1_ps(1.0);
     let inv = [_mm256_div_ps(one_f, dfx[0]), _mm256_div_ps(one_f, dfx[1]), _mm256_div_ps(one_f, dfx[2])];
 
-    let mut lanes_u = [[0u32; LANES]; 5];
-    let mut lanes_f = [[0f32; LANES]; 9];
+    let put = |field: &mut Vec<u32>, v: __m256i| st((&mut field[at..at + LANES]).try_into().expect("eight lanes"), v);
+    let put_f = |field: &mut Vec<f32>, v: __m256| stf((&mut field[at..at + LANES]).try_into().expect("eight lanes"), v);
     for a in 0..3 {
-        st(&mut lanes_u[a], fx[a]);
-        stf(&mut lanes_f[a], dfx[a]);
-        stf(&mut lanes_f[3 + a], inv[a]);
+        put(&mut out.fx[a], fx[a]);
+        put_f(&mut out.dfx[a], dfx[a]);
+        put_f(&mut out.inv[a], inv[a]);
     }
-    st(&mut lanes_u[3], mirror);
-    st(&mut lanes_u[4], entry);
-    stf(&mut lanes_f[6], t_start);
-    stf(&mut lanes_f[7], m);
-    stf(&mut lanes_f[8], _mm256_sub_ps(t_hi, t_start));
+    put(&mut out.mirror, mirror);
+    put(&mut out.axis, entry);
+    put_f(&mut out.t_start, t_start);
+    put_f(&mut out.t_scale, m);
+    put_f(&mut out.t_max, _mm256_sub_ps(t_hi, t_start));
     let usual = _mm256_movemask_ps(_mm256_castsi256_ps(usual)) as u32;
-    let mut reached = _mm256_movemask_ps(_mm256_castsi256_ps(hits)) as u32;
-    for (i, (r, ray)) in out.iter_mut().zip(rays).enumerate() {
-        if usual >> i & 1 == 1 {
-            *r = RayStart {
-                fx: [lanes_u[0][i], lanes_u[1][i], lanes_u[2][i]],
-                mirror: lanes_u[3][i],
-                dfx: [lanes_f[0][i], lanes_f[1][i], lanes_f[2][i]],
-                inv: [lanes_f[3][i], lanes_f[4][i], lanes_f[5][i]],
-                t_start: lanes_f[6][i],
-                t_scale: lanes_f[7][i],
-                t_max: lanes_f[8][i],
-                axis: lanes_u[4][i],
-            };
-        } else if let Some(s) = setup(ray, span, depth) {
-            *r = RayStart::new(&s, depth);
+    let mut reached = _mm256_movemask_ps(_mm256_castsi256_ps(hits)) as u32 & usual;
+    for (i, ray) in rays.iter().enumerate() {
+        if usual >> i & 1 == 0
+            && let Some(s) = setup(ray, span, depth)
+        {
+            out.set(at + i, &s, depth);
             reached |= 1 << i;
         }
     }

@@ -3,7 +3,7 @@
 //! scatters, mask registers for every selection), so this step is the AVX2 one with each
 //! emulation replaced by the instruction it emulates.
 
-use super::lanes::{Lanes, STACK_ROWS};
+use super::lanes::{Found, Lanes, PACKETS, Queue, STACK_ROWS, Starts};
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
@@ -18,7 +18,7 @@ pub(super) struct Kernel;
 
 impl super::lanes::Kernel<LANES> for Kernel {
     #[inline]
-    unsafe fn step(cells: &[u32], s: &mut Lanes<LANES>) -> (u32, u32, U) {
+    unsafe fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
         // SAFETY: the caller guarantees the features.
         unsafe { step(cells, s) }
     }
@@ -28,6 +28,99 @@ impl super::lanes::Kernel<LANES> for Kernel {
         // SAFETY: the caller guarantees AVX-512 F.
         unsafe { put(field, lane, v) }
     }
+
+    #[inline]
+    unsafe fn retire(s: &Lanes<LANES>, hit: u32, cell: &U, found: &mut Found) {
+        // SAFETY: the caller guarantees AVX-512 F and room in `found`.
+        unsafe { retire(s, hit as __mmask16, cell, found) }
+    }
+
+    #[inline]
+    unsafe fn refill(s: &mut Lanes<LANES>, done: u32, queue: &mut Queue, starts: &Starts) -> u32 {
+        // SAFETY: the caller guarantees AVX-512 F.
+        unsafe { refill(s, done as __mmask16, queue, starts) }
+    }
+}
+
+/// Appends the lanes of `hit` to `found`, each field compressed into place by one instruction.
+///
+/// # Safety
+/// `found` has room for `hit.count_ones()` more hits.
+#[target_feature(enable = "avx512f")]
+unsafe fn retire(s: &Lanes<LANES>, hit: __mmask16, cell: &U, found: &mut Found) {
+    if hit == 0 {
+        return;
+    }
+    let at = found.len;
+    let n = hit.count_ones() as usize;
+    let put = |field: &mut Vec<u32>, v: __m512i| {
+        let room = &mut field[at..at + n];
+        // SAFETY: writes exactly `n` values, into `room`.
+        unsafe { _mm512_mask_compressstoreu_epi32(room.as_mut_ptr().cast(), hit, v) }
+    };
+    put(&mut found.ray, ld(&s.ray));
+    put(&mut found.cell, ld(cell));
+    for a in 0..3 {
+        put(&mut found.pos[a], ld(&s.pos[a]));
+    }
+    put(&mut found.axis, ld(&s.axis));
+    put(&mut found.steps, ld(&s.steps));
+    let t = &mut found.t[at..at + n];
+    // SAFETY: as above.
+    unsafe { _mm512_mask_compressstoreu_ps(t.as_mut_ptr().cast(), hit, ldf(&s.t)) };
+    found.len += n;
+}
+
+/// Gives the lanes of `done` the queue's next rays: their indices expanded into those lanes by
+/// one load, each field then gathered for just those lanes. Lanes left over go idle; returns
+/// how many.
+#[target_feature(enable = "avx512f")]
+fn refill(s: &mut Lanes<LANES>, done: __mmask16, queue: &mut Queue, starts: &Starts) -> u32 {
+    let left = queue.rays.len() - queue.next;
+    let mut fill = done;
+    while fill.count_ones() as usize > left {
+        fill &= !(1 << (15 - fill.leading_zeros()));
+    }
+    let n = fill.count_ones() as usize;
+    let next = &queue.rays[queue.next..queue.next + n];
+    // SAFETY: reads exactly `n` indices, from `next`.
+    let index = unsafe { _mm512_maskz_expandloadu_epi32(fill, next.as_ptr().cast()) };
+    queue.next += n;
+    // Every index is a ray of the batch, inside every field of `starts`.
+    let gather = |old: &U, field: &Vec<u32>| {
+        // SAFETY: the lanes of `fill` hold ray indices below `field.len()`.
+        unsafe { _mm512_mask_i32gather_epi32::<4>(ld(old), fill, index, field.as_ptr().cast()) }
+    };
+    let gather_f = |old: &F, field: &Vec<f32>| {
+        // SAFETY: as above.
+        unsafe { _mm512_mask_i32gather_ps::<4>(ldf(old), fill, index, field.as_ptr()) }
+    };
+    for a in 0..3 {
+        let fx = gather(&s.pos[a], &starts.fx[a]);
+        st(&mut s.pos[a], fx);
+        let origin = _mm512_mask_mov_epi32(ld(&s.origin[a]), fill, fx);
+        st(&mut s.origin[a], origin);
+        let dfx = gather_f(&s.dfx[a], &starts.dfx[a]);
+        stf(&mut s.dfx[a], dfx);
+        let inv = gather_f(&s.inv[a], &starts.inv[a]);
+        stf(&mut s.inv[a], inv);
+    }
+    let mirror = gather(&s.mirror, &starts.mirror);
+    st(&mut s.mirror, mirror);
+    let t_max = gather_f(&s.t_max, &starts.t_max);
+    stf(&mut s.t_max, t_max);
+    let axis = gather(&s.axis, &starts.axis);
+    st(&mut s.axis, axis);
+    let zero = _mm512_setzero_si512();
+    let ray = _mm512_mask_mov_epi32(ld(&s.ray), fill, index);
+    st(&mut s.ray, ray);
+    for field in [&mut s.level, &mut s.grid, &mut s.steps, super::lanes::bits_of(&mut s.t)] {
+        let v = _mm512_mask_mov_epi32(ld(field), fill, zero);
+        st(field, v);
+    }
+    let busy = _mm512_mask_mov_epi32(_mm512_mask_mov_epi32(ld(&s.busy), done, zero), fill, splat(u32::MAX));
+    st(&mut s.busy, busy);
+    (done & !fill).count_ones()
 }
 
 /// The batch walk with this kernel.
@@ -107,19 +200,22 @@ fn lane_index() -> __m512i {
     _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)
 }
 
-/// One step of every busy lane (see [`super::lanes::Kernel::step`]): first every lane descends
-/// to the leaf cell holding its position (a short loop of gathers that runs only as long as
-/// some lane still stands on a branch), then every lane on an empty leaf advances.
+/// One step of every busy lane of every packet (see [`super::lanes::Kernel::step`]): first
+/// every lane descends to the leaf cell holding its position (a short loop of gathers that runs
+/// only while some lane still stands on a branch), then every lane on an empty leaf advances.
+/// The packets' operations are interleaved, statement by statement, so that the core overlaps
+/// one packet's latencies (gathers, conversions) with the other's work.
 #[target_feature(enable = "avx512f,avx512cd")]
-fn step(cells: &[u32], s: &mut Lanes<LANES>) -> (u32, u32, U) {
+fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
+    use std::array::from_fn;
     let one = splat(1);
-    let busy = _mm512_test_epi32_mask(ld(&s.busy), ld(&s.busy));
-    let mut level = ld(&s.level);
-    let mut grid = ld(&s.grid);
-    let pos = [ld(&s.pos[0]), ld(&s.pos[1]), ld(&s.pos[2])];
-    let origin = [ld(&s.origin[0]), ld(&s.origin[1]), ld(&s.origin[2])];
-    let mirror = ld(&s.mirror);
-    let stack = s.stack.as_mut_ptr().cast::<i32>();
+    let busy: [__mmask16; PACKETS] = from_fn(|k| _mm512_test_epi32_mask(ld(&s[k].busy), ld(&s[k].busy)));
+    let mut level: [__m512i; PACKETS] = from_fn(|k| ld(&s[k].level));
+    let mut grid: [__m512i; PACKETS] = from_fn(|k| ld(&s[k].grid));
+    let pos: [[__m512i; 3]; PACKETS] = from_fn(|k| from_fn(|a| ld(&s[k].pos[a])));
+    let origin: [[__m512i; 3]; PACKETS] = from_fn(|k| from_fn(|a| ld(&s[k].origin[a])));
+    let mirror: [__m512i; PACKETS] = from_fn(|k| ld(&s[k].mirror));
+    let stack: [*mut i32; PACKETS] = from_fn(|k| s[k].stack.as_mut_ptr().cast::<i32>());
     let slot = |row: __m512i| {
         _mm512_add_epi32(_mm512_slli_epi32::<4>(_mm512_min_epu32(row, splat(MAX_DEPTH))), lane_index())
     };
@@ -133,93 +229,108 @@ fn step(cells: &[u32], s: &mut Lanes<LANES>) -> (u32, u32, U) {
     };
 
     // Descend to the leaf holding each lane's position.
-    let cell = loop {
-        let b = _mm512_sub_epi32(splat(31), level);
-        let bit = |p: __m512i| _mm512_and_si512(_mm512_srlv_epi32(p, b), one);
-        let octant = _mm512_or_si512(
-            bit(pos[0]),
-            _mm512_or_si512(_mm512_slli_epi32::<1>(bit(pos[1])), _mm512_slli_epi32::<2>(bit(pos[2]))),
-        );
-        let octant = _mm512_xor_si512(octant, mirror);
-        // SAFETY: every index is at most `cells.len() - 1`.
-        let cell = unsafe { _mm512_i32gather_epi32::<4>(cell_index(grid, octant), cells.as_ptr().cast()) };
-        let ty = _mm512_srli_epi32::<{ TYPE_SHIFT }>(cell);
-        let is_far = _mm512_cmpeq_epi32_mask(ty, splat(TYPE_FAR)) & busy;
-        let descends = (_mm512_cmpeq_epi32_mask(ty, one) & busy) | is_far;
-        if descends == 0 {
-            break cell;
+    let mut cell = [_mm512_setzero_si512(); PACKETS];
+    let mut descending: [__mmask16; PACKETS] = busy;
+    while descending.iter().any(|&d| d != 0) {
+        let octant: [__m512i; PACKETS] = from_fn(|k| {
+            let b = _mm512_sub_epi32(splat(31), level[k]);
+            let bit = |p: __m512i| _mm512_and_si512(_mm512_srlv_epi32(p, b), one);
+            let o = _mm512_or_si512(
+                bit(pos[k][0]),
+                _mm512_or_si512(_mm512_slli_epi32::<1>(bit(pos[k][1])), _mm512_slli_epi32::<2>(bit(pos[k][2]))),
+            );
+            _mm512_xor_si512(o, mirror[k])
+        });
+        for k in 0..PACKETS {
+            // Only lanes still descending load: the others keep the leaf they found.
+            // SAFETY: every index is at most `cells.len() - 1`.
+            cell[k] = unsafe {
+                _mm512_mask_i32gather_epi32::<4>(cell[k], descending[k], cell_index(grid[k], octant[k]), cells.as_ptr().cast())
+            };
         }
-        let mut child = _mm512_add_epi32(grid, _mm512_and_si512(cell, splat(PAYLOAD_MASK)));
-        if is_far != 0 {
-            let index = cell_index(child, octant);
-            // SAFETY: as above.
-            child = unsafe { _mm512_mask_i32gather_epi32::<4>(child, is_far, index, cells.as_ptr().cast()) };
+        for k in 0..PACKETS {
+            let ty = _mm512_srli_epi32::<{ TYPE_SHIFT }>(cell[k]);
+            let is_far = _mm512_cmpeq_epi32_mask(ty, splat(TYPE_FAR)) & descending[k];
+            let descends = (_mm512_cmpeq_epi32_mask(ty, one) & descending[k]) | is_far;
+            descending[k] = descends;
+            if descends == 0 {
+                continue;
+            }
+            let mut child = _mm512_add_epi32(grid[k], _mm512_and_si512(cell[k], splat(PAYLOAD_MASK)));
+            if is_far != 0 {
+                let index = cell_index(child, octant[k]);
+                // SAFETY: as above.
+                child = unsafe { _mm512_mask_i32gather_epi32::<4>(child, is_far, index, cells.as_ptr().cast()) };
+            }
+            level[k] = _mm512_mask_add_epi32(level[k], descends, level[k], one);
+            grid[k] = _mm512_mask_mov_epi32(grid[k], descends, child);
+            // SAFETY: `slot` is `row * 16 + lane` with `row <= MAX_DEPTH`, inside `stack`.
+            unsafe { _mm512_mask_i32scatter_epi32::<4>(stack[k], descends, slot(level[k]), child) };
         }
-        level = _mm512_mask_add_epi32(level, descends, level, one);
-        grid = _mm512_mask_mov_epi32(grid, descends, child);
-        // SAFETY: `slot` is `row * 16 + lane` with `row <= MAX_DEPTH`, inside `stack`.
-        unsafe { _mm512_mask_i32scatter_epi32::<4>(stack, descends, slot(level), child) };
-    };
-    let is_voxel = _mm512_cmpgt_epu32_mask(_mm512_srli_epi32::<{ TYPE_SHIFT }>(cell), splat(TYPE_FAR));
+    }
 
     // Advance: leave the cell of side 2^(31 - level) through its exit face.
-    let next_level = _mm512_add_epi32(level, one);
-    let mask = _mm512_srlv_epi32(splat(u32::MAX), next_level);
-    let hi = [_mm512_or_si512(pos[0], mask), _mm512_or_si512(pos[1], mask), _mm512_or_si512(pos[2], mask)];
-    let inv = [ldf(&s.inv[0]), ldf(&s.inv[1]), ldf(&s.inv[2])];
-    let exit_t = |a: usize| {
-        let d = _mm512_cvtepu32_ps(_mm512_sub_epi32(hi[a], origin[a]));
-        _mm512_mul_ps(_mm512_add_ps(d, _mm512_set1_ps(1.0)), inv[a])
-    };
-    let tt = [exit_t(0), exit_t(1), exit_t(2)];
-    let le = |a: __m512, b: __m512| _mm512_cmp_ps_mask::<_CMP_LE_OQ>(a, b);
-    let x_first = le(tt[0], tt[1]) & le(tt[0], tt[2]);
-    let y_first = !x_first & le(tt[1], tt[2]);
-    let z_first = !(x_first | y_first);
-    let first = [x_first, y_first, z_first];
-    let t_next = _mm512_mask_blend_ps(x_first, _mm512_mask_blend_ps(y_first, tt[2], tt[1]), tt[0]);
-    let hi_axis = _mm512_mask_blend_epi32(x_first, _mm512_mask_blend_epi32(y_first, hi[2], hi[1]), hi[0]);
-    let axis =
-        _mm512_mask_blend_epi32(x_first, _mm512_mask_blend_epi32(y_first, splat(2), one), _mm512_setzero_si512());
-    let ends =
-        _mm512_cmp_ps_mask::<_CMP_GT_OQ>(t_next, ldf(&s.t_max)) | _mm512_cmpeq_epi32_mask(hi_axis, splat(u32::MAX));
-    let dfx = [ldf(&s.dfx[0]), ldf(&s.dfx[1]), ldf(&s.dfx[2])];
-    let mut next = [_mm512_setzero_si512(); 3];
-    let mut diff = _mm512_setzero_si512();
-    for a in 0..3 {
-        // `x as u32` saturates like the scalar cast: out of range gives all ones, and the
-        // operand (a non-negative time times a non-negative speed) is never NaN or negative.
-        let moved = _mm512_cvttps_epu32(_mm512_mul_ps(t_next, dfx[a]));
-        let sum = _mm512_add_epi32(origin[a], moved);
-        let along = _mm512_mask_mov_epi32(sum, _mm512_cmplt_epu32_mask(sum, origin[a]), splat(u32::MAX));
-        let along = _mm512_min_epu32(_mm512_max_epu32(along, pos[a]), hi[a]);
-        next[a] = _mm512_mask_blend_epi32(first[a], along, _mm512_add_epi32(hi[a], one));
-        diff = _mm512_or_si512(diff, _mm512_xor_si512(pos[a], next[a]));
-    }
-    // Pop: the deepest grid holding both positions is at level = leading zeros of the difference.
-    let popped = _mm512_min_epu32(level, _mm512_lzcnt_epi32(diff));
+    from_fn(|k| {
+        let s = &mut s[k];
+        let (pos, origin, level, grid, busy) = (pos[k], origin[k], level[k], grid[k], busy[k]);
+        let is_voxel = _mm512_cmpgt_epu32_mask(_mm512_srli_epi32::<{ TYPE_SHIFT }>(cell[k]), splat(TYPE_FAR));
+        let mask = _mm512_srlv_epi32(splat(u32::MAX), _mm512_add_epi32(level, one));
+        let hi = [_mm512_or_si512(pos[0], mask), _mm512_or_si512(pos[1], mask), _mm512_or_si512(pos[2], mask)];
+        let inv = [ldf(&s.inv[0]), ldf(&s.inv[1]), ldf(&s.inv[2])];
+        let exit_t = |a: usize| {
+            let d = _mm512_cvtepu32_ps(_mm512_sub_epi32(hi[a], origin[a]));
+            _mm512_mul_ps(_mm512_add_ps(d, _mm512_set1_ps(1.0)), inv[a])
+        };
+        let tt = [exit_t(0), exit_t(1), exit_t(2)];
+        let le = |a: __m512, b: __m512| _mm512_cmp_ps_mask::<_CMP_LE_OQ>(a, b);
+        let x_first = le(tt[0], tt[1]) & le(tt[0], tt[2]);
+        let y_first = !x_first & le(tt[1], tt[2]);
+        let z_first = !(x_first | y_first);
+        let first = [x_first, y_first, z_first];
+        let t_next = _mm512_mask_blend_ps(x_first, _mm512_mask_blend_ps(y_first, tt[2], tt[1]), tt[0]);
+        let hi_axis = _mm512_mask_blend_epi32(x_first, _mm512_mask_blend_epi32(y_first, hi[2], hi[1]), hi[0]);
+        let axis =
+            _mm512_mask_blend_epi32(x_first, _mm512_mask_blend_epi32(y_first, splat(2), one), _mm512_setzero_si512());
+        let ends = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(t_next, ldf(&s.t_max))
+            | _mm512_cmpeq_epi32_mask(hi_axis, splat(u32::MAX));
+        let dfx = [ldf(&s.dfx[0]), ldf(&s.dfx[1]), ldf(&s.dfx[2])];
+        let mut next = [_mm512_setzero_si512(); 3];
+        let mut diff = _mm512_setzero_si512();
+        for a in 0..3 {
+            // `x as u32` saturates like the scalar cast: out of range gives all ones, and the
+            // operand (a non-negative time times a non-negative speed) is never NaN or negative.
+            let moved = _mm512_cvttps_epu32(_mm512_mul_ps(t_next, dfx[a]));
+            let sum = _mm512_add_epi32(origin[a], moved);
+            let along = _mm512_mask_mov_epi32(sum, _mm512_cmplt_epu32_mask(sum, origin[a]), splat(u32::MAX));
+            let along = _mm512_min_epu32(_mm512_max_epu32(along, pos[a]), hi[a]);
+            next[a] = _mm512_mask_blend_epi32(first[a], along, _mm512_add_epi32(hi[a], one));
+            diff = _mm512_or_si512(diff, _mm512_xor_si512(pos[a], next[a]));
+        }
+        // Pop: the deepest grid holding both positions is at level = leading zeros of the difference.
+        let popped = _mm512_min_epu32(level, _mm512_lzcnt_epi32(diff));
 
-    let stops = busy & is_voxel;
-    let empty = busy & !is_voxel;
-    let leaves = empty & ends;
-    let advances = empty & !ends;
-    // The grid of the lanes that pop above their own level (the others stay in theirs).
-    let pops = advances & _mm512_cmplt_epu32_mask(popped, level);
-    // SAFETY: as above.
-    let popped_grid = unsafe { _mm512_mask_i32gather_epi32::<4>(grid, pops, slot(popped), stack.cast_const()) };
+        let stops = busy & is_voxel;
+        let empty = busy & !is_voxel;
+        let leaves = empty & ends;
+        let advances = empty & !ends;
+        // The grid of the lanes that pop above their own level (the others stay in theirs).
+        let pops = advances & _mm512_cmplt_epu32_mask(popped, level);
+        // SAFETY: as above.
+        let popped_grid = unsafe { _mm512_mask_i32gather_epi32::<4>(grid, pops, slot(popped), stack[k].cast_const()) };
 
-    let steps = ld(&s.steps);
-    st(&mut s.steps, _mm512_mask_add_epi32(steps, busy, steps, one));
-    st(&mut s.grid, _mm512_mask_mov_epi32(grid, advances, popped_grid));
-    st(&mut s.level, _mm512_mask_mov_epi32(level, advances, popped));
-    for a in 0..3 {
-        st(&mut s.pos[a], _mm512_mask_mov_epi32(pos[a], advances, next[a]));
-    }
-    let t = _mm512_mask_mov_ps(ldf(&s.t), advances, t_next);
-    stf(&mut s.t, t);
-    let axis = _mm512_mask_mov_epi32(ld(&s.axis), advances, axis);
-    st(&mut s.axis, axis);
-    let mut cell_out = [0u32; LANES];
-    st(&mut cell_out, cell);
-    (u32::from(stops | leaves), u32::from(stops), cell_out)
+        let steps = ld(&s.steps);
+        st(&mut s.steps, _mm512_mask_add_epi32(steps, busy, steps, one));
+        st(&mut s.grid, _mm512_mask_mov_epi32(grid, advances, popped_grid));
+        st(&mut s.level, _mm512_mask_mov_epi32(level, advances, popped));
+        for a in 0..3 {
+            st(&mut s.pos[a], _mm512_mask_mov_epi32(pos[a], advances, next[a]));
+        }
+        let t = _mm512_mask_mov_ps(ldf(&s.t), advances, t_next);
+        stf(&mut s.t, t);
+        let axis = _mm512_mask_mov_epi32(ld(&s.axis), advances, axis);
+        st(&mut s.axis, axis);
+        let mut cell_out = [0u32; LANES];
+        st(&mut cell_out, cell[k]);
+        (u32::from(stops | leaves), u32::from(stops), cell_out)
+    })
 }

@@ -1,13 +1,13 @@
 //! What the SIMD kernels share: the lanes' state as plain arrays, the per-ray start records,
-//! the start-cell descent and the driver that feeds rays to lanes and collects hits.
+//! the queue of rays and the hits found, and the driver that feeds rays to lanes.
 
 use crate::format::{MAX_DEPTH, decode_voxel};
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
-use crate::traverse::{Setup, axis_normal, descend, setup, voxel_coord};
+use crate::traverse::{Setup, axis_normal, setup, voxel_coord};
 
 /// Packets of lanes stepped in turn.
-const PACKETS: usize = 2;
+pub(super) const PACKETS: usize = 2;
 /// `axis` of a lane whose ray has not crossed a face yet.
 pub(super) const NO_AXIS: u32 = 3;
 /// Rows of the lane stacks: one more than the deepest grid level.
@@ -56,12 +56,13 @@ pub(super) struct Lanes<const N: usize> {
     pub inv: [[f32; N]; 3],
     pub mirror: [u32; N],
     pub t_max: [f32; N],
+    /// Index into the batch of each lane's ray.
+    pub ray: [u32; N],
     /// All ones for a lane with a ray, zero for an idle one.
     pub busy: [u32; N],
-    /// `stack[level][lane]`: the grids holding the lane's current cell, root first.
+    /// `stack[level][lane]`: the grids holding the lane's current cell, root first (row 0 is
+    /// the root for every lane, always).
     pub stack: [[u32; N]; STACK_ROWS],
-    /// Index into the batch of each lane's ray.
-    pub ray: [usize; N],
 }
 
 impl<const N: usize> Lanes<N> {
@@ -78,90 +79,105 @@ impl<const N: usize> Lanes<N> {
             inv: [[0.0; N]; 3],
             mirror: [0; N],
             t_max: [0.0; N],
+            ray: [0; N],
             busy: [0; N],
             stack: [[0; N]; STACK_ROWS],
-            ray: [0; N],
         }
     }
 }
 
-/// What a lane needs of a ray: [`Setup`] in the form `traverse::march` uses it.
-#[derive(Clone, Copy, Default)]
-pub(super) struct RayStart {
+/// The rays' [`Setup`]s in the form `traverse::march` uses them, field by field (a structure
+/// of arrays indexed by ray, so that eight rays' fields are written, and lanes' fields read,
+/// as vectors).
+pub(super) struct Starts {
     /// The start point, mirrored fixed point.
-    pub fx: [u32; 3],
-    pub mirror: u32,
+    pub fx: [Vec<u32>; 3],
+    pub mirror: Vec<u32>,
     /// Direction in fixed-point units per `t'`, and its reciprocal.
-    pub dfx: [f32; 3],
-    pub inv: [f32; 3],
-    pub t_start: f32,
-    pub t_scale: f32,
+    pub dfx: [Vec<f32>; 3],
+    pub inv: [Vec<f32>; 3],
+    pub t_start: Vec<f32>,
+    pub t_scale: Vec<f32>,
     /// `t_max - t_start`.
-    pub t_max: f32,
+    pub t_max: Vec<f32>,
     /// The entry axis, or [`NO_AXIS`].
-    pub axis: u32,
+    pub axis: Vec<u32>,
 }
 
-impl RayStart {
-    pub(super) fn new(s: &Setup, depth: u32) -> Self {
+impl Starts {
+    /// Room for `n` rays, rounded up to whole groups of eight.
+    fn new(n: usize) -> Self {
+        let n = n.div_ceil(8) * 8;
+        let u = || vec![0u32; n];
+        let f = || vec![0f32; n];
+        Starts {
+            fx: [u(), u(), u()],
+            mirror: u(),
+            dfx: [f(), f(), f()],
+            inv: [f(), f(), f()],
+            t_start: f(),
+            t_scale: f(),
+            t_max: f(),
+            axis: u(),
+        }
+    }
+
+    /// Stores ray `i`'s scalar [`Setup`].
+    pub(super) fn set(&mut self, i: usize, s: &Setup, depth: u32) {
         let scale = (1u64 << (32 - depth)) as f32;
-        let dfx = s.dir.map(|d| d * scale);
-        RayStart {
-            fx: s.start_fx,
-            mirror: s.mirror,
-            dfx,
-            inv: dfx.map(|d| 1.0 / d),
-            t_start: s.t_start,
-            t_scale: s.t_scale,
-            t_max: s.t_max - s.t_start,
-            axis: s.entry_axis.map_or(NO_AXIS, |a| a as u32),
+        for a in 0..3 {
+            self.fx[a][i] = s.start_fx[a];
+            self.dfx[a][i] = s.dir[a] * scale;
+            self.inv[a][i] = 1.0 / self.dfx[a][i];
         }
+        self.mirror[i] = s.mirror;
+        self.t_start[i] = s.t_start;
+        self.t_scale[i] = s.t_scale;
+        self.t_max[i] = s.t_max - s.t_start;
+        self.axis[i] = s.entry_axis.map_or(NO_AXIS, |a| a as u32);
     }
 }
 
-/// The first cell of a ray's walk and the grids above it, found by a scalar descent that
-/// starts from the deepest grid the previous ray's first cell shares with it.
-pub(super) struct StartCell {
-    pub stack: [u32; MAX_DEPTH as usize],
-    pub level: u32,
-    start_fx: [u32; 3],
-    mirror: u32,
+/// The rays that reach the cube, in the order lanes take them.
+pub(super) struct Queue {
+    pub rays: Vec<u32>,
+    pub next: usize,
 }
 
-impl StartCell {
-    fn new() -> Self {
-        StartCell { stack: [0; MAX_DEPTH as usize], level: 0, start_fx: [0; 3], mirror: u32::MAX }
-    }
+/// The hits found so far, in the order lanes found them, field by field.
+pub(super) struct Found {
+    pub ray: Vec<u32>,
+    pub t: Vec<f32>,
+    pub cell: Vec<u32>,
+    pub pos: [Vec<u32>; 3],
+    pub axis: Vec<u32>,
+    pub steps: Vec<u32>,
+    pub len: usize,
+}
 
-    /// Moves to the first cell of ray `s`.
-    #[inline]
-    fn find(&mut self, cells: &[u32], s: &RayStart) {
-        let p = s.fx;
-        if s.mirror == self.mirror {
-            let diff = (p[0] ^ self.start_fx[0]) | (p[1] ^ self.start_fx[1]) | (p[2] ^ self.start_fx[2]);
-            self.level = self.level.min(diff.leading_zeros());
-        } else {
-            self.level = 0;
+impl Found {
+    fn new(n: usize) -> Self {
+        Found {
+            ray: vec![0; n],
+            t: vec![0.0; n],
+            cell: vec![0; n],
+            pos: [vec![0; n], vec![0; n], vec![0; n]],
+            axis: vec![0; n],
+            steps: vec![0; n],
+            len: 0,
         }
-        let mirror = s.mirror;
-        descend(cells, &mut self.stack, &mut self.level, |l| {
-            let b = 31 - l;
-            (((p[0] >> b) & 1) | ((p[1] >> b) & 1) << 1 | ((p[2] >> b) & 1) << 2) ^ mirror
-        });
-        self.start_fx = p;
-        self.mirror = mirror;
     }
 }
 
 /// A SIMD kernel of `N` lanes.
 pub(super) trait Kernel<const N: usize> {
-    /// One step of every busy lane: `traverse::march`'s loop body, its branches turned into
-    /// selections. Returns the lanes that finished (bit `i` for lane `i`), those of them that
-    /// stopped on a voxel, and the cell each lane stood on.
+    /// One step of every busy lane of every packet: `traverse::march`'s loop body, its branches
+    /// turned into selections. Returns, per packet, the lanes that finished (bit `i` for lane
+    /// `i`), those of them that stopped on a voxel, and the cell each lane stood on.
     ///
     /// # Safety
     /// The CPU has the kernel's instruction set; `cells.len() <= i32::MAX`.
-    unsafe fn step(cells: &[u32], s: &mut Lanes<N>) -> (u32, u32, [u32; N]);
+    unsafe fn step(cells: &[u32], s: &mut [Lanes<N>; PACKETS]) -> [(u32, u32, [u32; N]); PACKETS];
 
     /// Sets `field[lane]` to `v`, writing the whole vector (a blend of the new lane into the
     /// old ones): the next step's vector loads then take it straight from the store, where a
@@ -170,46 +186,73 @@ pub(super) trait Kernel<const N: usize> {
     /// # Safety
     /// The CPU has the kernel's instruction set.
     unsafe fn put(field: &mut [u32; N], lane: usize, v: u32);
-}
 
-/// Puts ray `index` (started as `r`) into `lane`, standing in the first cell of its walk.
-///
-/// # Safety
-/// The CPU has the kernel's instruction set.
-#[inline(always)]
-unsafe fn load<K: Kernel<N>, const N: usize>(
-    s: &mut Lanes<N>,
-    lane: usize,
-    index: usize,
-    r: &RayStart,
-    start: &StartCell,
-) {
-    // SAFETY: the caller guarantees the features.
-    let put = |field: &mut [u32; N], v: u32| unsafe { K::put(field, lane, v) };
-    let put_f = |field: &mut [f32; N], v: f32| put(bytemuck_u32(field), v.to_bits());
-    s.ray[lane] = index;
-    put(&mut s.busy, u32::MAX);
-    for a in 0..3 {
-        put(&mut s.pos[a], r.fx[a]);
-        put(&mut s.origin[a], r.fx[a]);
-        put_f(&mut s.dfx[a], r.dfx[a]);
-        put_f(&mut s.inv[a], r.inv[a]);
+    /// Appends the lanes of `hit` to `found` (lane by lane; kernels may do better).
+    ///
+    /// # Safety
+    /// The CPU has the kernel's instruction set; `found` has room for the lanes.
+    unsafe fn retire(s: &Lanes<N>, hit: u32, cell: &[u32; N], found: &mut Found) {
+        let mut hit = hit;
+        while hit != 0 {
+            let lane = hit.trailing_zeros() as usize;
+            hit &= hit - 1;
+            let at = found.len;
+            found.ray[at] = s.ray[lane];
+            found.t[at] = s.t[lane];
+            found.cell[at] = cell[lane];
+            for a in 0..3 {
+                found.pos[a][at] = s.pos[a][lane];
+            }
+            found.axis[at] = s.axis[lane];
+            found.steps[at] = s.steps[lane];
+            found.len += 1;
+        }
     }
-    put(&mut s.mirror, r.mirror);
-    put(&mut s.level, start.level);
-    put(&mut s.grid, start.stack[start.level as usize]);
-    for (row, &grid) in s.stack.iter_mut().zip(&start.stack[..=start.level as usize]) {
-        row[lane] = grid;
+
+    /// Gives the lanes of `done` the queue's next rays, at the root; lanes left over go idle.
+    /// Returns how many went idle (lane by lane; kernels may do better).
+    ///
+    /// # Safety
+    /// The CPU has the kernel's instruction set.
+    unsafe fn refill(s: &mut Lanes<N>, done: u32, queue: &mut Queue, starts: &Starts) -> u32 {
+        let mut done = done;
+        let mut idle = 0;
+        // SAFETY: the caller guarantees the features.
+        let put = |field: &mut [u32; N], lane: usize, v: u32| unsafe { Self::put(field, lane, v) };
+        let put_f = |field: &mut [f32; N], lane: usize, v: f32| put(bits_of(field), lane, v.to_bits());
+        while done != 0 {
+            let lane = done.trailing_zeros() as usize;
+            done &= done - 1;
+            let Some(&i) = queue.rays.get(queue.next) else {
+                put(&mut s.busy, lane, 0);
+                idle += 1;
+                continue;
+            };
+            queue.next += 1;
+            let r = i as usize;
+            put(&mut s.ray, lane, i);
+            put(&mut s.busy, lane, u32::MAX);
+            for a in 0..3 {
+                put(&mut s.pos[a], lane, starts.fx[a][r]);
+                put(&mut s.origin[a], lane, starts.fx[a][r]);
+                put_f(&mut s.dfx[a], lane, starts.dfx[a][r]);
+                put_f(&mut s.inv[a], lane, starts.inv[a][r]);
+            }
+            put(&mut s.mirror, lane, starts.mirror[r]);
+            put(&mut s.level, lane, 0);
+            put(&mut s.grid, lane, 0);
+            put_f(&mut s.t, lane, 0.0);
+            put_f(&mut s.t_max, lane, starts.t_max[r]);
+            put(&mut s.axis, lane, starts.axis[r]);
+            put(&mut s.steps, lane, 0);
+        }
+        idle
     }
-    put_f(&mut s.t, 0.0);
-    put_f(&mut s.t_max, r.t_max);
-    put(&mut s.axis, r.axis);
-    put(&mut s.steps, 0);
 }
 
 /// The `u32` lanes holding the bits of `f32` lanes.
 #[inline(always)]
-fn bytemuck_u32<const N: usize>(field: &mut [f32; N]) -> &mut [u32; N] {
+pub(super) fn bits_of<const N: usize>(field: &mut [f32; N]) -> &mut [u32; N] {
     // SAFETY: `f32` and `u32` have the same size and alignment, and every bit pattern is valid
     // for both.
     unsafe { &mut *(field as *mut [f32; N]).cast::<[u32; N]>() }
@@ -222,26 +265,21 @@ fn bytemuck_u32<const N: usize>(field: &mut [f32; N]) -> &mut [u32; N] {
 /// The CPU has AVX2 and the kernel's instruction set; `oct.cells().len() <= i32::MAX`. Inlined
 /// into each kernel's `trace_all`, compiled for that kernel's instruction set.
 #[inline(always)]
-pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(
-    oct: &PackedOctree,
-    rays: &[Ray],
-    span: Span,
-    hits: &mut [Option<Hit>],
-) {
+pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(oct: &PackedOctree, rays: &[Ray], span: Span, hits: &mut [Option<Hit>]) {
     let depth = oct.depth();
     let cells = oct.cells();
-    let mut starts = vec![RayStart::default(); rays.len()];
-    let mut queue = Vec::with_capacity(rays.len());
+    let mut starts = Starts::new(rays.len());
+    let mut queue = Queue { rays: Vec::with_capacity(rays.len()), next: 0 };
     let usual_span = span.t_min.is_finite() && !span.t_max.is_nan();
-    for (c, (chunk, out)) in rays.chunks(8).zip(starts.chunks_mut(8)).enumerate() {
+    for (c, chunk) in rays.chunks(8).enumerate() {
         let reached = if usual_span {
             // SAFETY: the caller checked for AVX2.
-            unsafe { super::avx2::setup8(chunk, span, depth, out) }
+            unsafe { super::avx2::setup8(chunk, span, depth, &mut starts, c * 8) }
         } else {
             let mut reached = 0;
-            for (i, (r, ray)) in out.iter_mut().zip(chunk).enumerate() {
+            for (i, ray) in chunk.iter().enumerate() {
                 if let Some(s) = setup(ray, span, depth) {
-                    *r = RayStart::new(&s, depth);
+                    starts.set(c * 8 + i, &s, depth);
                     reached |= 1 << i;
                 }
             }
@@ -249,59 +287,41 @@ pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(
         };
         for i in 0..chunk.len() {
             if reached >> i & 1 == 1 {
-                queue.push((c * 8 + i) as u32);
+                queue.rays.push((c * 8 + i) as u32);
             }
         }
     }
     hits.fill(None);
-    let mut queue = queue.into_iter().map(|i| i as usize);
+    let mut found = Found::new(queue.rays.len());
     let mut packets: [Lanes<N>; PACKETS] = std::array::from_fn(|_| Lanes::new());
-    let mut start = StartCell::new();
-    let mut busy = 0;
+    let mut busy = (PACKETS * N) as u32;
     for lanes in &mut packets {
-        for lane in 0..N {
-            if let Some(i) = queue.next() {
-                start.find(cells, &starts[i]);
-                // SAFETY: the caller checked the kernel's features.
-                unsafe { load::<K, N>(lanes, lane, i, &starts[i], &start) };
-                busy += 1;
+        // SAFETY: the caller checked the kernel's features.
+        busy -= unsafe { K::refill(lanes, u32::MAX >> (32 - N), &mut queue, &starts) };
+    }
+    while busy > 0 {
+        // SAFETY: the caller checked the features and the buffer's size.
+        let stepped = unsafe { K::step(cells, &mut packets) };
+        for (lanes, (done, hit, cell)) in packets.iter_mut().zip(stepped) {
+            if done != 0 {
+                // SAFETY: as above; every ray is found at most once, so `found` has room.
+                unsafe {
+                    K::retire(lanes, hit, &cell, &mut found);
+                    busy -= K::refill(lanes, done, &mut queue, &starts);
+                }
             }
         }
     }
-    while busy > 0 {
-        for lanes in &mut packets {
-            // SAFETY: the caller checked the features and the buffer's size.
-            let (mut done, hit, cell) = unsafe { K::step(cells, lanes) };
-            while done != 0 {
-                let lane = done.trailing_zeros() as usize;
-                done &= done - 1;
-                let index = lanes.ray[lane];
-                if hit >> lane & 1 == 1 {
-                    let s = &starts[index];
-                    let pos = [lanes.pos[0][lane], lanes.pos[1][lane], lanes.pos[2][lane]];
-                    let axis = lanes.axis[lane];
-                    let axis = (axis != NO_AXIS).then_some(axis as usize);
-                    hits[index] = Some(Hit {
-                        t: (s.t_start + lanes.t[lane]) / s.t_scale,
-                        voxel: decode_voxel(cell[lane]),
-                        coord: voxel_coord(pos, s.mirror, depth),
-                        normal: axis_normal(axis, s.mirror, -1),
-                        steps: lanes.steps[lane],
-                    });
-                }
-                match queue.next() {
-                    Some(i) => {
-                        start.find(cells, &starts[i]);
-                        // SAFETY: as above.
-                        unsafe { load::<K, N>(lanes, lane, i, &starts[i], &start) };
-                    }
-                    None => {
-                        // SAFETY: as above.
-                        unsafe { K::put(&mut lanes.busy, lane, 0) };
-                        busy -= 1;
-                    }
-                }
-            }
-        }
+    for r in 0..found.len {
+        let i = found.ray[r] as usize;
+        let mirror = starts.mirror[i];
+        let axis = found.axis[r];
+        hits[i] = Some(Hit {
+            t: (starts.t_start[i] + found.t[r]) / starts.t_scale[i],
+            voxel: decode_voxel(found.cell[r]),
+            coord: voxel_coord([found.pos[0][r], found.pos[1][r], found.pos[2][r]], mirror, depth),
+            normal: axis_normal((axis != NO_AXIS).then_some(axis as usize), mirror, -1),
+            steps: found.steps[r],
+        });
     }
 }
