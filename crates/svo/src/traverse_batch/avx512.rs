@@ -3,7 +3,7 @@
 //! scatters, mask registers for every selection), so this step is the AVX2 one with each
 //! emulation replaced by the instruction it emulates.
 
-use super::lanes::{Found, Lanes, PACKETS, Queue, STACK_ROWS, Starts};
+use super::lanes::{Chain, Found, Lanes, PACKETS, Queue, STACK_ROWS, Starts};
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
@@ -36,9 +36,9 @@ impl super::lanes::Kernel<LANES> for Kernel {
     }
 
     #[inline]
-    unsafe fn refill(s: &mut Lanes<LANES>, done: u32, queue: &mut Queue, starts: &Starts) -> u32 {
+    unsafe fn refill(s: &mut Lanes<LANES>, done: u32, queue: &mut Queue, starts: &Starts, chain: &Chain) -> u32 {
         // SAFETY: the caller guarantees AVX-512 F.
-        unsafe { refill(s, done as __mmask16, queue, starts) }
+        unsafe { refill(s, done as __mmask16, queue, starts, chain) }
     }
 }
 
@@ -75,7 +75,7 @@ unsafe fn retire(s: &Lanes<LANES>, hit: __mmask16, cell: &U, found: &mut Found) 
 /// one load, each field then gathered for just those lanes. Lanes left over go idle; returns
 /// how many.
 #[target_feature(enable = "avx512f")]
-fn refill(s: &mut Lanes<LANES>, done: __mmask16, queue: &mut Queue, starts: &Starts) -> u32 {
+fn refill(s: &mut Lanes<LANES>, done: __mmask16, queue: &mut Queue, starts: &Starts, chain: &Chain) -> u32 {
     let left = queue.rays.len() - queue.next;
     let mut fill = done;
     while fill.count_ones() as usize > left {
@@ -114,7 +114,18 @@ fn refill(s: &mut Lanes<LANES>, done: __mmask16, queue: &mut Queue, starts: &Sta
     let zero = _mm512_setzero_si512();
     let ray = _mm512_mask_mov_epi32(ld(&s.ray), fill, index);
     st(&mut s.ray, ray);
-    for field in [&mut s.level, &mut s.grid, &mut s.steps, super::lanes::bits_of(&mut s.t)] {
+    // The start level, its grid, and the chain's grids above it.
+    let level = gather(&s.level, &starts.level);
+    st(&mut s.level, level);
+    // SAFETY: start levels are at most `chain.level < STACK_ROWS`.
+    let grid = unsafe { _mm512_mask_i32gather_epi32::<4>(ld(&s.grid), fill, level, chain.grid.as_ptr().cast()) };
+    st(&mut s.grid, grid);
+    for row in 1..=chain.level as usize {
+        let below = fill & _mm512_cmpge_epu32_mask(level, splat(row as u32));
+        let v = _mm512_mask_mov_epi32(ld(&s.stack[row]), below, splat(chain.grid[row]));
+        st(&mut s.stack[row], v);
+    }
+    for field in [&mut s.steps, super::lanes::bits_of(&mut s.t)] {
         let v = _mm512_mask_mov_epi32(ld(field), fill, zero);
         st(field, v);
     }

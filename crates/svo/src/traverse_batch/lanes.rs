@@ -4,7 +4,7 @@
 use crate::format::{MAX_DEPTH, decode_voxel};
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
-use crate::traverse::{Setup, axis_normal, setup, voxel_coord};
+use crate::traverse::{Setup, axis_normal, descend, setup, voxel_coord};
 
 /// Packets of lanes stepped in turn.
 pub(super) const PACKETS: usize = 2;
@@ -102,6 +102,45 @@ pub(super) struct Starts {
     pub t_max: Vec<f32>,
     /// The entry axis, or [`NO_AXIS`].
     pub axis: Vec<u32>,
+    /// The level the ray's walk starts at: the deepest grid of the batch's [`Chain`] that also
+    /// holds the ray's start point.
+    pub level: Vec<u32>,
+}
+
+/// The grids from the root down to the first cell of one ray of the batch (its middle one):
+/// every other ray whose start point lies in one of them starts its walk there, not at the
+/// root (rays of a batch start close together, so they skip most of the descent).
+pub(super) struct Chain {
+    /// `grid[l]`: the grid at level `l`.
+    pub grid: [u32; STACK_ROWS],
+    /// The deepest level.
+    pub level: u32,
+}
+
+impl Chain {
+    /// The chain of the ray starting at `fx` (mirrored by `mirror`), and the level each ray of
+    /// `queue` starts at (`starts.level`).
+    fn new(cells: &[u32], queue: &[u32], starts: &mut Starts) -> Self {
+        let mut chain = Chain { grid: [0; STACK_ROWS], level: 0 };
+        let Some(&reference) = queue.get(queue.len() / 2) else {
+            return chain;
+        };
+        let r = reference as usize;
+        let p = [starts.fx[0][r], starts.fx[1][r], starts.fx[2][r]];
+        let mirror = starts.mirror[r];
+        let mut stack = [0u32; MAX_DEPTH as usize];
+        descend(cells, &mut stack, &mut chain.level, |l| {
+            let b = 31 - l;
+            (((p[0] >> b) & 1) | ((p[1] >> b) & 1) << 1 | ((p[2] >> b) & 1) << 2) ^ mirror
+        });
+        chain.grid[..MAX_DEPTH as usize].copy_from_slice(&stack);
+        for &i in queue {
+            let i = i as usize;
+            let diff = (starts.fx[0][i] ^ p[0]) | (starts.fx[1][i] ^ p[1]) | (starts.fx[2][i] ^ p[2]);
+            starts.level[i] = if starts.mirror[i] == mirror { diff.leading_zeros().min(chain.level) } else { 0 };
+        }
+        chain
+    }
 }
 
 impl Starts {
@@ -119,6 +158,7 @@ impl Starts {
             t_scale: f(),
             t_max: f(),
             axis: u(),
+            level: u(),
         }
     }
 
@@ -209,12 +249,13 @@ pub(super) trait Kernel<const N: usize> {
         }
     }
 
-    /// Gives the lanes of `done` the queue's next rays, at the root; lanes left over go idle.
+    /// Gives the lanes of `done` the queue's next rays, at their start level of `chain`; lanes
+    /// left over go idle.
     /// Returns how many went idle (lane by lane; kernels may do better).
     ///
     /// # Safety
     /// The CPU has the kernel's instruction set.
-    unsafe fn refill(s: &mut Lanes<N>, done: u32, queue: &mut Queue, starts: &Starts) -> u32 {
+    unsafe fn refill(s: &mut Lanes<N>, done: u32, queue: &mut Queue, starts: &Starts, chain: &Chain) -> u32 {
         let mut done = done;
         let mut idle = 0;
         // SAFETY: the caller guarantees the features.
@@ -239,8 +280,12 @@ pub(super) trait Kernel<const N: usize> {
                 put_f(&mut s.inv[a], lane, starts.inv[a][r]);
             }
             put(&mut s.mirror, lane, starts.mirror[r]);
-            put(&mut s.level, lane, 0);
-            put(&mut s.grid, lane, 0);
+            let level = starts.level[r];
+            put(&mut s.level, lane, level);
+            put(&mut s.grid, lane, chain.grid[level as usize]);
+            for (row, &grid) in s.stack.iter_mut().zip(&chain.grid).take(level as usize + 1).skip(1) {
+                row[lane] = grid;
+            }
             put_f(&mut s.t, lane, 0.0);
             put_f(&mut s.t_max, lane, starts.t_max[r]);
             put(&mut s.axis, lane, starts.axis[r]);
@@ -292,12 +337,13 @@ pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(oct: &PackedOctree, ray
         }
     }
     hits.fill(None);
+    let chain = Chain::new(cells, &queue.rays, &mut starts);
     let mut found = Found::new(queue.rays.len());
     let mut packets: [Lanes<N>; PACKETS] = std::array::from_fn(|_| Lanes::new());
     let mut busy = (PACKETS * N) as u32;
     for lanes in &mut packets {
         // SAFETY: the caller checked the kernel's features.
-        busy -= unsafe { K::refill(lanes, u32::MAX >> (32 - N), &mut queue, &starts) };
+        busy -= unsafe { K::refill(lanes, u32::MAX >> (32 - N), &mut queue, &starts, &chain) };
     }
     while busy > 0 {
         // SAFETY: the caller checked the features and the buffer's size.
@@ -307,7 +353,7 @@ pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(oct: &PackedOctree, ray
                 // SAFETY: as above; every ray is found at most once, so `found` has room.
                 unsafe {
                     K::retire(lanes, hit, &cell, &mut found);
-                    busy -= K::refill(lanes, done, &mut queue, &starts);
+                    busy -= K::refill(lanes, done, &mut queue, &starts, &chain);
                 }
             }
         }
