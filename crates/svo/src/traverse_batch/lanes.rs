@@ -144,11 +144,23 @@ impl Chain {
 }
 
 impl Starts {
-    /// Room for `n` rays, rounded up to whole groups of eight.
-    fn new(n: usize) -> Self {
+    /// Room for `n` rays, rounded up to whole groups of eight (the old contents stay: every
+    /// field of a ray is written before it is read).
+    fn make_room(&mut self, n: usize) {
         let n = n.div_ceil(8) * 8;
-        let u = || vec![0u32; n];
-        let f = || vec![0f32; n];
+        let [x, y, z] = &mut self.fx;
+        for v in [x, y, z, &mut self.mirror, &mut self.axis, &mut self.level] {
+            v.resize(n, 0);
+        }
+        let ([dx, dy, dz], [ix, iy, iz]) = (&mut self.dfx, &mut self.inv);
+        for v in [dx, dy, dz, ix, iy, iz, &mut self.t_start, &mut self.t_scale, &mut self.t_max] {
+            v.resize(n, 0.0);
+        }
+    }
+
+    fn new() -> Self {
+        let u = Vec::new;
+        let f = Vec::new;
         Starts {
             fx: [u(), u(), u()],
             mirror: u(),
@@ -196,17 +208,35 @@ pub(super) struct Found {
 }
 
 impl Found {
-    fn new(n: usize) -> Self {
-        Found {
-            ray: vec![0; n],
-            t: vec![0.0; n],
-            cell: vec![0; n],
-            pos: [vec![0; n], vec![0; n], vec![0; n]],
-            axis: vec![0; n],
-            steps: vec![0; n],
-            len: 0,
-        }
+    fn new() -> Self {
+        Found { ray: Vec::new(), t: Vec::new(), cell: Vec::new(), pos: Default::default(), axis: Vec::new(), steps: Vec::new(), len: 0 }
     }
+
+    /// Empty, with room for `n` hits.
+    fn make_room(&mut self, n: usize) {
+        let [x, y, z] = &mut self.pos;
+        for v in [&mut self.ray, &mut self.cell, x, y, z, &mut self.axis, &mut self.steps] {
+            v.resize(n, 0);
+        }
+        self.t.resize(n, 0.0);
+        self.len = 0;
+    }
+}
+
+/// The buffers of a batch, kept per thread from one batch to the next (a renderer traces
+/// thousands of small batches a frame; allocating them each time cost several percent).
+struct Scratch {
+    starts: Starts,
+    queue: Queue,
+    found: Found,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch {
+        starts: Starts::new(),
+        queue: Queue { rays: Vec::new(), next: 0 },
+        found: Found::new(),
+    });
 }
 
 /// A SIMD kernel of `N` lanes.
@@ -311,15 +341,35 @@ pub(super) fn bits_of<const N: usize>(field: &mut [f32; N]) -> &mut [u32; N] {
 /// into each kernel's `trace_all`, compiled for that kernel's instruction set.
 #[inline(always)]
 pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(oct: &PackedOctree, rays: &[Ray], span: Span, hits: &mut [Option<Hit>]) {
+    SCRATCH.with_borrow_mut(|scratch| {
+        // SAFETY: passed on from the caller.
+        unsafe { drive_with::<K, N>(oct, rays, span, hits, scratch) }
+    })
+}
+
+/// [`drive`] with the thread's buffers.
+///
+/// # Safety
+/// As for [`drive`].
+#[inline(always)]
+unsafe fn drive_with<K: Kernel<N>, const N: usize>(
+    oct: &PackedOctree,
+    rays: &[Ray],
+    span: Span,
+    hits: &mut [Option<Hit>],
+    scratch: &mut Scratch,
+) {
     let depth = oct.depth();
     let cells = oct.cells();
-    let mut starts = Starts::new(rays.len());
-    let mut queue = Queue { rays: Vec::with_capacity(rays.len()), next: 0 };
+    let Scratch { starts, queue, found } = scratch;
+    starts.make_room(rays.len());
+    queue.rays.clear();
+    queue.next = 0;
     let usual_span = span.t_min.is_finite() && !span.t_max.is_nan();
     for (c, chunk) in rays.chunks(8).enumerate() {
         let reached = if usual_span {
             // SAFETY: the caller checked for AVX2.
-            unsafe { super::avx2::setup8(chunk, span, depth, &mut starts, c * 8) }
+            unsafe { super::avx2::setup8(chunk, span, depth, starts, c * 8) }
         } else {
             let mut reached = 0;
             for (i, ray) in chunk.iter().enumerate() {
@@ -337,13 +387,13 @@ pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(oct: &PackedOctree, ray
         }
     }
     hits.fill(None);
-    let chain = Chain::new(cells, &queue.rays, &mut starts);
-    let mut found = Found::new(queue.rays.len());
+    let chain = Chain::new(cells, &queue.rays, starts);
+    found.make_room(queue.rays.len());
     let mut packets: [Lanes<N>; PACKETS] = std::array::from_fn(|_| Lanes::new());
     let mut busy = (PACKETS * N) as u32;
     for lanes in &mut packets {
         // SAFETY: the caller checked the kernel's features.
-        busy -= unsafe { K::refill(lanes, u32::MAX >> (32 - N), &mut queue, &starts, &chain) };
+        busy -= unsafe { K::refill(lanes, u32::MAX >> (32 - N), queue, starts, &chain) };
     }
     while busy > 0 {
         // SAFETY: the caller checked the features and the buffer's size.
@@ -352,8 +402,8 @@ pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(oct: &PackedOctree, ray
             if done != 0 {
                 // SAFETY: as above; every ray is found at most once, so `found` has room.
                 unsafe {
-                    K::retire(lanes, hit, &cell, &mut found);
-                    busy -= K::refill(lanes, done, &mut queue, &starts, &chain);
+                    K::retire(lanes, hit, &cell, found);
+                    busy -= K::refill(lanes, done, queue, starts, &chain);
                 }
             }
         }
