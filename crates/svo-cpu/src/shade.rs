@@ -207,7 +207,9 @@ impl<'a> Context<'a> {
             stats.max_steps = stats.max_steps.max(h.steps);
         }
         // The linear value of an 8-bit mode only when the frame keeps it.
-        let bytes = |rgb: [u8; 3]| (rgb, if self.linear { Vec3::from_array(rgb.map(|c| c as f32 / 255.0)) } else { Vec3::ZERO });
+        let bytes = |rgb: [u8; 3]| {
+            (rgb, if self.linear { Vec3::from_array(rgb.map(|c| c as f32 / 255.0)) } else { Vec3::ZERO })
+        };
         match (self.mode, hit) {
             (Mode::Primary, None) => bytes(PRIMARY_BACKGROUND),
             (Mode::Primary, Some(h)) => bytes(primary(h)),

@@ -82,6 +82,11 @@ fn refill(s: &mut Lanes<LANES>, done: __mmask16, queue: &mut Queue, starts: &Sta
         fill &= !(1 << (15 - fill.leading_zeros()));
     }
     let n = fill.count_ones() as usize;
+    if n <= 2 {
+        // A lane or two: cheaper one by one than with a gather per field.
+        // SAFETY: the caller guarantees AVX-512 F.
+        return unsafe { super::lanes::refill_lane_by_lane::<Kernel, LANES>(s, u32::from(done), queue, starts, chain) };
+    }
     let next = &queue.rays[queue.next..queue.next + n];
     // SAFETY: reads exactly `n` indices, from `next`.
     let index = unsafe { _mm512_maskz_expandloadu_epi32(fill, next.as_ptr().cast()) };
@@ -227,15 +232,15 @@ fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKE
     let origin: [[__m512i; 3]; PACKETS] = from_fn(|k| from_fn(|a| ld(&s[k].origin[a])));
     let mirror: [__m512i; PACKETS] = from_fn(|k| ld(&s[k].mirror));
     let stack: [*mut i32; PACKETS] = from_fn(|k| s[k].stack.as_mut_ptr().cast::<i32>());
-    let slot = |row: __m512i| {
-        _mm512_add_epi32(_mm512_slli_epi32::<4>(_mm512_min_epu32(row, splat(MAX_DEPTH))), lane_index())
-    };
+    let slot =
+        |row: __m512i| _mm512_add_epi32(_mm512_slli_epi32::<4>(_mm512_min_epu32(row, splat(MAX_DEPTH))), lane_index());
     const _: () = assert!(STACK_ROWS == MAX_DEPTH as usize + 1);
     // Indices clamped into the buffer (under 2^31 cells, checked by `trace_batch`), so that
     // idle lanes and damaged buffers cannot read outside it.
     let last = splat((cells.len() - 1) as u32);
     let cell_index = |grid: __m512i, octant: __m512i| {
-        let index = _mm512_add_epi32(_mm512_add_epi32(_mm512_slli_epi32::<3>(grid), grid), _mm512_add_epi32(octant, one));
+        let index =
+            _mm512_add_epi32(_mm512_add_epi32(_mm512_slli_epi32::<3>(grid), grid), _mm512_add_epi32(octant, one));
         _mm512_min_epu32(index, last)
     };
 
@@ -256,7 +261,12 @@ fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKE
             // Only lanes still descending load: the others keep the leaf they found.
             // SAFETY: every index is at most `cells.len() - 1`.
             cell[k] = unsafe {
-                _mm512_mask_i32gather_epi32::<4>(cell[k], descending[k], cell_index(grid[k], octant[k]), cells.as_ptr().cast())
+                _mm512_mask_i32gather_epi32::<4>(
+                    cell[k],
+                    descending[k],
+                    cell_index(grid[k], octant[k]),
+                    cells.as_ptr().cast(),
+                )
             };
         }
         for k in 0..PACKETS {
@@ -302,8 +312,8 @@ fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKE
         let hi_axis = _mm512_mask_blend_epi32(x_first, _mm512_mask_blend_epi32(y_first, hi[2], hi[1]), hi[0]);
         let axis =
             _mm512_mask_blend_epi32(x_first, _mm512_mask_blend_epi32(y_first, splat(2), one), _mm512_setzero_si512());
-        let ends = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(t_next, ldf(&s.t_max))
-            | _mm512_cmpeq_epi32_mask(hi_axis, splat(u32::MAX));
+        let ends =
+            _mm512_cmp_ps_mask::<_CMP_GT_OQ>(t_next, ldf(&s.t_max)) | _mm512_cmpeq_epi32_mask(hi_axis, splat(u32::MAX));
         let dfx = [ldf(&s.dfx[0]), ldf(&s.dfx[1]), ldf(&s.dfx[2])];
         let mut next = [_mm512_setzero_si512(); 3];
         let mut diff = _mm512_setzero_si512();

@@ -209,7 +209,15 @@ pub(super) struct Found {
 
 impl Found {
     fn new() -> Self {
-        Found { ray: Vec::new(), t: Vec::new(), cell: Vec::new(), pos: Default::default(), axis: Vec::new(), steps: Vec::new(), len: 0 }
+        Found {
+            ray: Vec::new(),
+            t: Vec::new(),
+            cell: Vec::new(),
+            pos: Default::default(),
+            axis: Vec::new(),
+            steps: Vec::new(),
+            len: 0,
+        }
     }
 
     /// Empty, with room for `n` hits.
@@ -286,43 +294,59 @@ pub(super) trait Kernel<const N: usize> {
     /// # Safety
     /// The CPU has the kernel's instruction set.
     unsafe fn refill(s: &mut Lanes<N>, done: u32, queue: &mut Queue, starts: &Starts, chain: &Chain) -> u32 {
-        let mut done = done;
-        let mut idle = 0;
-        // SAFETY: the caller guarantees the features.
-        let put = |field: &mut [u32; N], lane: usize, v: u32| unsafe { Self::put(field, lane, v) };
-        let put_f = |field: &mut [f32; N], lane: usize, v: f32| put(bits_of(field), lane, v.to_bits());
-        while done != 0 {
-            let lane = done.trailing_zeros() as usize;
-            done &= done - 1;
-            let Some(&i) = queue.rays.get(queue.next) else {
-                put(&mut s.busy, lane, 0);
-                idle += 1;
-                continue;
-            };
-            queue.next += 1;
-            let r = i as usize;
-            put(&mut s.ray, lane, i);
-            put(&mut s.busy, lane, u32::MAX);
-            for a in 0..3 {
-                put(&mut s.pos[a], lane, starts.fx[a][r]);
-                put(&mut s.origin[a], lane, starts.fx[a][r]);
-                put_f(&mut s.dfx[a], lane, starts.dfx[a][r]);
-                put_f(&mut s.inv[a], lane, starts.inv[a][r]);
-            }
-            put(&mut s.mirror, lane, starts.mirror[r]);
-            let level = starts.level[r];
-            put(&mut s.level, lane, level);
-            put(&mut s.grid, lane, chain.grid[level as usize]);
-            for (row, &grid) in s.stack.iter_mut().zip(&chain.grid).take(level as usize + 1).skip(1) {
-                row[lane] = grid;
-            }
-            put_f(&mut s.t, lane, 0.0);
-            put_f(&mut s.t_max, lane, starts.t_max[r]);
-            put(&mut s.axis, lane, starts.axis[r]);
-            put(&mut s.steps, lane, 0);
-        }
-        idle
+        // SAFETY: passed on from the caller.
+        unsafe { refill_lane_by_lane::<Self, N>(s, done, queue, starts, chain) }
     }
+}
+
+/// [`Kernel::refill`] one lane at a time, each field written with [`Kernel::put`].
+///
+/// # Safety
+/// The CPU has the kernel's instruction set.
+#[inline(always)]
+pub(super) unsafe fn refill_lane_by_lane<K: Kernel<N> + ?Sized, const N: usize>(
+    s: &mut Lanes<N>,
+    done: u32,
+    queue: &mut Queue,
+    starts: &Starts,
+    chain: &Chain,
+) -> u32 {
+    let mut done = done;
+    let mut idle = 0;
+    // SAFETY: the caller guarantees the features.
+    let put = |field: &mut [u32; N], lane: usize, v: u32| unsafe { K::put(field, lane, v) };
+    let put_f = |field: &mut [f32; N], lane: usize, v: f32| put(bits_of(field), lane, v.to_bits());
+    while done != 0 {
+        let lane = done.trailing_zeros() as usize;
+        done &= done - 1;
+        let Some(&i) = queue.rays.get(queue.next) else {
+            put(&mut s.busy, lane, 0);
+            idle += 1;
+            continue;
+        };
+        queue.next += 1;
+        let r = i as usize;
+        put(&mut s.ray, lane, i);
+        put(&mut s.busy, lane, u32::MAX);
+        for a in 0..3 {
+            put(&mut s.pos[a], lane, starts.fx[a][r]);
+            put(&mut s.origin[a], lane, starts.fx[a][r]);
+            put_f(&mut s.dfx[a], lane, starts.dfx[a][r]);
+            put_f(&mut s.inv[a], lane, starts.inv[a][r]);
+        }
+        put(&mut s.mirror, lane, starts.mirror[r]);
+        let level = starts.level[r];
+        put(&mut s.level, lane, level);
+        put(&mut s.grid, lane, chain.grid[level as usize]);
+        for (row, &grid) in s.stack.iter_mut().zip(&chain.grid).take(level as usize + 1).skip(1) {
+            row[lane] = grid;
+        }
+        put_f(&mut s.t, lane, 0.0);
+        put_f(&mut s.t_max, lane, starts.t_max[r]);
+        put(&mut s.axis, lane, starts.axis[r]);
+        put(&mut s.steps, lane, 0);
+    }
+    idle
 }
 
 /// The `u32` lanes holding the bits of `f32` lanes.
@@ -340,7 +364,12 @@ pub(super) fn bits_of<const N: usize>(field: &mut [f32; N]) -> &mut [u32; N] {
 /// The CPU has AVX2 and the kernel's instruction set; `oct.cells().len() <= i32::MAX`. Inlined
 /// into each kernel's `trace_all`, compiled for that kernel's instruction set.
 #[inline(always)]
-pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(oct: &PackedOctree, rays: &[Ray], span: Span, hits: &mut [Option<Hit>]) {
+pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(
+    oct: &PackedOctree,
+    rays: &[Ray],
+    span: Span,
+    hits: &mut [Option<Hit>],
+) {
     SCRATCH.with_borrow_mut(|scratch| {
         // SAFETY: passed on from the caller.
         unsafe { drive_with::<K, N>(oct, rays, span, hits, scratch) }
