@@ -9,7 +9,8 @@
 //! - Traversal of the packed octree: [`PackedOctree::trace`] (first hit),
 //!   [`PackedOctree::occluded`] (any hit, for shadows), [`PackedOctree::trace_exit`] (where a ray
 //!   inside solid voxels leaves them), in 32-bit fixed point ([`traverse`]);
-//!   [`PackedOctree::trace_batch`], the same first hits for many rays, eight walked side by side; and
+//!   [`PackedOctree::trace_batch`], the same first hits for many rays, walked 16 (AVX-512) or 8
+//!   (AVX2) at a time in SIMD lanes; and
 //!   [`PackedOctree::trace_float`], the float-coordinate variant kept for comparison.
 //! - [`MaterialTable`]: what each voxel material id means (diffuse, metal, glass, emission).
 //! - [`reference`](mod@reference): a dense grid and an Amanatides–Woo DDA, the oracle for the tests.
