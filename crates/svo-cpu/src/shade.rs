@@ -98,6 +98,9 @@ pub(crate) struct Context<'a> {
     far: f32,
     /// Steps that map to the top of the heat map.
     steps_scale: f32,
+    /// The `primary` mode's shading as a table: [`primary`] of every channel value, per face
+    /// axis (x, y, z, none).
+    primary_table: Box<[[u8; 256]; 4]>,
     /// Screen coordinates of the pixel centres, per column and per row.
     screen_x: Vec<f32>,
     screen_y: Vec<f32>,
@@ -137,6 +140,13 @@ impl<'a> Context<'a> {
             near,
             far,
             steps_scale: steps_scale(scene.octree.depth()),
+            primary_table: Box::new(std::array::from_fn(|axis| {
+                let mut normal = glam::IVec3::ZERO;
+                if axis < 3 {
+                    normal[axis] = 1;
+                }
+                std::array::from_fn(|c| primary_shade(normal, c as u8))
+            })),
             screen_x: (0..basis.width()).map(|x| basis.screen_x(x as f32 + 0.5)).collect(),
             screen_y: (0..basis.height()).map(|y| basis.screen_y(y as f32 + 0.5)).collect(),
         }
@@ -212,7 +222,19 @@ impl<'a> Context<'a> {
         };
         match (self.mode, hit) {
             (Mode::Primary, None) => bytes(PRIMARY_BACKGROUND),
-            (Mode::Primary, Some(h)) => bytes(primary(h)),
+            (Mode::Primary, Some(h)) => {
+                let axis = if h.normal.x != 0 {
+                    0
+                } else if h.normal.y != 0 {
+                    1
+                } else if h.normal.z != 0 {
+                    2
+                } else {
+                    3
+                };
+                let table = &self.primary_table[axis];
+                bytes(h.voxel.color.map(|c| table[c as usize]))
+            }
             (Mode::Mask, h) => bytes(if h.is_some() { [255; 3] } else { [0; 3] }),
             (Mode::Albedo, None) | (Mode::Normals, None) | (Mode::Depth, None) => ([0; 3], Vec3::ZERO),
             (Mode::Albedo, Some(h)) => (h.voxel.color, rgb_to_linear(h.voxel.color)),
@@ -264,11 +286,12 @@ pub fn aces(x: Vec3) -> Vec3 {
     ((x * (x * 2.51 + 0.03)) / (x * (x * 2.43 + 0.59) + 0.14)).clamp(Vec3::ZERO, Vec3::ONE)
 }
 
-/// The baseline's flat shading, with its rounding (truncation).
-fn primary(h: &Hit) -> [u8; 3] {
-    let n = h.normal.as_vec3();
+/// The baseline's flat shading of one channel value `c` on a face with `normal`, with its
+/// rounding (truncation): `c x (0.35 + 0.65 |N.L|)`. The sign of the normal does not matter.
+fn primary_shade(normal: glam::IVec3, c: u8) -> u8 {
+    let n = normal.as_vec3();
     let s = 0.35 + 0.65 * n.dot(PRIMARY_LIGHT).abs();
-    h.voxel.color.map(|c| (c as f32 * s) as u8)
+    (c as f32 * s) as u8
 }
 
 #[cfg(test)]

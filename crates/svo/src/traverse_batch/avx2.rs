@@ -7,6 +7,7 @@ use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
 use crate::traverse::setup;
+use glam::Vec3;
 use std::arch::x86_64::*;
 
 const LANES: usize = 8;
@@ -20,7 +21,7 @@ impl super::lanes::Kernel<LANES> for Kernel {
     #[inline]
     unsafe fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
         // SAFETY: the caller guarantees the features.
-        std::array::from_fn(|k| unsafe { step(cells, &mut s[k]) })
+        unsafe { step(cells, s) }
     }
 
     #[inline]
@@ -158,120 +159,155 @@ fn leading_zeros_at_most(v: __m256i) -> __m256i {
     select(_mm256_cmpgt_epi32(_mm256_setzero_si256(), v), _mm256_setzero_si256(), lz)
 }
 
-/// One step of every busy lane: `traverse::march`'s loop body, its branches turned into
-/// selections. Returns the lanes that finished (bit `i` for lane `i`), those of them that
-/// stopped on a voxel, and the cell each lane stood on.
+/// One step of every busy lane of every packet (see [`super::lanes::Kernel::step`]), as the
+/// AVX-512 kernel takes it: every lane descends to the leaf holding its position (a loop of
+/// masked gathers that runs while some lane still stands on a branch), then every lane on an
+/// empty leaf advances; the packets' operations interleaved statement by statement.
 #[target_feature(enable = "avx2")]
-fn step(cells: &[u32], s: &mut Lanes<LANES>) -> (u32, u32, U) {
+fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
+    use std::array::from_fn;
     let one = splat(1);
-    let busy = ld(&s.busy);
-    let level = ld(&s.level);
-    let grid = ld(&s.grid);
-    let pos = [ld(&s.pos[0]), ld(&s.pos[1]), ld(&s.pos[2])];
-    let origin = [ld(&s.origin[0]), ld(&s.origin[1]), ld(&s.origin[2])];
-
-    // Descend one level, or find the cell the lane stands on.
-    let b = _mm256_sub_epi32(splat(31), level);
-    let bit = |p: __m256i| _mm256_and_si256(_mm256_srlv_epi32(p, b), one);
-    let octant = _mm256_or_si256(
-        bit(pos[0]),
-        _mm256_or_si256(_mm256_slli_epi32::<1>(bit(pos[1])), _mm256_slli_epi32::<2>(bit(pos[2]))),
-    );
-    let octant = _mm256_xor_si256(octant, ld(&s.mirror));
+    let mask_bits = |m: __m256i| _mm256_movemask_ps(_mm256_castsi256_ps(m)) as u32;
+    let busy: [__m256i; PACKETS] = from_fn(|k| ld(&s[k].busy));
+    let mut level: [__m256i; PACKETS] = from_fn(|k| ld(&s[k].level));
+    let mut grid: [__m256i; PACKETS] = from_fn(|k| ld(&s[k].grid));
+    let pos: [[__m256i; 3]; PACKETS] = from_fn(|k| from_fn(|a| ld(&s[k].pos[a])));
+    let origin: [[__m256i; 3]; PACKETS] = from_fn(|k| from_fn(|a| ld(&s[k].origin[a])));
+    let mirror: [__m256i; PACKETS] = from_fn(|k| ld(&s[k].mirror));
     // Indices clamped into the buffer (which `trace_batch` keeps under 2^31 cells), so that
     // idle lanes and damaged buffers cannot read outside it.
     let last = splat((cells.len() - 1) as u32);
-    let index = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32::<3>(grid), grid), _mm256_add_epi32(octant, one));
-    let index = _mm256_min_epu32(index, last);
-    // SAFETY: every index is at most `cells.len() - 1`.
-    let cell = unsafe { _mm256_i32gather_epi32::<4>(cells.as_ptr().cast(), index) };
-    let ty = _mm256_srli_epi32::<{ TYPE_SHIFT as i32 }>(cell);
-    let is_far = _mm256_cmpeq_epi32(ty, splat(TYPE_FAR));
-    let is_branch = _mm256_or_si256(_mm256_cmpeq_epi32(ty, one), is_far);
-    let is_voxel = _mm256_cmpgt_epi32(ty, splat(TYPE_FAR));
-    let mut child = _mm256_add_epi32(grid, _mm256_and_si256(cell, splat(PAYLOAD_MASK)));
-    let far_lanes = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_and_si256(is_far, busy))) as u32;
-    if far_lanes != 0 {
-        let (mut c, mut o) = ([0u32; LANES], [0u32; LANES]);
-        st(&mut c, child);
-        st(&mut o, octant);
-        for i in 0..LANES {
-            if far_lanes >> i & 1 == 1 {
-                c[i] = cells[c[i] as usize * 9 + 1 + o[i] as usize];
+    let cell_index = |grid: __m256i, octant: __m256i| {
+        let index =
+            _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32::<3>(grid), grid), _mm256_add_epi32(octant, one));
+        _mm256_min_epu32(index, last)
+    };
+
+    // Descend to the leaf holding each lane's position.
+    let mut cell = [_mm256_setzero_si256(); PACKETS];
+    let mut descending = busy;
+    while descending.iter().any(|&d| mask_bits(d) != 0) {
+        let octant: [__m256i; PACKETS] = from_fn(|k| {
+            let b = _mm256_sub_epi32(splat(31), level[k]);
+            let bit = |p: __m256i| _mm256_and_si256(_mm256_srlv_epi32(p, b), one);
+            let o = _mm256_or_si256(
+                bit(pos[k][0]),
+                _mm256_or_si256(_mm256_slli_epi32::<1>(bit(pos[k][1])), _mm256_slli_epi32::<2>(bit(pos[k][2]))),
+            );
+            _mm256_xor_si256(o, mirror[k])
+        });
+        for k in 0..PACKETS {
+            // Only lanes still descending load: the others keep the leaf they found.
+            // SAFETY: every index is at most `cells.len() - 1`.
+            cell[k] = unsafe {
+                _mm256_mask_i32gather_epi32::<4>(
+                    cell[k],
+                    cells.as_ptr().cast(),
+                    cell_index(grid[k], octant[k]),
+                    descending[k],
+                )
+            };
+        }
+        for k in 0..PACKETS {
+            let ty = _mm256_srli_epi32::<{ TYPE_SHIFT as i32 }>(cell[k]);
+            let is_far = _mm256_and_si256(_mm256_cmpeq_epi32(ty, splat(TYPE_FAR)), descending[k]);
+            let descends = _mm256_or_si256(_mm256_and_si256(_mm256_cmpeq_epi32(ty, one), descending[k]), is_far);
+            descending[k] = descends;
+            let lanes = mask_bits(descends);
+            if lanes == 0 {
+                continue;
+            }
+            let mut child = _mm256_add_epi32(grid[k], _mm256_and_si256(cell[k], splat(PAYLOAD_MASK)));
+            let far_lanes = mask_bits(is_far);
+            if far_lanes != 0 {
+                let (mut c, mut o) = ([0u32; LANES], [0u32; LANES]);
+                st(&mut c, child);
+                st(&mut o, octant[k]);
+                for i in 0..LANES {
+                    if far_lanes >> i & 1 == 1 {
+                        c[i] = cells[c[i] as usize * 9 + 1 + o[i] as usize];
+                    }
+                }
+                child = ld(&c);
+            }
+            level[k] = _mm256_sub_epi32(level[k], descends);
+            grid[k] = select(descends, child, grid[k]);
+            // Push the child onto the lane stacks (no scatter in AVX2: lane by lane).
+            let (mut row, mut c) = ([0u32; LANES], [0u32; LANES]);
+            st(&mut row, _mm256_min_epu32(level[k], splat(MAX_DEPTH)));
+            st(&mut c, child);
+            let mut l = lanes;
+            while l != 0 {
+                let i = l.trailing_zeros() as usize;
+                l &= l - 1;
+                s[k].stack[row[i] as usize][i] = c[i];
             }
         }
-        child = ld(&c);
     }
 
     // Advance: leave the cell of side 2^(31 - level) through its exit face.
-    let next_level = _mm256_add_epi32(level, one);
-    let mask = _mm256_srlv_epi32(splat(u32::MAX), next_level);
-    let hi = [_mm256_or_si256(pos[0], mask), _mm256_or_si256(pos[1], mask), _mm256_or_si256(pos[2], mask)];
-    let inv = [ldf(&s.inv[0]), ldf(&s.inv[1]), ldf(&s.inv[2])];
-    let exit_t = |a: usize| {
-        let d = u32_to_f32(_mm256_sub_epi32(hi[a], origin[a]));
-        _mm256_mul_ps(_mm256_add_ps(d, _mm256_set1_ps(1.0)), inv[a])
-    };
-    let tt = [exit_t(0), exit_t(1), exit_t(2)];
-    let le = |a: __m256, b: __m256| _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(a, b));
-    let x_first = _mm256_and_si256(le(tt[0], tt[1]), le(tt[0], tt[2]));
-    let y_first = _mm256_andnot_si256(x_first, le(tt[1], tt[2]));
-    let z_first = _mm256_andnot_si256(_mm256_or_si256(x_first, y_first), splat(u32::MAX));
-    let first = [x_first, y_first, z_first];
-    let t_next = select_ps(x_first, tt[0], select_ps(y_first, tt[1], tt[2]));
-    let hi_axis = select(x_first, hi[0], select(y_first, hi[1], hi[2]));
-    let axis = select(x_first, splat(0), select(y_first, one, splat(2)));
-    let beyond = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(t_next, ldf(&s.t_max)));
-    let ends = _mm256_or_si256(beyond, _mm256_cmpeq_epi32(hi_axis, splat(u32::MAX)));
-    let dfx = [ldf(&s.dfx[0]), ldf(&s.dfx[1]), ldf(&s.dfx[2])];
-    let mut next = [_mm256_setzero_si256(); 3];
-    let mut diff = _mm256_setzero_si256();
-    for a in 0..3 {
-        let along = saturating_add(origin[a], f32_to_u32(_mm256_mul_ps(t_next, dfx[a])));
-        let along = _mm256_min_epu32(_mm256_max_epu32(along, pos[a]), hi[a]);
-        next[a] = select(first[a], _mm256_add_epi32(hi[a], one), along);
-        diff = _mm256_or_si256(diff, _mm256_xor_si256(pos[a], next[a]));
-    }
-    // Pop: the deepest grid holding both positions is at level = leading zeros of the difference.
-    let popped = _mm256_min_epi32(level, leading_zeros_at_most(diff));
+    from_fn(|k| {
+        let (pos, origin, level, grid, busy) = (pos[k], origin[k], level[k], grid[k], busy[k]);
+        let s = &mut s[k];
+        let is_voxel = _mm256_cmpgt_epi32(_mm256_srli_epi32::<{ TYPE_SHIFT as i32 }>(cell[k]), splat(TYPE_FAR));
+        let mask = _mm256_srlv_epi32(splat(u32::MAX), _mm256_add_epi32(level, one));
+        let hi = [_mm256_or_si256(pos[0], mask), _mm256_or_si256(pos[1], mask), _mm256_or_si256(pos[2], mask)];
+        let inv = [ldf(&s.inv[0]), ldf(&s.inv[1]), ldf(&s.inv[2])];
+        let exit_t = |a: usize| {
+            let d = u32_to_f32(_mm256_sub_epi32(hi[a], origin[a]));
+            _mm256_mul_ps(_mm256_add_ps(d, _mm256_set1_ps(1.0)), inv[a])
+        };
+        let tt = [exit_t(0), exit_t(1), exit_t(2)];
+        let le = |a: __m256, b: __m256| _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(a, b));
+        let x_first = _mm256_and_si256(le(tt[0], tt[1]), le(tt[0], tt[2]));
+        let y_first = _mm256_andnot_si256(x_first, le(tt[1], tt[2]));
+        let z_first = _mm256_andnot_si256(_mm256_or_si256(x_first, y_first), splat(u32::MAX));
+        let first = [x_first, y_first, z_first];
+        let t_next = select_ps(x_first, tt[0], select_ps(y_first, tt[1], tt[2]));
+        let hi_axis = select(x_first, hi[0], select(y_first, hi[1], hi[2]));
+        let axis = select(x_first, splat(0), select(y_first, one, splat(2)));
+        let beyond = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(t_next, ldf(&s.t_max)));
+        let ends = _mm256_or_si256(beyond, _mm256_cmpeq_epi32(hi_axis, splat(u32::MAX)));
+        let dfx = [ldf(&s.dfx[0]), ldf(&s.dfx[1]), ldf(&s.dfx[2])];
+        let mut next = [_mm256_setzero_si256(); 3];
+        let mut diff = _mm256_setzero_si256();
+        for a in 0..3 {
+            let along = saturating_add(origin[a], f32_to_u32(_mm256_mul_ps(t_next, dfx[a])));
+            let along = _mm256_min_epu32(_mm256_max_epu32(along, pos[a]), hi[a]);
+            next[a] = select(first[a], _mm256_add_epi32(hi[a], one), along);
+            diff = _mm256_or_si256(diff, _mm256_xor_si256(pos[a], next[a]));
+        }
+        // Pop: the deepest grid holding both positions is at level = leading zeros of the difference.
+        let popped = _mm256_min_epi32(level, leading_zeros_at_most(diff));
 
-    // The lane stacks: push the child one level up (dead data for lanes that do not
-    // descend), then read the grid each lane pops to.
-    let (mut up, mut c) = ([0u32; LANES], [0u32; LANES]);
-    st(&mut up, _mm256_min_epu32(next_level, splat(MAX_DEPTH)));
-    st(&mut c, child);
-    for i in 0..LANES {
-        s.stack[up[i] as usize][i] = c[i];
-    }
-    // Scalar loads, not a gather: they take their data straight from the stores above.
-    let mut row = [0u32; LANES];
-    st(&mut row, _mm256_min_epu32(popped, splat(MAX_DEPTH)));
-    // Built in registers: a vector load of eight single-lane stores would stall.
-    let g = |i: usize| s.stack[row[i] as usize][i] as i32;
-    let popped_grid = _mm256_setr_epi32(g(0), g(1), g(2), g(3), g(4), g(5), g(6), g(7));
+        let stops = _mm256_and_si256(busy, is_voxel);
+        let empty = _mm256_andnot_si256(is_voxel, busy);
+        let leaves = _mm256_and_si256(empty, ends);
+        let advances = _mm256_andnot_si256(ends, empty);
+        // The grid of the lanes that pop above their own level (the others stay in theirs).
+        let pops = _mm256_and_si256(advances, _mm256_cmpgt_epi32(level, popped));
+        let slot = _mm256_add_epi32(
+            _mm256_slli_epi32::<3>(_mm256_min_epu32(popped, splat(MAX_DEPTH))),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        );
+        // SAFETY: `slot` is `row * 8 + lane` with `row <= MAX_DEPTH`, inside `stack`.
+        let popped_grid = unsafe { _mm256_mask_i32gather_epi32::<4>(grid, s.stack.as_ptr().cast(), slot, pops) };
 
-    let descends = _mm256_and_si256(busy, is_branch);
-    let visits = _mm256_andnot_si256(is_branch, busy);
-    let stops = _mm256_and_si256(visits, is_voxel);
-    let empty = _mm256_andnot_si256(is_voxel, visits);
-    let leaves = _mm256_and_si256(empty, ends);
-    let advances = _mm256_andnot_si256(ends, empty);
-    let steps = _mm256_sub_epi32(ld(&s.steps), visits);
-    st(&mut s.steps, steps);
-    st(&mut s.grid, select(descends, child, select(advances, popped_grid, grid)));
-    st(&mut s.level, select(descends, next_level, select(advances, popped, level)));
-    for a in 0..3 {
-        st(&mut s.pos[a], select(advances, next[a], pos[a]));
-    }
-    let t = select_ps(advances, t_next, ldf(&s.t));
-    stf(&mut s.t, t);
-    let axis = select(advances, axis, ld(&s.axis));
-    st(&mut s.axis, axis);
-    let done = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_or_si256(stops, leaves))) as u32;
-    let hit = _mm256_movemask_ps(_mm256_castsi256_ps(stops)) as u32;
-    let mut cell_out = [0u32; LANES];
-    st(&mut cell_out, cell);
-    (done, hit, cell_out)
+        let steps = _mm256_sub_epi32(ld(&s.steps), busy);
+        st(&mut s.steps, steps);
+        st(&mut s.grid, select(advances, popped_grid, grid));
+        st(&mut s.level, select(advances, popped, level));
+        for a in 0..3 {
+            st(&mut s.pos[a], select(advances, next[a], pos[a]));
+        }
+        let t = select_ps(advances, t_next, ldf(&s.t));
+        stf(&mut s.t, t);
+        let axis = select(advances, axis, ld(&s.axis));
+        st(&mut s.axis, axis);
+        let mut cell_out = [0u32; LANES];
+        st(&mut cell_out, cell[k]);
+        (mask_bits(_mm256_or_si256(stops, leaves)), mask_bits(stops), cell_out)
+    })
 }
 
 /// [`setup`] of eight rays at once, for rays whose origin and direction are finite and
@@ -282,17 +318,29 @@ fn step(cells: &[u32], s: &mut Lanes<LANES>) -> (u32, u32, U) {
 #[target_feature(enable = "avx2")]
 pub(super) fn setup8(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at: usize) -> u32 {
     let scale_fx = (1u64 << (32 - depth)) as f32;
-    let (mut o, mut d) = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
-    for (i, r) in rays.iter().enumerate() {
-        for a in 0..3 {
-            o[a][i] = r.origin[a];
-            d[a][i] = r.dir[a];
-        }
-    }
     let inf = _mm256_set1_ps(f32::INFINITY);
     let abs = |v: __m256| _mm256_and_ps(v, _mm256_castsi256_ps(splat(0x7FFF_FFFF)));
-    let o = [ldf(&o[0]), ldf(&o[1]), ldf(&o[2])];
-    let d = [ldf(&d[0]), ldf(&d[1]), ldf(&d[2])];
+    // The rays' components, one vector per axis: gathered straight from the rays (stride one
+    // ray) for a full group, copied lane by lane for the last, shorter one.
+    let (o, d) = if rays.len() == LANES {
+        const STRIDE: usize = size_of::<Ray>() / 4;
+        const _: () = assert!(size_of::<Ray>().is_multiple_of(4) && size_of::<Vec3>() == 12);
+        let index = _mm256_mullo_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), splat(STRIDE as u32));
+        let base = rays.as_ptr().cast::<f32>();
+        // SAFETY: `index` picks component `a` of each of the eight rays, inside `rays`.
+        let component = |offset: usize, a: usize| unsafe { _mm256_i32gather_ps::<4>(base.add(offset / 4 + a), index) };
+        let (oo, od) = (std::mem::offset_of!(Ray, origin), std::mem::offset_of!(Ray, dir));
+        ([component(oo, 0), component(oo, 1), component(oo, 2)], [component(od, 0), component(od, 1), component(od, 2)])
+    } else {
+        let (mut o, mut d) = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
+        for (i, r) in rays.iter().enumerate() {
+            for a in 0..3 {
+                o[a][i] = r.origin[a];
+                d[a][i] = r.dir[a];
+            }
+        }
+        ([ldf(&o[0]), ldf(&o[1]), ldf(&o[2])], [ldf(&d[0]), ldf(&d[1]), ldf(&d[2])])
+    };
     let m = _mm256_max_ps(_mm256_max_ps(abs(d[0]), abs(d[1])), abs(d[2]));
     let dn = [_mm256_div_ps(d[0], m), _mm256_div_ps(d[1], m), _mm256_div_ps(d[2], m)];
     let mut usual = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_TRUE_UQ>(inf, inf));
