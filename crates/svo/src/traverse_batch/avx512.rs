@@ -10,6 +10,8 @@ use crate::ray::{Hit, Ray, Span};
 use std::arch::x86_64::*;
 
 const LANES: usize = 16;
+/// Refills of up to this many lanes go lane by lane.
+const LANE_BY_LANE: usize = 2;
 type U = [u32; LANES];
 type F = [f32; LANES];
 
@@ -82,8 +84,9 @@ fn refill(s: &mut Lanes<LANES>, done: __mmask16, queue: &mut Queue, starts: &Sta
         fill &= !(1 << (15 - fill.leading_zeros()));
     }
     let n = fill.count_ones() as usize;
-    if n <= 2 {
-        // A lane or two: cheaper one by one than with a gather per field.
+    if n <= LANE_BY_LANE {
+        // A lane or two: cheaper one by one than with a gather per field (measured: going lane
+        // by lane up to 5 lanes, or always, was slower).
         // SAFETY: the caller guarantees AVX-512 F.
         return unsafe { super::lanes::refill_lane_by_lane::<Kernel, LANES>(s, u32::from(done), queue, starts, chain) };
     }
