@@ -92,7 +92,7 @@ pub struct PathTracer<'a> {
     sun_dir: Vec3,
     /// Sun radiance on its disc: irradiance over the disc's solid angle.
     sun_radiance: Vec3,
-    /// Each 16x16 tile's beam bound for camera rays (see `beam.rs`).
+    /// Each tile's beam bound for camera rays (see `beam.rs`).
     tile_starts: Vec<Option<f32>>,
     /// Per pixel, the sums over its samples.
     sums: Vec<PixelSums>,

@@ -1,10 +1,12 @@
 //! # svo-cpu — the CPU renderer
 //!
-//! Renders a [`svo_scene::Scene`] through a [`svo_scene::Camera`] by tracing the packed octree
-//! with [`svo::PackedOctree::trace`], one primary ray per pixel, in 16x16 tiles spread over
-//! rayon's thread pool (install a pool of N threads around [`render`] to choose the count). Each
-//! tile first runs a beam pre-pass (`beam.rs`): a conservative distance before which its frustum
-//! holds no voxel, where its primary rays then start; tiles that see no voxel skip traversal.
+//! Renders a [`svo_scene::Scene`] through a [`svo_scene::Camera`] by tracing the packed octree,
+//! one primary ray per pixel, in [`TILE`]-sided tiles spread over rayon's thread pool (install a
+//! pool of N threads around [`render`] to choose the count). Each tile first runs a beam
+//! pre-pass (`beam.rs`): a conservative distance before which its frustum holds no voxel, where
+//! its primary rays then start; tiles that see no voxel skip traversal. A tile's primary rays
+//! are traced as one batch ([`svo::PackedOctree::trace_batch`], SIMD lanes), except in the
+//! `steps` mode and with the float walk, which trace ray by ray.
 //!
 //! - [`Mode`]: what a pixel shows (the modes are in [`shade`]).
 //! - [`RenderOptions`]: image size, mode, sun and sky.
@@ -32,8 +34,10 @@ use svo::Ray;
 use svo_scene::{Camera, CameraError, Scene};
 use thiserror::Error;
 
-/// Tile side in pixels: the unit of work of a thread, and of the beam pre-pass.
-pub const TILE: u32 = 16;
+/// Tile side in pixels: the unit of work of a thread, of the beam pre-pass and of a batch of
+/// primary rays. 32 measured a few percent faster than 16 with the SIMD batch walk (bigger
+/// batches keep the lanes busier at their end; the looser beam costs less than that).
+pub const TILE: u32 = 32;
 /// Largest image, in pixels, that a render accepts (1 GiB of 8-bit RGB would be far past it).
 pub const MAX_PIXELS: u64 = 1 << 28;
 
