@@ -437,16 +437,19 @@ unsafe fn drive_with<K: Kernel<N>, const N: usize>(
             }
         }
     }
-    for r in 0..found.len {
-        let i = found.ray[r] as usize;
+    let n = found.len;
+    let fields =
+        found.ray[..n].iter().zip(&found.t[..n]).zip(&found.cell[..n]).zip(&found.axis[..n]).zip(&found.steps[..n]);
+    let positions = found.pos[0][..n].iter().zip(&found.pos[1][..n]).zip(&found.pos[2][..n]);
+    for (((((&i, &t), &cell), &axis), &steps), ((&x, &y), &z)) in fields.zip(positions) {
+        let i = i as usize;
         let mirror = starts.mirror[i];
-        let axis = found.axis[r];
         hits[i] = Some(Hit {
-            t: (starts.t_start[i] + found.t[r]) / starts.t_scale[i],
-            voxel: decode_voxel(found.cell[r]),
-            coord: voxel_coord([found.pos[0][r], found.pos[1][r], found.pos[2][r]], mirror, depth),
+            t: (starts.t_start[i] + t) / starts.t_scale[i],
+            voxel: decode_voxel(cell),
+            coord: voxel_coord([x, y, z], mirror, depth),
             normal: axis_normal((axis != NO_AXIS).then_some(axis as usize), mirror, -1),
-            steps: found.steps[r],
+            steps,
         });
     }
 }
