@@ -25,6 +25,12 @@ impl super::lanes::Kernel<LANES> for Kernel {
     }
 
     #[inline]
+    unsafe fn setup(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at: usize) -> u32 {
+        // SAFETY: the caller guarantees AVX2.
+        unsafe { setup8(rays, span, depth, out, at) }
+    }
+
+    #[inline]
     unsafe fn put(field: &mut U, lane: usize, v: u32) {
         // SAFETY: the caller guarantees AVX2.
         unsafe { put(field, lane, v) }

@@ -3,10 +3,11 @@
 //! scatters, mask registers for every selection), so this step is the AVX2 one with each
 //! emulation replaced by the instruction it emulates.
 
-use super::lanes::{Chain, Found, Lanes, PACKETS, Queue, STACK_ROWS, Starts};
+use super::lanes::{Chain, Found, Lanes, NO_AXIS, PACKETS, Queue, STACK_ROWS, Starts};
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
+use crate::traverse::setup;
 use std::arch::x86_64::*;
 
 const LANES: usize = 16;
@@ -29,6 +30,12 @@ impl super::lanes::Kernel<LANES> for Kernel {
     unsafe fn put(field: &mut U, lane: usize, v: u32) {
         // SAFETY: the caller guarantees AVX-512 F.
         unsafe { put(field, lane, v) }
+    }
+
+    #[inline]
+    unsafe fn setup(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at: usize) -> u32 {
+        // SAFETY: the caller guarantees AVX-512 F.
+        unsafe { setup16(rays, span, depth, out, at) }
     }
 
     #[inline]
@@ -140,6 +147,119 @@ fn refill(s: &mut Lanes<LANES>, done: __mmask16, queue: &mut Queue, starts: &Sta
     let busy = _mm512_mask_mov_epi32(_mm512_mask_mov_epi32(ld(&s.busy), done, zero), fill, splat(u32::MAX));
     st(&mut s.busy, busy);
     (done & !fill).count_ones()
+}
+
+/// `avx2::setup8` for sixteen rays: the scalar setup's float operations in the same order, with
+/// AVX-512's mask registers and native f64-to-u32 conversion. Writes `out` at `at..at + 16` and
+/// returns the mask of rays that reach the cube within the span.
+#[target_feature(enable = "avx512f")]
+fn setup16(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at: usize) -> u32 {
+    let inf = _mm512_set1_ps(f32::INFINITY);
+    let abs = |v: __m512| _mm512_castsi512_ps(_mm512_and_si512(_mm512_castps_si512(v), splat(0x7FFF_FFFF)));
+    let (o, d) = if rays.len() == LANES {
+        const STRIDE: usize = size_of::<Ray>() / 4;
+        const _: () = assert!(size_of::<Ray>().is_multiple_of(4) && size_of::<glam::Vec3>() == 12);
+        let index = _mm512_mullo_epi32(lane_index(), splat(STRIDE as u32));
+        let base = rays.as_ptr().cast::<f32>();
+        // SAFETY: `index` picks component `a` of each of the sixteen rays, inside `rays`.
+        let component = |offset: usize, a: usize| unsafe { _mm512_i32gather_ps::<4>(index, base.add(offset / 4 + a)) };
+        let (oo, od) = (std::mem::offset_of!(Ray, origin), std::mem::offset_of!(Ray, dir));
+        ([component(oo, 0), component(oo, 1), component(oo, 2)], [component(od, 0), component(od, 1), component(od, 2)])
+    } else {
+        let (mut o, mut d) = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
+        for (i, r) in rays.iter().enumerate() {
+            for a in 0..3 {
+                o[a][i] = r.origin[a];
+                d[a][i] = r.dir[a];
+            }
+        }
+        ([ldf(&o[0]), ldf(&o[1]), ldf(&o[2])], [ldf(&d[0]), ldf(&d[1]), ldf(&d[2])])
+    };
+    let m = _mm512_max_ps(_mm512_max_ps(abs(d[0]), abs(d[1])), abs(d[2]));
+    let dn = [_mm512_div_ps(d[0], m), _mm512_div_ps(d[1], m), _mm512_div_ps(d[2], m)];
+    let zero = _mm512_setzero_ps();
+    let mut usual: __mmask16 = 0xFFFF;
+    for a in 0..3 {
+        usual &= _mm512_cmp_ps_mask::<_CMP_LT_OQ>(abs(o[a]), inf)
+            & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(abs(d[a]), inf)
+            // Zero after the division too (an underflow): the scalar code's parallel-axis case.
+            & _mm512_cmp_ps_mask::<_CMP_NEQ_OQ>(dn[a], zero);
+    }
+    let t_lo = _mm512_mul_ps(_mm512_set1_ps(span.t_min), m);
+    let t_hi = _mm512_mul_ps(_mm512_set1_ps(span.t_max), m);
+    let n = _mm512_set1_ps((1u64 << depth) as f32);
+    let (mut near, mut far, mut near_axis) = (_mm512_set1_ps(f32::NEG_INFINITY), inf, splat(NO_AXIS));
+    let mut negative: [__mmask16; 3] = [0; 3];
+    for a in 0..3 {
+        let inv = _mm512_div_ps(_mm512_set1_ps(1.0), dn[a]);
+        let t0 = _mm512_mul_ps(_mm512_sub_ps(zero, o[a]), inv);
+        let t1 = _mm512_mul_ps(_mm512_sub_ps(n, o[a]), inv);
+        let up = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(dn[a], zero);
+        negative[a] = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(dn[a], zero);
+        let tn = _mm512_mask_blend_ps(up, t1, t0);
+        let tf = _mm512_mask_blend_ps(up, t0, t1);
+        // `tn > near` and `far.min(tf)` as the scalar code has them, NaN included.
+        let nearer = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(tn, near);
+        near = _mm512_mask_mov_ps(near, nearer, tn);
+        near_axis = _mm512_mask_mov_epi32(near_axis, nearer, splat(a as u32));
+        far = _mm512_mask_mov_ps(far, _mm512_cmp_ps_mask::<_CMP_LT_OQ>(tf, far), tf);
+    }
+    let entry = _mm512_mask_mov_epi32(splat(NO_AXIS), _mm512_cmp_ps_mask::<_CMP_GE_OQ>(near, t_lo), near_axis);
+    let t_start = _mm512_mask_blend_ps(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(near, t_lo), t_lo, near);
+    let misses = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(t_start, far) | _mm512_cmp_ps_mask::<_CMP_GT_OQ>(t_start, t_hi);
+
+    // The start point in f64, eight lanes at a time, mirrored in fixed point.
+    let scale = _mm512_set1_pd(f64::from(1u32 << (31 - depth)) * 2.0);
+    let full = _mm512_set1_pd((1u64 << 32) as f64);
+    let low_half = |v: __m512| _mm512_castps512_ps256(v);
+    let high_half = |v: __m512| _mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(_mm512_castps_pd(v)));
+    let mut fx = [_mm512_setzero_si512(); 3];
+    for a in 0..3 {
+        let half = |h: __m256, hd: __m256, ht: __m256, neg: __mmask8| {
+            let w = _mm512_add_pd(_mm512_cvtps_pd(h), _mm512_mul_pd(_mm512_cvtps_pd(hd), _mm512_cvtps_pd(ht)));
+            let w = _mm512_min_pd(_mm512_max_pd(_mm512_mul_pd(w, scale), _mm512_setzero_pd()), full);
+            let down = _mm512_roundscale_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(w);
+            let up = _mm512_roundscale_pd::<{ _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC }>(w);
+            let v = _mm512_mask_blend_pd(neg, down, _mm512_sub_pd(full, up));
+            _mm512_cvttpd_epu32(_mm512_min_pd(v, _mm512_set1_pd(u32::MAX as f64)))
+        };
+        let lo = half(low_half(o[a]), low_half(dn[a]), low_half(t_start), negative[a] as __mmask8);
+        let hi = half(high_half(o[a]), high_half(dn[a]), high_half(t_start), (negative[a] >> 8) as __mmask8);
+        let v = _mm512_inserti64x4::<1>(_mm512_castsi256_si512(lo), hi);
+        // The entry face's coordinate is exactly the cube's boundary.
+        fx[a] = _mm512_mask_mov_epi32(v, _mm512_cmpeq_epi32_mask(entry, splat(a as u32)), _mm512_setzero_si512());
+    }
+    let bit = |k: __mmask16, b: u32| _mm512_maskz_mov_epi32(k, splat(b));
+    let mirror = _mm512_or_si512(bit(negative[0], 1), _mm512_or_si512(bit(negative[1], 2), bit(negative[2], 4)));
+    let scale_fx = _mm512_set1_ps((1u64 << (32 - depth)) as f32);
+    let dfx =
+        [_mm512_mul_ps(abs(dn[0]), scale_fx), _mm512_mul_ps(abs(dn[1]), scale_fx), _mm512_mul_ps(abs(dn[2]), scale_fx)];
+    let one_f = _mm512_set1_ps(1.0);
+    let inv = [_mm512_div_ps(one_f, dfx[0]), _mm512_div_ps(one_f, dfx[1]), _mm512_div_ps(one_f, dfx[2])];
+
+    let put = |field: &mut Vec<u32>, v: __m512i| st((&mut field[at..at + LANES]).try_into().expect("sixteen lanes"), v);
+    let put_f =
+        |field: &mut Vec<f32>, v: __m512| stf((&mut field[at..at + LANES]).try_into().expect("sixteen lanes"), v);
+    for a in 0..3 {
+        put(&mut out.fx[a], fx[a]);
+        put_f(&mut out.dfx[a], dfx[a]);
+        put_f(&mut out.inv[a], inv[a]);
+    }
+    put(&mut out.mirror, mirror);
+    put(&mut out.axis, entry);
+    put_f(&mut out.t_start, t_start);
+    put_f(&mut out.t_scale, m);
+    put_f(&mut out.t_max, _mm512_sub_ps(t_hi, t_start));
+    let mut reached = u32::from(usual & !misses);
+    for (i, ray) in rays.iter().enumerate() {
+        if usual >> i & 1 == 0
+            && let Some(s) = setup(ray, span, depth)
+        {
+            out.set(at + i, &s, depth);
+            reached |= 1 << i;
+        }
+    }
+    reached & ((1u32 << rays.len()) - 1)
 }
 
 /// The batch walk with this kernel.

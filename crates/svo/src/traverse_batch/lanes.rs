@@ -144,10 +144,10 @@ impl Chain {
 }
 
 impl Starts {
-    /// Room for `n` rays, rounded up to whole groups of eight (the old contents stay: every
+    /// Room for `n` rays, rounded up to whole groups of sixteen (the old contents stay: every
     /// field of a ray is written before it is read).
     fn make_room(&mut self, n: usize) {
-        let n = n.div_ceil(8) * 8;
+        let n = n.div_ceil(16) * 16;
         let [x, y, z] = &mut self.fx;
         for v in [x, y, z, &mut self.mirror, &mut self.axis, &mut self.level] {
             v.resize(n, 0);
@@ -256,6 +256,14 @@ pub(super) trait Kernel<const N: usize> {
     /// # Safety
     /// The CPU has the kernel's instruction set; `cells.len() <= i32::MAX`.
     unsafe fn step(cells: &[u32], s: &mut [Lanes<N>; PACKETS]) -> [(u32, u32, [u32; N]); PACKETS];
+
+    /// Sets up rays `rays` (at most `N`, the batch's rays `at..`) into `out`; returns the mask of
+    /// those that reach the cube within `span`. The same starts as the scalar `setup`, bit for
+    /// bit.
+    ///
+    /// # Safety
+    /// The CPU has the kernel's instruction set; `out` has room for `at + N` rays.
+    unsafe fn setup(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at: usize) -> u32;
 
     /// Sets `field[lane]` to `v`, writing the whole vector (a blend of the new lane into the
     /// old ones): the next step's vector loads then take it straight from the store, where a
@@ -394,16 +402,16 @@ unsafe fn drive_with<K: Kernel<N>, const N: usize>(
     starts.make_room(rays.len());
     queue.rays.clear();
     queue.next = 0;
-    let usual_span = span.t_min.is_finite() && !span.t_max.is_nan();
-    for (c, chunk) in rays.chunks(8).enumerate() {
-        let reached = if usual_span {
-            // SAFETY: the caller checked for AVX2.
-            unsafe { super::avx2::setup8(chunk, span, depth, starts, c * 8) }
+    for (c, chunk) in rays.chunks(N).enumerate() {
+        let at = c * N;
+        let reached = if span.t_min.is_finite() && !span.t_max.is_nan() {
+            // SAFETY: the caller checked the kernel's features; `starts` has room.
+            unsafe { K::setup(chunk, span, depth, starts, at) }
         } else {
             let mut reached = 0;
             for (i, ray) in chunk.iter().enumerate() {
                 if let Some(s) = setup(ray, span, depth) {
-                    starts.set(c * 8 + i, &s, depth);
+                    starts.set(at + i, &s, depth);
                     reached |= 1 << i;
                 }
             }
@@ -411,7 +419,7 @@ unsafe fn drive_with<K: Kernel<N>, const N: usize>(
         };
         for i in 0..chunk.len() {
             if reached >> i & 1 == 1 {
-                queue.rays.push((c * 8 + i) as u32);
+                queue.rays.push((c * N + i) as u32);
             }
         }
     }
