@@ -6,7 +6,6 @@ use super::lanes::{Lanes, NO_AXIS, PACKETS, Starts};
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
-use crate::traverse::setup;
 use glam::Vec3;
 use std::arch::x86_64::*;
 
@@ -338,13 +337,7 @@ pub(super) fn setup8(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at:
         let (oo, od) = (std::mem::offset_of!(Ray, origin), std::mem::offset_of!(Ray, dir));
         ([component(oo, 0), component(oo, 1), component(oo, 2)], [component(od, 0), component(od, 1), component(od, 2)])
     } else {
-        let (mut o, mut d) = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
-        for (i, r) in rays.iter().enumerate() {
-            for a in 0..3 {
-                o[a][i] = r.origin[a];
-                d[a][i] = r.dir[a];
-            }
-        }
+        let (o, d) = super::lanes::components::<LANES>(rays);
         ([ldf(&o[0]), ldf(&o[1]), ldf(&o[2])], [ldf(&d[0]), ldf(&d[1]), ldf(&d[2])])
     };
     let m = _mm256_max_ps(_mm256_max_ps(abs(d[0]), abs(d[1])), abs(d[2]));
@@ -439,14 +432,6 @@ pub(super) fn setup8(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at:
     put_f(&mut out.t_scale, m);
     put_f(&mut out.t_max, _mm256_sub_ps(t_hi, t_start));
     let usual = _mm256_movemask_ps(_mm256_castsi256_ps(usual)) as u32;
-    let mut reached = _mm256_movemask_ps(_mm256_castsi256_ps(hits)) as u32 & usual;
-    for (i, ray) in rays.iter().enumerate() {
-        if usual >> i & 1 == 0
-            && let Some(s) = setup(ray, span, depth)
-        {
-            out.set(at + i, &s, depth);
-            reached |= 1 << i;
-        }
-    }
-    reached & ((1u32 << rays.len()) - 1)
+    let reached = _mm256_movemask_ps(_mm256_castsi256_ps(hits)) as u32;
+    super::lanes::set_up_the_rest(rays, span, depth, out, at, usual, reached)
 }

@@ -7,7 +7,6 @@ use super::lanes::{Chain, Found, Lanes, NO_AXIS, PACKETS, Queue, STACK_ROWS, Sta
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
-use crate::traverse::setup;
 use std::arch::x86_64::*;
 
 const LANES: usize = 16;
@@ -166,13 +165,7 @@ fn setup16(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at: usize) ->
         let (oo, od) = (std::mem::offset_of!(Ray, origin), std::mem::offset_of!(Ray, dir));
         ([component(oo, 0), component(oo, 1), component(oo, 2)], [component(od, 0), component(od, 1), component(od, 2)])
     } else {
-        let (mut o, mut d) = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
-        for (i, r) in rays.iter().enumerate() {
-            for a in 0..3 {
-                o[a][i] = r.origin[a];
-                d[a][i] = r.dir[a];
-            }
-        }
+        let (o, d) = super::lanes::components::<LANES>(rays);
         ([ldf(&o[0]), ldf(&o[1]), ldf(&o[2])], [ldf(&d[0]), ldf(&d[1]), ldf(&d[2])])
     };
     let m = _mm512_max_ps(_mm512_max_ps(abs(d[0]), abs(d[1])), abs(d[2]));
@@ -250,16 +243,8 @@ fn setup16(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at: usize) ->
     put_f(&mut out.t_start, t_start);
     put_f(&mut out.t_scale, m);
     put_f(&mut out.t_max, _mm512_sub_ps(t_hi, t_start));
-    let mut reached = u32::from(usual & !misses);
-    for (i, ray) in rays.iter().enumerate() {
-        if usual >> i & 1 == 0
-            && let Some(s) = setup(ray, span, depth)
-        {
-            out.set(at + i, &s, depth);
-            reached |= 1 << i;
-        }
-    }
-    reached & ((1u32 << rays.len()) - 1)
+    let (usual, reached) = (u32::from(usual), u32::from(!misses));
+    super::lanes::set_up_the_rest(rays, span, depth, out, at, usual, reached)
 }
 
 /// The batch walk with this kernel.

@@ -190,6 +190,42 @@ impl Starts {
     }
 }
 
+/// The origins and directions of up to `N` rays, axis by axis (zero past the last ray): how
+/// the setups read a short, last group.
+pub(super) fn components<const N: usize>(rays: &[Ray]) -> ([[f32; N]; 3], [[f32; N]; 3]) {
+    let (mut o, mut d) = ([[0f32; N]; 3], [[0f32; N]; 3]);
+    for (i, r) in rays.iter().enumerate() {
+        for a in 0..3 {
+            o[a][i] = r.origin[a];
+            d[a][i] = r.dir[a];
+        }
+    }
+    (o, d)
+}
+
+/// The end of a vector setup: the rays outside `usual` (those the vector code does not handle
+/// exactly) set up by the scalar `setup`; returns `reached` with those that reach the cube.
+pub(super) fn set_up_the_rest(
+    rays: &[Ray],
+    span: Span,
+    depth: u32,
+    out: &mut Starts,
+    at: usize,
+    usual: u32,
+    reached: u32,
+) -> u32 {
+    let mut reached = reached & usual;
+    for (i, ray) in rays.iter().enumerate() {
+        if usual >> i & 1 == 0
+            && let Some(s) = setup(ray, span, depth)
+        {
+            out.set(at + i, &s, depth);
+            reached |= 1 << i;
+        }
+    }
+    reached & (u32::MAX >> (32 - rays.len().max(1)))
+}
+
 /// The rays that reach the cube, in the order lanes take them.
 pub(super) struct Queue {
     pub rays: Vec<u32>,
