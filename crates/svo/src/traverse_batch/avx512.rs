@@ -90,24 +90,41 @@ fn refill(s: &mut Lanes<LANES>, done: __mmask16, queue: &mut Queue, starts: &Sta
         fill &= !(1 << (15 - fill.leading_zeros()));
     }
     let n = fill.count_ones() as usize;
-    if n <= LANE_BY_LANE {
+    let next = &queue.rays[queue.next..queue.next + n];
+    // The queue is in ray order; when the next rays are consecutive (every ray of the stretch
+    // reaches the cube), each field's values are consecutive too, and one expanding load per
+    // field puts them into the lanes.
+    let consecutive = n > 0 && (next[n - 1] - next[0]) as usize == n - 1;
+    if !consecutive && n <= LANE_BY_LANE {
         // A lane or two: cheaper one by one than with a gather per field (measured: going lane
         // by lane up to 5 lanes, or always, was slower).
         // SAFETY: the caller guarantees AVX-512 F.
         return unsafe { super::lanes::refill_lane_by_lane::<Kernel, LANES>(s, u32::from(done), queue, starts, chain) };
     }
-    let next = &queue.rays[queue.next..queue.next + n];
     // SAFETY: reads exactly `n` indices, from `next`.
     let index = unsafe { _mm512_maskz_expandloadu_epi32(fill, next.as_ptr().cast()) };
+    let first = next.first().map_or(0, |&r| r as usize);
     queue.next += n;
     // Every index is a ray of the batch, inside every field of `starts`.
     let gather = |old: &U, field: &Vec<u32>| {
-        // SAFETY: the lanes of `fill` hold ray indices below `field.len()`.
-        unsafe { _mm512_mask_i32gather_epi32::<4>(ld(old), fill, index, field.as_ptr().cast()) }
+        if consecutive {
+            let run = &field[first..first + n];
+            // SAFETY: reads exactly `n` values, from `run`.
+            unsafe { _mm512_mask_expandloadu_epi32(ld(old), fill, run.as_ptr().cast()) }
+        } else {
+            // SAFETY: the lanes of `fill` hold ray indices below `field.len()`.
+            unsafe { _mm512_mask_i32gather_epi32::<4>(ld(old), fill, index, field.as_ptr().cast()) }
+        }
     };
     let gather_f = |old: &F, field: &Vec<f32>| {
-        // SAFETY: as above.
-        unsafe { _mm512_mask_i32gather_ps::<4>(ldf(old), fill, index, field.as_ptr()) }
+        if consecutive {
+            let run = &field[first..first + n];
+            // SAFETY: as above.
+            unsafe { _mm512_mask_expandloadu_ps(ldf(old), fill, run.as_ptr()) }
+        } else {
+            // SAFETY: as above.
+            unsafe { _mm512_mask_i32gather_ps::<4>(ldf(old), fill, index, field.as_ptr()) }
+        }
     };
     for a in 0..3 {
         let fx = gather(&s.pos[a], &starts.fx[a]);
