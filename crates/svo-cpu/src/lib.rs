@@ -30,7 +30,7 @@ pub use shade::{Mode, Sky};
 
 use glam::UVec3;
 use rayon::prelude::*;
-use svo::Ray;
+use svo::{Ray, Span};
 use svo_scene::{Camera, CameraError, Scene};
 use thiserror::Error;
 
@@ -134,8 +134,24 @@ pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Fr
                 if start != Some(None) {
                     scene.octree.trace_batch(&rays, shade::Context::span(start), &mut hits);
                 }
+                // The shadow rays of the `shaded` mode, traced as a second batch (`trace` finds
+                // a voxel exactly when `occluded` does).
+                let mut shadow_of = vec![u32::MAX; rays.len()];
+                let mut shadow_rays = Vec::new();
                 for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
-                    put(i, ctx.shade(ray, hit.as_ref(), &mut stats));
+                    if let Some(shadow) = hit.as_ref().and_then(|h| ctx.shadow_ray(ray, h)) {
+                        shadow_of[i] = shadow_rays.len() as u32;
+                        shadow_rays.push(shadow);
+                    }
+                }
+                let mut shadow_hits = vec![None; shadow_rays.len()];
+                scene.octree.trace_batch(&shadow_rays, Span::default(), &mut shadow_hits);
+                for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
+                    let shadow = match shadow_hits.get(shadow_of[i] as usize) {
+                        Some(h) => shade::Shadow::Traced { occluded: h.is_some() },
+                        None => shade::Shadow::Trace,
+                    };
+                    put(i, ctx.shade_with(ray, hit.as_ref(), shadow, &mut stats));
                 }
             } else {
                 let mut i = 0;

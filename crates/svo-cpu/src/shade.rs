@@ -82,6 +82,15 @@ impl Sky {
     }
 }
 
+/// Whether a hit's shadow ray is still to be traced.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Shadow {
+    /// Trace it while shading.
+    Trace,
+    /// Traced already (in a batch): whether it hit a voxel.
+    Traced { occluded: bool },
+}
+
 /// Per-frame constants.
 pub(crate) struct Context<'a> {
     octree: &'a PackedOctree,
@@ -210,6 +219,19 @@ impl<'a> Context<'a> {
     /// for `mask`). Not for the `steps` mode.
     #[inline]
     pub(crate) fn shade(&self, ray: &Ray, hit: Option<&Hit>, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
+        self.shade_with(ray, hit, Shadow::Trace, stats)
+    }
+
+    /// [`Context::shade`], with the hit's shadow ray ([`Context::shadow_ray`]) already traced
+    /// when `shadow` says so.
+    #[inline]
+    pub(crate) fn shade_with(
+        &self,
+        ray: &Ray,
+        hit: Option<&Hit>,
+        shadow: Shadow,
+        stats: &mut FrameStats,
+    ) -> ([u8; 3], Vec3) {
         stats.rays += 1;
         if let Some(h) = hit {
             stats.hits += 1;
@@ -249,7 +271,7 @@ impl<'a> Context<'a> {
             (Mode::Shaded, h) => {
                 let radiance = match h {
                     None => self.sky.background(ray.dir),
-                    Some(h) => self.shaded(ray, h, stats),
+                    Some(h) => self.shaded(ray, h, shadow, stats),
                 };
                 (linear_to_rgb(aces(radiance)), radiance)
             }
@@ -259,7 +281,7 @@ impl<'a> Context<'a> {
 
     /// Sun with a shadow ray, plus sky light weighted by how much the face looks up, plus the
     /// voxel's own emission.
-    fn shaded(&self, ray: &Ray, h: &Hit, stats: &mut FrameStats) -> Vec3 {
+    fn shaded(&self, ray: &Ray, h: &Hit, shadow: Shadow, stats: &mut FrameStats) -> Vec3 {
         let albedo = rgb_to_linear(h.voxel.color);
         let glow = albedo * self.materials.get(h.voxel.material).emission;
         let n = h.normal.as_vec3();
@@ -269,14 +291,26 @@ impl<'a> Context<'a> {
         }
         let ndl = n.dot(self.sun_dir);
         let mut light = (self.sky.zenith * (0.5 + 0.5 * n.z) + self.sky.horizon * (0.5 - 0.5 * n.z)) * 0.55;
-        if ndl > 0.0 {
+        if let Some(shadow_ray) = self.shadow_ray(ray, h) {
             stats.rays += 1;
-            let origin = h.point(ray) + n * 1e-3;
-            if !self.octree.occluded(&Ray::new(origin, self.sun_dir), Span::default()) {
+            let lit = match shadow {
+                Shadow::Trace => !self.octree.occluded(&shadow_ray, Span::default()),
+                Shadow::Traced { occluded } => !occluded,
+            };
+            if lit {
                 light += self.sky.sun * ndl;
             }
         }
         albedo * light + glow
+    }
+
+    /// The shadow ray of the `shaded` mode for primary ray `ray`'s hit `h`, towards the sun from
+    /// just off the hit face; `None` in the other modes and where the face looks away from the
+    /// sun (or the eye is inside a voxel).
+    pub(crate) fn shadow_ray(&self, ray: &Ray, h: &Hit) -> Option<Ray> {
+        let n = h.normal.as_vec3();
+        (self.mode == Mode::Shaded && n != Vec3::ZERO && n.dot(self.sun_dir) > 0.0)
+            .then(|| Ray::new(h.point(ray) + n * 1e-3, self.sun_dir))
     }
 }
 
