@@ -136,22 +136,28 @@ pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Fr
                 }
                 // The shadow rays of the `shaded` mode, traced as a second batch (`trace` finds
                 // a voxel exactly when `occluded` does).
-                let mut shadow_of = vec![u32::MAX; rays.len()];
-                let mut shadow_rays = Vec::new();
-                for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
-                    if let Some(shadow) = hit.as_ref().and_then(|h| ctx.shadow_ray(ray, h)) {
-                        shadow_of[i] = shadow_rays.len() as u32;
-                        shadow_rays.push(shadow);
+                if opts.mode == Mode::Shaded {
+                    let mut shadow_of = vec![u32::MAX; rays.len()];
+                    let mut shadow_rays = Vec::new();
+                    for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
+                        if let Some(shadow) = hit.as_ref().and_then(|h| ctx.shadow_ray(ray, h)) {
+                            shadow_of[i] = shadow_rays.len() as u32;
+                            shadow_rays.push(shadow);
+                        }
                     }
-                }
-                let mut shadow_hits = vec![None; shadow_rays.len()];
-                scene.octree.trace_batch(&shadow_rays, Span::default(), &mut shadow_hits);
-                for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
-                    let shadow = match shadow_hits.get(shadow_of[i] as usize) {
-                        Some(h) => shade::Shadow::Traced { occluded: h.is_some() },
-                        None => shade::Shadow::Trace,
-                    };
-                    put(i, ctx.shade_with(ray, hit.as_ref(), shadow, &mut stats));
+                    let mut shadow_hits = vec![None; shadow_rays.len()];
+                    scene.octree.trace_batch(&shadow_rays, Span::default(), &mut shadow_hits);
+                    for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
+                        let shadow = match shadow_hits.get(shadow_of[i] as usize) {
+                            Some(h) => shade::Shadow::Traced { occluded: h.is_some() },
+                            None => shade::Shadow::Trace,
+                        };
+                        put(i, ctx.shade_with(ray, hit.as_ref(), shadow, &mut stats));
+                    }
+                } else {
+                    for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
+                        put(i, ctx.shade(ray, hit.as_ref(), &mut stats));
+                    }
                 }
             } else {
                 let mut i = 0;

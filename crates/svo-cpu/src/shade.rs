@@ -217,14 +217,14 @@ impl<'a> Context<'a> {
     /// What the pixel of primary ray `ray` shows, given its first hit: its 8-bit sRGB colour and
     /// the linear value behind it (radiance for `shaded`, distance for `depth`, the normal, 0/1
     /// for `mask`). Not for the `steps` mode.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn shade(&self, ray: &Ray, hit: Option<&Hit>, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
         self.shade_with(ray, hit, Shadow::Trace, stats)
     }
 
     /// [`Context::shade`], with the hit's shadow ray ([`Context::shadow_ray`]) already traced
     /// when `shadow` says so.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn shade_with(
         &self,
         ray: &Ray,
@@ -245,15 +245,9 @@ impl<'a> Context<'a> {
         match (self.mode, hit) {
             (Mode::Primary, None) => bytes(PRIMARY_BACKGROUND),
             (Mode::Primary, Some(h)) => {
-                let axis = if h.normal.x != 0 {
-                    0
-                } else if h.normal.y != 0 {
-                    1
-                } else if h.normal.z != 0 {
-                    2
-                } else {
-                    3
-                };
+                // The face's axis (3: none) without branches: it varies from pixel to pixel.
+                let n = h.normal.cmpne(glam::IVec3::ZERO);
+                let axis = usize::from(n.y) + 2 * usize::from(n.z) + 3 * usize::from(!n.any());
                 let table = &self.primary_table[axis];
                 bytes(h.voxel.color.map(|c| table[c as usize]))
             }
