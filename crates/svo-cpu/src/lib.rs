@@ -130,13 +130,13 @@ pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Fr
                 for y in y0..y1 {
                     ctx.row_rays(x0, x1, y, &mut rays);
                 }
-                let mut hits = vec![None; rays.len()];
-                if start != Some(None) {
-                    scene.octree.trace_batch(&rays, shade::Context::span(start), &mut hits);
-                }
                 // The shadow rays of the `shaded` mode, traced as a second batch (`trace` finds
                 // a voxel exactly when `occluded` does).
                 if opts.mode == Mode::Shaded {
+                    let mut hits = vec![None; rays.len()];
+                    if start != Some(None) {
+                        scene.octree.trace_batch(&rays, shade::Context::span(start), &mut hits);
+                    }
                     let mut shadow_of = vec![u32::MAX; rays.len()];
                     let mut shadow_rays = Vec::new();
                     for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
@@ -155,8 +155,16 @@ pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Fr
                         put(i, ctx.shade_with(ray, hit.as_ref(), shadow, &mut stats));
                     }
                 } else {
-                    for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
-                        put(i, ctx.shade(ray, hit.as_ref(), &mut stats));
+                    // Every pixel shaded as a miss, then the hits shaded over them as the batch
+                    // finds them (no array of hits).
+                    for (i, ray) in rays.iter().enumerate() {
+                        put(i, ctx.shade(ray, None, &mut stats));
+                    }
+                    if start != Some(None) {
+                        scene.octree.trace_batch_with(&rays, shade::Context::span(start), |i, h| {
+                            shade::Context::count_hit(&h, &mut stats);
+                            put(i, ctx.look(&rays[i], Some(&h), shade::Shadow::Trace, &mut stats));
+                        });
                     }
                 }
             } else {

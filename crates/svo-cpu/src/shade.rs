@@ -234,10 +234,22 @@ impl<'a> Context<'a> {
     ) -> ([u8; 3], Vec3) {
         stats.rays += 1;
         if let Some(h) = hit {
-            stats.hits += 1;
-            stats.steps += u64::from(h.steps);
-            stats.max_steps = stats.max_steps.max(h.steps);
+            Self::count_hit(h, stats);
         }
+        self.look(ray, hit, shadow, stats)
+    }
+
+    /// Adds a primary hit to the frame's counts.
+    #[inline(always)]
+    pub(crate) fn count_hit(h: &Hit, stats: &mut FrameStats) {
+        stats.hits += 1;
+        stats.steps += u64::from(h.steps);
+        stats.max_steps = stats.max_steps.max(h.steps);
+    }
+
+    /// [`Context::shade_with`] without counting the primary ray (shadow rays are counted).
+    #[inline(always)]
+    pub(crate) fn look(&self, ray: &Ray, hit: Option<&Hit>, shadow: Shadow, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
         // The linear value of an 8-bit mode only when the frame keeps it.
         let bytes = |rgb: [u8; 3]| {
             (rgb, if self.linear { Vec3::from_array(rgb.map(|c| c as f32 / 255.0)) } else { Vec3::ZERO })

@@ -38,10 +38,10 @@ impl super::lanes::Kernel<LANES> for Kernel {
 
 /// The batch walk with this kernel.
 #[target_feature(enable = "avx2")]
-pub(super) fn trace_all(oct: &PackedOctree, rays: &[Ray], span: Span, hits: &mut [Option<Hit>]) {
+pub(super) fn trace_all(oct: &PackedOctree, rays: &[Ray], span: Span, found_hit: impl FnMut(usize, Hit)) {
     // SAFETY: compiled for (and only called on CPUs with) the kernel's features; the caller
     // checked the buffer's size.
-    unsafe { super::lanes::drive::<Kernel, LANES>(oct, rays, span, hits) }
+    unsafe { super::lanes::drive::<Kernel, LANES>(oct, rays, span, found_hit) }
 }
 
 #[target_feature(enable = "avx2")]

@@ -266,10 +266,10 @@ fn setup16(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at: usize) ->
 
 /// The batch walk with this kernel.
 #[target_feature(enable = "avx512f,avx512cd")]
-pub(super) fn trace_all(oct: &PackedOctree, rays: &[Ray], span: Span, hits: &mut [Option<Hit>]) {
+pub(super) fn trace_all(oct: &PackedOctree, rays: &[Ray], span: Span, found_hit: impl FnMut(usize, Hit)) {
     // SAFETY: compiled for (and only called on CPUs with) the kernel's features; the caller
     // checked the buffer's size.
-    unsafe { super::lanes::drive::<Kernel, LANES>(oct, rays, span, hits) }
+    unsafe { super::lanes::drive::<Kernel, LANES>(oct, rays, span, found_hit) }
 }
 
 /// `v`, hidden from the optimiser, so that a store of it stays a whole-vector store. (LLVM would

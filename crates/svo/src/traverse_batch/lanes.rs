@@ -401,8 +401,9 @@ pub(super) fn bits_of<const N: usize>(field: &mut [f32; N]) -> &mut [u32; N] {
     unsafe { &mut *(field as *mut [f32; N]).cast::<[u32; N]>() }
 }
 
-/// Sets up every ray (eight at a time where that is exact), then walks them in the kernel's
-/// lanes, each lane taking the next ray as soon as its own ends.
+/// Sets up every ray (many at a time where that is exact), then walks them in the kernel's
+/// lanes, each lane taking the next ray as soon as its own ends; `found_hit(i, hit)` for every
+/// ray `i` that hits, in no particular order.
 ///
 /// # Safety
 /// The CPU has AVX2 and the kernel's instruction set; `oct.cells().len() <= i32::MAX`. Inlined
@@ -412,11 +413,11 @@ pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(
     oct: &PackedOctree,
     rays: &[Ray],
     span: Span,
-    hits: &mut [Option<Hit>],
+    found_hit: impl FnMut(usize, Hit),
 ) {
     SCRATCH.with_borrow_mut(|scratch| {
         // SAFETY: passed on from the caller.
-        unsafe { drive_with::<K, N>(oct, rays, span, hits, scratch) }
+        unsafe { drive_with::<K, N>(oct, rays, span, found_hit, scratch) }
     })
 }
 
@@ -429,7 +430,7 @@ unsafe fn drive_with<K: Kernel<N>, const N: usize>(
     oct: &PackedOctree,
     rays: &[Ray],
     span: Span,
-    hits: &mut [Option<Hit>],
+    mut found_hit: impl FnMut(usize, Hit),
     scratch: &mut Scratch,
 ) {
     let depth = oct.depth();
@@ -459,7 +460,6 @@ unsafe fn drive_with<K: Kernel<N>, const N: usize>(
             }
         }
     }
-    hits.fill(None);
     let chain = Chain::new(cells, &queue.rays, starts);
     found.make_room(queue.rays.len());
     let mut packets: [Lanes<N>; PACKETS] = std::array::from_fn(|_| Lanes::new());
@@ -488,12 +488,15 @@ unsafe fn drive_with<K: Kernel<N>, const N: usize>(
     for (((((&i, &t), &cell), &axis), &steps), ((&x, &y), &z)) in fields.zip(positions) {
         let i = i as usize;
         let mirror = starts.mirror[i];
-        hits[i] = Some(Hit {
-            t: (starts.t_start[i] + t) / starts.t_scale[i],
-            voxel: decode_voxel(cell),
-            coord: voxel_coord([x, y, z], mirror, depth),
-            normal: axis_normal((axis != NO_AXIS).then_some(axis as usize), mirror, -1),
-            steps,
-        });
+        found_hit(
+            i,
+            Hit {
+                t: (starts.t_start[i] + t) / starts.t_scale[i],
+                voxel: decode_voxel(cell),
+                coord: voxel_coord([x, y, z], mirror, depth),
+                normal: axis_normal((axis != NO_AXIS).then_some(axis as usize), mirror, -1),
+                steps,
+            },
+        );
     }
 }

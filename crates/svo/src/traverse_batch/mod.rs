@@ -41,18 +41,28 @@ impl PackedOctree {
     /// If `hits` is not as long as `rays`.
     pub fn trace_batch(&self, rays: &[Ray], span: Span, hits: &mut [Option<Hit>]) {
         assert_eq!(rays.len(), hits.len(), "one hit slot per ray");
+        hits.fill(None);
+        self.trace_batch_with(rays, span, |i, hit| hits[i] = Some(hit));
+    }
+
+    /// [`PackedOctree::trace_batch`] handing each hit to `found_hit(i, hit)` (ray `i` of
+    /// `rays` hits, as [`PackedOctree::trace`] would find) as soon as the batch has it, in no
+    /// particular order; rays that miss are not reported. Saves a renderer the array of hits.
+    pub fn trace_batch_with(&self, rays: &[Ray], span: Span, mut found_hit: impl FnMut(usize, Hit)) {
         #[cfg(target_arch = "x86_64")]
         if self.cells().len() <= i32::MAX as usize {
             match lanes::Isa::detect() {
                 // SAFETY: the kernel's features were detected.
-                Some(lanes::Isa::Avx512) => return unsafe { avx512::trace_all(self, rays, span, hits) },
+                Some(lanes::Isa::Avx512) => return unsafe { avx512::trace_all(self, rays, span, found_hit) },
                 // SAFETY: as above.
-                Some(lanes::Isa::Avx2) => return unsafe { avx2::trace_all(self, rays, span, hits) },
+                Some(lanes::Isa::Avx2) => return unsafe { avx2::trace_all(self, rays, span, found_hit) },
                 None => {}
             }
         }
-        for (ray, hit) in rays.iter().zip(hits) {
-            *hit = self.trace(ray, span);
+        for (i, ray) in rays.iter().enumerate() {
+            if let Some(hit) = self.trace(ray, span) {
+                found_hit(i, hit);
+            }
         }
     }
 }
@@ -144,8 +154,8 @@ mod tests {
                             // SAFETY: the features were detected above; the buffers are small.
                             unsafe {
                                 match isa {
-                                    Isa::Avx512 => avx512::trace_all(oct, &rays[..len], span, &mut got),
-                                    Isa::Avx2 => avx2::trace_all(oct, &rays[..len], span, &mut got),
+                                    Isa::Avx512 => avx512::trace_all(oct, &rays[..len], span, |i, h| got[i] = Some(h)),
+                                    Isa::Avx2 => avx2::trace_all(oct, &rays[..len], span, |i, h| got[i] = Some(h)),
                                 }
                             }
                             for i in 0..len {
