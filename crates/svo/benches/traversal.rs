@@ -1,5 +1,6 @@
 //! Traversal speed in rays per second (criterion's "elem/s"): the fixed-point walk against the
-//! float walk, on coherent camera rays and on random rays, over a 256^3 procedural terrain.
+//! float walk and the SIMD batch walk, on coherent camera rays and on random rays, over a 256^3
+//! procedural terrain.
 //!
 //! Run with `cargo bench -p svo --bench traversal`.
 
@@ -88,6 +89,17 @@ fn bench(c: &mut Criterion) {
         });
         g.bench_with_input(BenchmarkId::new("float", name), &rays, |b, rays| {
             b.iter(|| rays.iter().filter(|r| oct.trace_float(black_box(r), Span::default()).is_some()).count())
+        });
+        // The SIMD batch walk (the widest kernel this CPU has; SVORAY_SIMD=avx2|off for less),
+        // in batches of 1024 rays like a renderer's tiles.
+        g.bench_with_input(BenchmarkId::new("batch", name), &rays, |b, rays| {
+            b.iter(|| {
+                let mut hits = 0usize;
+                for chunk in rays.chunks(1024) {
+                    oct.trace_batch_with(black_box(chunk), Span::default(), |_, _| hits += 1);
+                }
+                hits
+            })
         });
     }
     g.finish();
