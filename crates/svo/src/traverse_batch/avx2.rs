@@ -1,4 +1,4 @@
-//! The AVX2 kernel: eight lanes in 256-bit registers, and the eight-ray setup both kernels use.
+//! The AVX2 kernel: eight lanes in 256-bit registers, and its eight-ray setup.
 //! AVX2 lacks unsigned conversions, leading-zero counts and scatters; the helpers below build
 //! them from what it has, exactly where exactness matters.
 

@@ -5,18 +5,23 @@
 //! formulas, same descend/advance/pop), so a batch returns the very hits, bit for bit, that the
 //! rays traced one by one return. What differs is the schedule:
 //!
-//! - the rays are set up eight at a time ([`avx2`]'s `setup8`), then each walk starts in its
-//!   first cell, found by a scalar descent that reuses the previous ray's ancestors (rays of a
-//!   batch start close together, so the lanes skip the steps from the root every ray takes);
-//! - every iteration moves every busy lane by one step: a lane on a branch descends one level, a
-//!   lane on an empty cell advances to the next cell and pops, a lane on a voxel is finished;
+//! - the rays are set up many at a time (16 with AVX-512, 8 with AVX2, the scalar setup's float
+//!   operations in the same order) into per-ray records stored field by field; each walk starts
+//!   in the deepest grid its start point shares with the batch's middle ray (rays of a batch
+//!   start close together, so the lanes skip most of the steps from the root);
+//! - every iteration moves every busy lane by one step: each lane descends to the leaf holding
+//!   its position (a loop of masked gathers that runs while some lane stands on a branch), then
+//!   a lane on a voxel is finished and a lane on an empty leaf advances to the next cell and pops;
 //! - a lane that finishes (hit, left the cube, span over) takes the batch's next ray at once, so
 //!   lanes do not wait for the slowest ray of a packet; only the last few rays of a batch run
 //!   with idle lanes beside them;
-//! - two packets of lanes are stepped in turn, so that the out-of-order core overlaps the
-//!   latency of one packet's step (the cell gather, above all) with the other's work;
+//! - two packets of lanes are stepped together, their operations interleaved, so that the core
+//!   overlaps one packet's latencies (the cell gathers, above all) with the other's work;
 //! - the ancestor stacks live side by side (`stack[level][lane]`); a lane only ever reads
 //!   levels at or below its own.
+//!
+//! Files: `lanes.rs` (lane state, per-ray records, the driver), `avx2.rs` and `avx512.rs` (the
+//! kernels: setup, step, refill). `docs/PERFORMANCE.md` has what each part bought.
 //!
 //! The kernels are chosen at run time (x86-64 only). Without AVX2, or for a buffer over 2^31
 //! cells (past 32-bit gather indices), the rays are traced one by one with
