@@ -338,6 +338,29 @@ fn primary_shade(normal: glam::IVec3, c: u8) -> u8 {
 mod tests {
     use super::*;
 
+    /// A row of camera rays is `ray_through` of each pixel, bit for bit (the GPU's rays are the
+    /// same formula).
+    #[test]
+    fn row_rays_are_single_rays() {
+        let scene = svo_scene::load(&svo_scene::SceneSpec::Terrain { size: 32, seed: 1 }).unwrap();
+        let camera = svo_scene::Camera::orbit(scene.extent, svo_scene::Orbit::default());
+        let (w, h) = (173, 61);
+        let basis = camera.basis(w, h).unwrap();
+        let opts = RenderOptions { width: w, height: h, ..RenderOptions::default() };
+        let ctx = Context::new(&scene, &basis, &opts);
+        for y in [0, 30, 60] {
+            let mut row = Vec::new();
+            ctx.row_rays(3, w, y, &mut row);
+            for (x, ray) in (3..w).zip(&row) {
+                let single = ctx.ray(x, y);
+                let bits = |r: &Ray| {
+                    [r.origin.to_array(), r.dir.to_array()].concat().into_iter().map(f32::to_bits).collect::<Vec<_>>()
+                };
+                assert_eq!(bits(ray), bits(&single), "pixel ({x}, {y})");
+            }
+        }
+    }
+
     #[test]
     fn names_round_trip() {
         for (name, m) in Mode::ALL {

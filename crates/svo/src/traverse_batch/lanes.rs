@@ -118,9 +118,10 @@ pub(super) struct Chain {
 }
 
 impl Chain {
-    /// The chain of the ray starting at `fx` (mirrored by `mirror`), and the level each ray of
-    /// `queue` starts at (`starts.level`).
-    fn new(cells: &[u32], queue: &[u32], starts: &mut Starts) -> Self {
+    /// The chain of the middle ray of `queue`, and the level each of the batch's `rays` rays
+    /// starts at (`starts.level`).
+    #[inline(always)]
+    fn new(cells: &[u32], queue: &[u32], rays: usize, starts: &mut Starts) -> Self {
         let mut chain = Chain { grid: [0; STACK_ROWS], level: 0 };
         let Some(&reference) = queue.get(queue.len() / 2) else {
             return chain;
@@ -134,10 +135,13 @@ impl Chain {
             (((p[0] >> b) & 1) | ((p[1] >> b) & 1) << 1 | ((p[2] >> b) & 1) << 2) ^ mirror
         });
         chain.grid[..MAX_DEPTH as usize].copy_from_slice(&stack);
-        for &i in queue {
-            let i = i as usize;
-            let diff = (starts.fx[0][i] ^ p[0]) | (starts.fx[1][i] ^ p[1]) | (starts.fx[2][i] ^ p[2]);
-            starts.level[i] = if starts.mirror[i] == mirror { diff.leading_zeros().min(chain.level) } else { 0 };
+        // Every ray's level (also those that miss the cube: never read), in one pass over the
+        // fields that the compiler vectorises.
+        let n = rays;
+        let fields = starts.fx[0][..n].iter().zip(&starts.fx[1][..n]).zip(&starts.fx[2][..n]).zip(&starts.mirror[..n]);
+        for (level, (((x, y), z), m)) in starts.level[..n].iter_mut().zip(fields) {
+            let diff = (x ^ p[0]) | (y ^ p[1]) | (z ^ p[2]);
+            *level = if *m == mirror { diff.leading_zeros().min(chain.level) } else { 0 };
         }
         chain
     }
@@ -460,7 +464,7 @@ unsafe fn drive_with<K: Kernel<N>, const N: usize>(
             }
         }
     }
-    let chain = Chain::new(cells, &queue.rays, starts);
+    let chain = Chain::new(cells, &queue.rays, rays.len(), starts);
     found.make_room(queue.rays.len());
     let mut packets: [Lanes<N>; PACKETS] = std::array::from_fn(|_| Lanes::new());
     let mut busy = (PACKETS * N) as u32;
