@@ -279,12 +279,14 @@ struct Scratch {
     found: Found,
 }
 
+impl Scratch {
+    fn new() -> Self {
+        Scratch { starts: Starts::new(), queue: Queue { rays: Vec::new(), next: 0 }, found: Found::new() }
+    }
+}
+
 thread_local! {
-    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch {
-        starts: Starts::new(),
-        queue: Queue { rays: Vec::new(), next: 0 },
-        found: Found::new(),
-    });
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::new());
 }
 
 /// A SIMD kernel of `N` lanes.
@@ -419,9 +421,12 @@ pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(
     span: Span,
     found_hit: impl FnMut(usize, Hit),
 ) {
-    SCRATCH.with_borrow_mut(|scratch| {
+    SCRATCH.with(|cell| match cell.try_borrow_mut() {
         // SAFETY: passed on from the caller.
-        unsafe { drive_with::<K, N>(oct, rays, span, found_hit, scratch) }
+        Ok(mut scratch) => unsafe { drive_with::<K, N>(oct, rays, span, found_hit, &mut scratch) },
+        // A batch traced from inside another's `found_hit`: buffers of its own.
+        // SAFETY: as above.
+        Err(_) => unsafe { drive_with::<K, N>(oct, rays, span, found_hit, &mut Scratch::new()) },
     })
 }
 

@@ -115,6 +115,36 @@ mod tests {
             .collect()
     }
 
+    /// A batch traced from inside another batch's `found_hit` (a shadow ray per hit, say)
+    /// works, and finds what `trace` finds.
+    #[test]
+    fn batches_nest() {
+        let mut tree = Octree::new(4).unwrap();
+        for x in 0..16 {
+            for y in 0..16 {
+                tree.insert(x, y, 0, Voxel::rgb(1, 2, 3)).unwrap();
+            }
+        }
+        tree.insert(5, 6, 8, Voxel::rgb(9, 9, 9)).unwrap();
+        let oct = PackedOctree::from_octree(&tree).unwrap();
+        let down: Vec<Ray> =
+            (0..40).map(|i| Ray::new(Vec3::new(0.5 + (i % 16) as f32, 5.5, 15.5), Vec3::NEG_Z)).collect();
+        let up = |i: usize, hit: &Hit| Ray::new(hit.point(&down[i]) + Vec3::Z * 1e-3, Vec3::new(0.0, 0.125, 1.0));
+        let mut shadowed = Vec::new();
+        oct.trace_batch_with(&down, Span::default(), |i, hit| {
+            let mut blocked = false;
+            oct.trace_batch_with(&[up(i, &hit)], Span::default(), |_, _| blocked = true);
+            shadowed.push((i, hit, blocked));
+        });
+        assert_eq!(shadowed.len(), 40);
+        let blocked = shadowed.iter().filter(|s| s.2).count();
+        assert!(blocked > 0 && blocked < 40, "{blocked} of 40 blocked");
+        for (i, hit, blocked) in shadowed {
+            assert_eq!(Some(hit), oct.trace(&down[i], Span::default()));
+            assert_eq!(blocked, oct.trace(&up(i, &hit), Span::default()).is_some(), "ray {i}");
+        }
+    }
+
     /// Every kernel this CPU runs finds, bit for bit, the hits `trace` finds ray by ray.
     #[test]
     fn every_kernel_matches_single_rays() {
