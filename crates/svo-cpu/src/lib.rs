@@ -160,8 +160,18 @@ pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Fr
                     for (i, ray) in rays.iter().enumerate() {
                         put(i, ctx.shade(ray, None, &mut stats));
                     }
-                    if start != Some(None) {
-                        scene.octree.trace_batch_with(&rays, shade::Context::span(start), |i, h| {
+                    let span = shade::Context::span(start);
+                    if start == Some(None) {
+                        // No voxel in the tile's frustum: every pixel is a miss.
+                    } else if opts.mode == Mode::Primary && !opts.linear {
+                        // The benchmark mode on its own: a hit closure that reads only the
+                        // voxel, the normal and the steps lets the compiler drop the rest.
+                        scene.octree.trace_batch_with(&rays, span, |i, h| {
+                            shade::Context::count_hit(&h, &mut stats);
+                            put(i, (ctx.primary(&h), glam::Vec3::ZERO));
+                        });
+                    } else {
+                        scene.octree.trace_batch_with(&rays, span, |i, h| {
                             shade::Context::count_hit(&h, &mut stats);
                             put(i, ctx.look(&rays[i], Some(&h), shade::Shadow::Trace, &mut stats));
                         });

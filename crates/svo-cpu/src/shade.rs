@@ -239,6 +239,16 @@ impl<'a> Context<'a> {
         self.look(ray, hit, shadow, stats)
     }
 
+    /// The `primary` mode's colour of a hit.
+    #[inline(always)]
+    pub(crate) fn primary(&self, h: &Hit) -> [u8; 3] {
+        // The face's axis (3: none) without branches: it varies from pixel to pixel.
+        let n = h.normal.cmpne(glam::IVec3::ZERO);
+        let axis = usize::from(n.y) + 2 * usize::from(n.z) + 3 * usize::from(!n.any());
+        let table = &self.primary_table[axis];
+        h.voxel.color.map(|c| table[c as usize])
+    }
+
     /// Adds a primary hit to the frame's counts.
     #[inline(always)]
     pub(crate) fn count_hit(h: &Hit, stats: &mut FrameStats) {
@@ -256,13 +266,7 @@ impl<'a> Context<'a> {
         };
         match (self.mode, hit) {
             (Mode::Primary, None) => bytes(PRIMARY_BACKGROUND),
-            (Mode::Primary, Some(h)) => {
-                // The face's axis (3: none) without branches: it varies from pixel to pixel.
-                let n = h.normal.cmpne(glam::IVec3::ZERO);
-                let axis = usize::from(n.y) + 2 * usize::from(n.z) + 3 * usize::from(!n.any());
-                let table = &self.primary_table[axis];
-                bytes(h.voxel.color.map(|c| table[c as usize]))
-            }
+            (Mode::Primary, Some(h)) => bytes(self.primary(h)),
             (Mode::Mask, h) => bytes(if h.is_some() { [255; 3] } else { [0; 3] }),
             (Mode::Albedo, None) | (Mode::Normals, None) | (Mode::Depth, None) => ([0; 3], Vec3::ZERO),
             (Mode::Albedo, Some(h)) => (h.voxel.color, rgb_to_linear(h.voxel.color)),
