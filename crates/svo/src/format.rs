@@ -43,6 +43,14 @@ pub const MAX_NEAR_OFFSET: u32 = PAYLOAD_MASK;
 /// Deepest octree supported: voxels keep 2^(32-20) = 4096 fixed-point steps of sub-voxel position.
 pub const MAX_DEPTH: u32 = 20;
 
+/// The octant (0..8) holding position `(x, y, z)` in a grid whose octant bit is bit `b` of the
+/// coordinates: bit 0 from x, bit 1 from y, bit 2 from z. Voxel coordinates, fixed-point
+/// positions and float bit patterns all pick octants this way, each with its own `b`.
+#[inline]
+pub const fn octant_of(x: u32, y: u32, z: u32, b: u32) -> u32 {
+    ((x >> b) & 1) | ((y >> b) & 1) << 1 | ((z >> b) & 1) << 2
+}
+
 /// The cell of octant `octant` (0..8) within a grid.
 #[inline]
 pub const fn octant_cell(octant: u32) -> usize {

@@ -6,7 +6,7 @@
 //! runtime format ([`crate::PackedOctree::from_octree`]).
 
 use crate::error::SvoError;
-use crate::format::{MAX_DEPTH, decode_voxel, encode_voxel};
+use crate::format::{MAX_DEPTH, decode_voxel, encode_voxel, octant_of};
 use crate::voxel::Voxel;
 
 /// "No node".
@@ -83,8 +83,7 @@ impl Octree {
     /// The octant of `(x, y, z)` at tree level `level`.
     #[inline]
     fn octant(&self, x: u32, y: u32, z: u32, level: u32) -> usize {
-        let b = self.depth - 1 - level;
-        (((x >> b) & 1) | ((y >> b) & 1) << 1 | ((z >> b) & 1) << 2) as usize
+        octant_of(x, y, z, self.depth - 1 - level) as usize
     }
 
     fn alloc(&mut self, node: Node) -> u32 {

@@ -6,7 +6,7 @@
 use crate::error::SvoError;
 use crate::format::{
     CELLS_PER_GRID, Cell, MAX_DEPTH, Mip, TYPE_BRANCH, TYPE_FAR, cell_payload, cell_type, decode, decode_mip, is_voxel,
-    octant_cell,
+    octant_cell, octant_of,
 };
 use crate::octree::check_depth;
 use crate::voxel::Voxel;
@@ -205,12 +205,6 @@ impl PackedOctree {
         let cells = bytes[12..].chunks_exact(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
         Self::from_cells(depth, cells)
     }
-}
-
-/// The octant of voxel `(x, y, z)` in the grid whose octant bit is bit `b` of the coordinates.
-#[inline]
-fn octant_of(x: u32, y: u32, z: u32, b: u32) -> u32 {
-    ((x >> b) & 1) | ((y >> b) & 1) << 1 | ((z >> b) & 1) << 2
 }
 
 /// The child grid of octant `octant` of `grid`, whose cell is `cell` (a branch or far branch).

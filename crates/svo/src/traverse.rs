@@ -20,7 +20,9 @@
 //! on how far away the ray started. `crates/svo-gpu/shaders/traverse.wgsl` repeats these steps
 //! with the same names.
 
-use crate::format::{CELLS_PER_GRID, MAX_DEPTH, TYPE_BRANCH, TYPE_FAR, cell_type, decode_voxel, is_voxel, octant_cell};
+use crate::format::{
+    CELLS_PER_GRID, MAX_DEPTH, TYPE_BRANCH, TYPE_FAR, cell_type, decode_voxel, is_voxel, octant_cell, octant_of,
+};
 use crate::packed::{PackedOctree, child_of};
 use crate::ray::{Exit, Hit, Ray, Span};
 use crate::voxel::Voxel;
@@ -107,6 +109,17 @@ pub(crate) fn setup(ray: &Ray, span: Span, depth: u32) -> Option<Setup> {
     Some(Setup { mirror, dir, t_scale: m, t_start, t_max: t_hi, start_fx, entry_axis })
 }
 
+impl Setup {
+    /// The direction in fixed-point units per `t'`, and its reciprocal, per axis, in an octree
+    /// of `depth`: what the walk steps with (the batch walk's lanes take the very same values).
+    #[inline]
+    pub(crate) fn fixed_point_dir(&self, depth: u32) -> ([f32; 3], [f32; 3]) {
+        let scale = (1u64 << (32 - depth)) as f32;
+        let dfx = self.dir.map(|d| d * scale);
+        (dfx, dfx.map(|d| 1.0 / d))
+    }
+}
+
 /// How a walk ended.
 #[derive(Clone, Copy, Debug)]
 pub(crate) enum Outcome {
@@ -143,14 +156,8 @@ pub(crate) fn descend(
 /// The integer walk. `stop` sees each non-branch cell the ray enters, in order.
 pub(crate) fn march(oct: &PackedOctree, s: &Setup, mut stop: impl FnMut(u32) -> bool) -> (Outcome, u32) {
     let cells = oct.cells();
-    let scale = (1u64 << (32 - oct.depth())) as f32;
     let origin = s.start_fx;
-    let mut inv = [0f32; 3];
-    let mut dfx = [0f32; 3];
-    for a in 0..3 {
-        dfx[a] = s.dir[a] * scale;
-        inv[a] = 1.0 / dfx[a];
-    }
+    let (dfx, inv) = s.fixed_point_dir(oct.depth());
     let t_max = s.t_max - s.t_start;
     let mirror = s.mirror;
     let mut stack = [0u32; MAX_DEPTH as usize];
@@ -161,10 +168,7 @@ pub(crate) fn march(oct: &PackedOctree, s: &Setup, mut stop: impl FnMut(u32) -> 
     let mut steps = 0u32;
     loop {
         steps += 1;
-        let cell = descend(cells, &mut stack, &mut level, |l| {
-            let b = 31 - l;
-            (((pos[0] >> b) & 1) | ((pos[1] >> b) & 1) << 1 | ((pos[2] >> b) & 1) << 2) ^ mirror
-        });
+        let cell = descend(cells, &mut stack, &mut level, |l| octant_of(pos[0], pos[1], pos[2], 31 - l) ^ mirror);
         if stop(cell) {
             return (Outcome::Stopped { t: s.t_start + t, cell, pos, axis }, steps);
         }

@@ -7,7 +7,7 @@
 //! highest differing bit of the raw float bits. Boundaries, `t` and positions are all float
 //! arithmetic; no integer conversion happens in the loop.
 
-use crate::format::{MAX_DEPTH, decode_voxel, is_voxel};
+use crate::format::{MAX_DEPTH, decode_voxel, is_voxel, octant_of};
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
 use crate::traverse::{axis_normal, descend, setup};
@@ -43,10 +43,8 @@ impl PackedOctree {
         loop {
             steps += 1;
             let bits = [pos[0].to_bits(), pos[1].to_bits(), pos[2].to_bits()];
-            let cell = descend(cells, &mut stack, &mut level, |l| {
-                let b = 22 - l;
-                (((bits[0] >> b) & 1) | ((bits[1] >> b) & 1) << 1 | ((bits[2] >> b) & 1) << 2) ^ s.mirror
-            });
+            let cell =
+                descend(cells, &mut stack, &mut level, |l| octant_of(bits[0], bits[1], bits[2], 22 - l) ^ s.mirror);
             if is_voxel(cell) {
                 let shift = 23 - depth;
                 let un = |a: usize| {

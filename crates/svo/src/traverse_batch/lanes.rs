@@ -1,7 +1,7 @@
 //! What the SIMD kernels share: the lanes' state as plain arrays, the per-ray start records,
 //! the queue of rays and the hits found, and the driver that feeds rays to lanes.
 
-use crate::format::{MAX_DEPTH, decode_voxel};
+use crate::format::{MAX_DEPTH, decode_voxel, octant_of};
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
 use crate::traverse::{Setup, axis_normal, descend, setup, voxel_coord};
@@ -130,10 +130,7 @@ impl Chain {
         let p = [starts.fx[0][r], starts.fx[1][r], starts.fx[2][r]];
         let mirror = starts.mirror[r];
         let mut stack = [0u32; MAX_DEPTH as usize];
-        descend(cells, &mut stack, &mut chain.level, |l| {
-            let b = 31 - l;
-            (((p[0] >> b) & 1) | ((p[1] >> b) & 1) << 1 | ((p[2] >> b) & 1) << 2) ^ mirror
-        });
+        descend(cells, &mut stack, &mut chain.level, |l| octant_of(p[0], p[1], p[2], 31 - l) ^ mirror);
         chain.grid[..MAX_DEPTH as usize].copy_from_slice(&stack);
         // Every ray's level (also those that miss the cube: never read), in one pass over the
         // fields that the compiler vectorises.
@@ -180,11 +177,11 @@ impl Starts {
 
     /// Stores ray `i`'s scalar [`Setup`].
     pub(super) fn set(&mut self, i: usize, s: &Setup, depth: u32) {
-        let scale = (1u64 << (32 - depth)) as f32;
+        let (dfx, inv) = s.fixed_point_dir(depth);
         for a in 0..3 {
             self.fx[a][i] = s.start_fx[a];
-            self.dfx[a][i] = s.dir[a] * scale;
-            self.inv[a][i] = 1.0 / self.dfx[a][i];
+            self.dfx[a][i] = dfx[a];
+            self.inv[a][i] = inv[a];
         }
         self.mirror[i] = s.mirror;
         self.t_start[i] = s.t_start;
@@ -454,14 +451,8 @@ unsafe fn drive_with<K: Kernel<N>, const N: usize>(
             // SAFETY: the caller checked the kernel's features; `starts` has room.
             unsafe { K::setup(chunk, span, depth, starts, at) }
         } else {
-            let mut reached = 0;
-            for (i, ray) in chunk.iter().enumerate() {
-                if let Some(s) = setup(ray, span, depth) {
-                    starts.set(at + i, &s, depth);
-                    reached |= 1 << i;
-                }
-            }
-            reached
+            // Spans the vector setups do not take: every ray by the scalar setup.
+            set_up_the_rest(chunk, span, depth, starts, at, 0, 0)
         };
         for i in 0..chunk.len() {
             if reached >> i & 1 == 1 {
