@@ -145,13 +145,13 @@ pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Fr
                             shadow_rays.push(shadow);
                         }
                     }
-                    let mut shadow_hits = vec![None; shadow_rays.len()];
-                    scene.octree.trace_batch(&shadow_rays, Span::default(), &mut shadow_hits);
+                    let mut occluded = vec![false; shadow_rays.len()];
+                    scene.octree.trace_batch_with(&shadow_rays, Span::default(), |i, _| occluded[i] = true);
                     for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
-                        let shadow = match shadow_hits.get(shadow_of[i] as usize) {
-                            Some(h) => shade::Shadow::Traced { occluded: h.is_some() },
-                            None => shade::Shadow::Trace,
-                        };
+                        // Pixels without a shadow ray never look at it.
+                        let shadow = occluded
+                            .get(shadow_of[i] as usize)
+                            .map_or(shade::Shadow::Trace, |&occluded| shade::Shadow::Traced { occluded });
                         put(i, ctx.shade_with(ray, hit.as_ref(), shadow, &mut stats));
                     }
                 } else {
