@@ -92,9 +92,12 @@ fn shaded_and_steps_agree_within_tolerance() {
 fn far_pointers_on_the_gpu() {
     let Some(g) = gpu() else { return };
     let near = svo_scene::load(&SceneSpec::Perlin { size: 64, seed: 8 }).unwrap();
-    let far_octree =
-        svo::PackedOctree::from_voxels(near.octree.depth(), near.octree.voxels(), PackOptions { max_near_offset: 2 })
-            .unwrap();
+    let far_octree = svo::PackedOctree::from_voxels(
+        near.octree.depth(),
+        near.octree.voxels(),
+        PackOptions { max_near_offset: 2, ..Default::default() },
+    )
+    .unwrap();
     assert!(far_octree.stats().far_pointers > 100);
     let far = Scene { octree: far_octree, ..near.clone() };
     let cam = Camera::orbit(near.extent, Orbit::default());

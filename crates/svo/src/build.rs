@@ -42,31 +42,58 @@ impl PackedOctree {
     }
 
     /// Packs voxels in any order (sorted here by Morton code; a later duplicate replaces an
-    /// earlier one), without building a pointer tree.
+    /// earlier one), without building a pointer tree. Memory: 16 bytes per voxel for the coded
+    /// list (sorted in place) plus the packer's output, within [`PackOptions::max_bytes`]; an
+    /// allocation the system refuses is an [`SvoError::OverBudget`], not an abort.
     pub fn from_voxels<I>(depth: u32, voxels: I, opts: PackOptions) -> Result<Self, SvoError>
     where
         I: IntoIterator<Item = ([u32; 3], Voxel)>,
     {
         check_depth(depth)?;
         let side = 1u64 << depth;
-        let mut coded = Vec::new();
+        // (Morton code, arrival order, voxel): 16 bytes, as (code, voxel) alone would be padded
+        // to; sorting on both fields in place orders duplicates by arrival without a stable
+        // sort's scratch buffer.
+        let mut coded: Vec<(u64, u32, Voxel)> = Vec::new();
+        let over = |n: usize| SvoError::OverBudget { bytes: 16 * n as u64, budget: opts.max_bytes };
+        let voxels = voxels.into_iter();
+        let hint = voxels.size_hint().0;
+        if 16 * hint as u64 > opts.max_bytes {
+            return Err(over(hint));
+        }
+        coded.try_reserve_exact(hint).map_err(|_| over(hint))?;
         for ([x, y, z], v) in voxels {
             if u64::from(x) >= side || u64::from(y) >= side || u64::from(z) >= side {
                 return Err(SvoError::OutOfBounds { x, y, z, side });
             }
             v.check()?;
-            coded.push((morton::encode(x, y, z), v));
-        }
-        // Stable sort keeps insertion order among duplicates; keep the last of each run.
-        coded.sort_by_key(|&(m, _)| m);
-        let mut deduped: Vec<(u64, Voxel)> = Vec::with_capacity(coded.len());
-        for (m, v) in coded {
-            match deduped.last_mut() {
-                Some(last) if last.0 == m => last.1 = v,
-                _ => deduped.push((m, v)),
+            let n = coded.len();
+            if n == coded.capacity() {
+                let more = n.max(1024);
+                if 16 * (n + more) as u64 > opts.max_bytes {
+                    return Err(over(n + more));
+                }
+                coded.try_reserve_exact(more).map_err(|_| over(n + more))?;
             }
+            let order = u32::try_from(n).map_err(|_| SvoError::TooManyVoxels { listed: n as u64 + 1 })?;
+            coded.push((morton::encode(x, y, z), order, v));
         }
-        Self::from_morton_sorted(depth, deduped, opts)
+        coded.sort_unstable_by_key(|&(m, order, _)| (m, order));
+        // Keep the last of each run of equal codes: `later` is dropped into the run's first
+        // entry, which takes its voxel.
+        coded.dedup_by(|later, kept| {
+            let same = later.0 == kept.0;
+            if same {
+                kept.2 = later.2;
+            }
+            same
+        });
+        let budget = opts.max_bytes.saturating_sub(16 * coded.len() as u64);
+        Self::from_morton_sorted(
+            depth,
+            coded.into_iter().map(|(m, _, v)| (m, v)),
+            PackOptions { max_bytes: budget, ..opts },
+        )
     }
 }
 
@@ -197,7 +224,7 @@ mod tests {
             t.insert(x, y, z, Voxel::new([x as u8 * 8, y as u8 * 8, z as u8 * 8], (s % 253) as u8).unwrap()).unwrap();
         }
         for max_near_offset in [1, 2, 5, 40, MAX_NEAR_OFFSET] {
-            let opts = PackOptions { max_near_offset };
+            let opts = PackOptions { max_near_offset, ..Default::default() };
             let a = PackedOctree::from_octree_with(&t, opts).unwrap();
             let b = PackedOctree::from_voxels(5, t.voxels(), opts).unwrap();
             assert_eq!(a, b, "builders disagree at max_near_offset {max_near_offset}");
@@ -238,6 +265,28 @@ mod tests {
         assert!(matches!(PackedOctree::from_morton_sorted(2, [(64, v)], o), Err(SvoError::MortonOutOfRange { .. })));
         assert!(matches!(PackedOctree::from_voxels(2, [([4, 0, 0], v)], o), Err(SvoError::OutOfBounds { .. })));
         assert!(matches!(PackedOctree::from_voxels(0, [], o), Err(SvoError::UnsupportedDepth { .. })));
+    }
+
+    #[test]
+    fn a_later_duplicate_replaces_an_earlier_one() {
+        let (a, b, c) = (Voxel::rgb(1, 0, 0), Voxel::rgb(0, 2, 0), Voxel::rgb(0, 0, 3));
+        let p = PackedOctree::from_voxels(2, [([1, 1, 1], a), ([0, 0, 0], c), ([1, 1, 1], b)], PackOptions::default())
+            .unwrap();
+        assert_eq!((p.get(1, 1, 1), p.get(0, 0, 0), p.voxel_count()), (Some(b), Some(c), 2));
+    }
+
+    #[test]
+    fn packing_stops_at_its_memory_budget() {
+        let voxels: Vec<_> = (0..4096u64).map(|m| (crate::morton::decode(m * 8), Voxel::rgb(5, 5, 5))).collect();
+        let fits = PackedOctree::from_voxels(5, voxels.clone(), PackOptions::default()).unwrap();
+        let bytes = 8 * fits.cells().len() as u64;
+        let exact = PackOptions { max_bytes: bytes + 200_000, ..Default::default() };
+        assert_eq!(PackedOctree::from_voxels(5, voxels.clone(), exact).unwrap(), fits);
+        let tight = PackOptions { max_bytes: bytes / 2, ..Default::default() };
+        match PackedOctree::from_voxels(5, voxels, tight) {
+            Err(SvoError::OverBudget { bytes: b, budget }) => assert!(b > budget && budget <= bytes / 2),
+            other => panic!("expected OverBudget, got {other:?}"),
+        }
     }
 
     #[test]

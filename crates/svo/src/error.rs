@@ -58,6 +58,25 @@ pub enum SvoError {
         /// Grids allowed.
         max: u64,
     },
+    /// Packing would pass its memory budget ([`crate::PackOptions::max_bytes`]), or the system
+    /// refused the memory.
+    #[error(
+        "packing the octree needs more than {} MB, over its memory budget of {} MB",
+        bytes / 1_000_000,
+        budget / 1_000_000
+    )]
+    OverBudget {
+        /// Bytes the packer would hold with the next step.
+        bytes: u64,
+        /// The budget.
+        budget: u64,
+    },
+    /// More voxels were listed than one unsorted build takes.
+    #[error("{listed} voxels listed in one build; at most 2^32 are taken (use a Morton-ordered source)")]
+    TooManyVoxels {
+        /// Voxels listed so far.
+        listed: u64,
+    },
     /// A packed buffer failed validation.
     #[error("invalid packed octree: grid {grid}, cell {cell}: {problem}")]
     InvalidPacked {

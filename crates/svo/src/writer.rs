@@ -25,11 +25,16 @@ pub struct PackOptions {
     /// The format allows up to [`MAX_NEAR_OFFSET`]; smaller values exist to exercise far
     /// pointers on small scenes (tests, or a renderer that wants them).
     pub max_near_offset: u32,
+    /// Most bytes the packer may hold: the grids as they are written plus the final parent-first
+    /// copy ([`GridWriter::finish`] needs both at once), so the output itself is at most half of
+    /// this. Past it packing stops with [`SvoError::OverBudget`] instead of allocating; an
+    /// allocation the system refuses gives the same error, never an abort.
+    pub max_bytes: u64,
 }
 
 impl Default for PackOptions {
     fn default() -> Self {
-        PackOptions { max_near_offset: MAX_NEAR_OFFSET }
+        PackOptions { max_near_offset: MAX_NEAR_OFFSET, max_bytes: u64::MAX }
     }
 }
 
@@ -45,6 +50,9 @@ pub(crate) struct GridWriter {
     depth: u32,
     max_near: u32,
     cells: Vec<u32>,
+    /// Most cells `cells` may hold (from [`PackOptions::max_bytes`]).
+    max_cells: usize,
+    max_bytes: u64,
     far_blocks: Vec<u32>,
     far_pointers: u64,
     voxels: u64,
@@ -56,6 +64,8 @@ impl GridWriter {
             depth,
             max_near: opts.max_near_offset.clamp(1, MAX_NEAR_OFFSET),
             cells: Vec::new(),
+            max_cells: usize::try_from(opts.max_bytes / 8).unwrap_or(usize::MAX),
+            max_bytes: opts.max_bytes,
             far_blocks: Vec::new(),
             far_pointers: 0,
             voxels: 0,
@@ -72,8 +82,23 @@ impl GridWriter {
         if index >= MAX_GRIDS {
             return Err(SvoError::TooLarge { grids: index + 1, max: MAX_GRIDS });
         }
+        if self.cells.len() + CELLS_PER_GRID > self.cells.capacity() {
+            self.grow()?;
+        }
         self.cells.extend_from_slice(&grid);
         Ok(index as u32)
+    }
+
+    /// Makes room for at least one more grid: doubling, but never past the budget, and with an
+    /// allocation failure reported rather than aborting.
+    fn grow(&mut self) -> Result<(), SvoError> {
+        let len = self.cells.len();
+        let over = || SvoError::OverBudget { bytes: 8 * (len as u64 + CELLS_PER_GRID as u64), budget: self.max_bytes };
+        let want = len.saturating_mul(2).max(1024 * CELLS_PER_GRID).min(self.max_cells);
+        if want < len + CELLS_PER_GRID {
+            return Err(over());
+        }
+        self.cells.try_reserve_exact(want - len).map_err(|_| over())
     }
 
     /// Writes a leaf grid (level `depth - 1`) of encoded voxel cells, 0 where empty.
@@ -140,7 +165,9 @@ impl GridWriter {
         };
         let n = self.grids() as u32;
         debug_assert_eq!(root.index, n - 1, "the root is written last");
-        let mut out = Vec::with_capacity(self.cells.len());
+        let mut out = Vec::new();
+        out.try_reserve_exact(self.cells.len())
+            .map_err(|_| SvoError::OverBudget { bytes: 8 * self.cells.len() as u64, budget: self.max_bytes })?;
         for grid in self.cells.chunks_exact(CELLS_PER_GRID).rev() {
             out.extend_from_slice(grid);
         }

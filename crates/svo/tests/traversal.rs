@@ -332,7 +332,7 @@ proptest! {
         let packed = PackedOctree::from_octree(&tree).unwrap();
         let streamed = PackedOctree::from_voxels(depth, tree.voxels(), PackOptions::default()).unwrap();
         prop_assert_eq!(&packed, &streamed, "the two builders disagree");
-        let far = PackedOctree::from_octree_with(&tree, PackOptions { max_near_offset: 2 }).unwrap();
+        let far = PackedOctree::from_octree_with(&tree, PackOptions { max_near_offset: 2, ..Default::default() }).unwrap();
         far.validate().unwrap();
         let n = f64::from(dense.side());
         let mut rng = Rng(seed ^ 0x5eed);

@@ -176,7 +176,8 @@ mod tests {
                 }
             }
             let near = PackedOctree::from_octree(&tree).unwrap();
-            let far = PackedOctree::from_octree_with(&tree, PackOptions { max_near_offset: 2 }).unwrap();
+            let far = PackedOctree::from_octree_with(&tree, PackOptions { max_near_offset: 2, ..Default::default() })
+                .unwrap();
             let rays = rays(&mut rng, side as f32, 300);
             let clipped = Span { t_min: side as f32 * 0.3, t_max: side as f32 * 2.0 };
             for oct in [&near, &far] {
