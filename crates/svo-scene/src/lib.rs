@@ -6,18 +6,22 @@
 //!   generated in parallel straight into Morton order and packed without a pointer tree.
 //! - [`vox`]: MagicaVoxel `.vox` files: models, palette, materials, scene graph, Teardown chunks.
 //! - [`Camera`]: a pinhole camera, with the orbit default shared with `../shared/peers`.
+//! - [`Budget`]: the memory a scene build may hold; every source estimates its cost against it
+//!   before allocating.
 //!
 //! A [`Scene`] is a packed octree plus the extent it was declared with (which default cameras
 //! frame), in voxel units: voxel `(i, j, k)` fills `[i, i+1] x [j, j+1] x [k, k+1]`, z up.
 
+mod budget;
 mod camera;
 pub mod procedural;
 mod spec;
 pub mod vox;
 mod vox_write;
 
+pub use budget::{BUILD_BYTES_PER_VOXEL, Budget, Bytes, MAX_INSTANCES};
 pub use camera::{Camera, CameraBasis, CameraError, Orbit};
-pub use spec::{SceneSpec, load};
+pub use spec::{SceneSpec, load, load_with};
 pub use vox_write::write_vox;
 
 use glam::UVec3;
@@ -27,9 +31,57 @@ use thiserror::Error;
 /// The depth of the smallest octree holding `extent` (at least 1), or `None` past
 /// [`svo::MAX_DEPTH`].
 pub fn depth_for(extent: UVec3) -> Option<u32> {
-    let side = extent.max_element().next_power_of_two().max(2);
+    let side = extent.max_element().checked_next_power_of_two()?.max(2);
     let depth = side.trailing_zeros();
     (depth <= svo::MAX_DEPTH).then_some(depth)
+}
+
+/// Reads a scene file: only a regular file (a directory, FIFO, socket or device is refused before
+/// it is opened, so nothing blocks), and only one whose size fits `budget`.
+pub fn read_regular_file(path: &std::path::Path, budget: &Budget, what: &str) -> Result<Vec<u8>, SceneError> {
+    use std::io::Read;
+    let file = path.display().to_string();
+    let io = |e: std::io::Error| SceneError::Io { file: file.clone(), error: e };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    let kind = meta.file_type();
+    if !kind.is_file() {
+        let is = if kind.is_dir() { "a directory" } else { special_file_kind(&kind) };
+        return Err(SceneError::Vox { file, problem: format!("is {is}, not {what}") });
+    }
+    budget
+        .check(meta.len(), || format!("reading the {}-byte file", meta.len()))
+        .map_err(|problem| SceneError::Vox { file: file.clone(), problem })?;
+    let f = std::fs::File::open(path).map_err(io)?;
+    // Checked again on the open file: the path may have been replaced in between.
+    if !f.metadata().map_err(io)?.is_file() {
+        return Err(SceneError::Vox { file, problem: format!("is not a regular file, not {what}") });
+    }
+    let mut bytes = Vec::new();
+    bytes.try_reserve_exact(meta.len() as usize).map_err(|_| SceneError::Vox {
+        file: file.clone(),
+        problem: format!("no memory to read its {} bytes", meta.len()),
+    })?;
+    f.take(meta.len()).read_to_end(&mut bytes).map_err(io)?;
+    Ok(bytes)
+}
+
+#[cfg(unix)]
+fn special_file_kind(kind: &std::fs::FileType) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    if kind.is_fifo() {
+        "a FIFO"
+    } else if kind.is_socket() {
+        "a socket"
+    } else if kind.is_block_device() || kind.is_char_device() {
+        "a device"
+    } else {
+        "not a regular file"
+    }
+}
+
+#[cfg(not(unix))]
+fn special_file_kind(_: &std::fs::FileType) -> &'static str {
+    "not a regular file"
 }
 
 /// A scene ready to render.
@@ -54,13 +106,14 @@ pub enum SceneError {
     /// The octree refused the scene.
     #[error(transparent)]
     Octree(#[from] svo::SvoError),
-    /// A file could not be read.
-    #[error("{file}: {source}")]
+    /// A file could not be read. (The I/O error is part of the message, not a separate cause,
+    /// so that a chain of causes prints it once.)
+    #[error("{file}: {error}")]
     Io {
         /// The file.
         file: String,
         /// Why.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A `.vox` file is not valid.
     #[error("{file}: {problem}")]

@@ -6,11 +6,11 @@
 //! batch are evaluated in parallel (rayon). Each brick samples its field with a one-voxel apron
 //! so colours can use the field's gradient (the surface's slope).
 
-use crate::{Scene, SceneError};
+use crate::{Budget, Scene, SceneError};
 use glam::{UVec3, Vec3};
 use noise::{NoiseFn, Perlin};
 use rayon::prelude::*;
-use svo::{PackOptions, PackedOctree, Voxel, morton};
+use svo::{PackedOctree, Voxel, morton};
 
 /// Largest side a procedural scene may have (2048^3 is already billions of voxel slots).
 pub const MAX_PROCEDURAL_SIZE: u32 = 2048;
@@ -22,7 +22,7 @@ const BATCH: usize = 512;
 /// Generates and packs a scene of the given extent: a voxel wherever `field` (sampled at voxel
 /// centres) is positive, coloured by `color` from the brick's sampled field, the voxel's index in
 /// the brick and its position.
-fn generate<F, C>(name: String, extent: UVec3, field: F, color: C) -> Result<Scene, SceneError>
+fn generate<F, C>(name: String, extent: UVec3, budget: &Budget, field: F, color: C) -> Result<Scene, SceneError>
 where
     F: Fn(Vec3) -> f32 + Sync,
     C: Fn(&Apron, [usize; 3], UVec3) -> Vec3 + Sync,
@@ -58,7 +58,12 @@ where
             .collect();
         done.into_iter().flatten()
     });
-    let octree = PackedOctree::from_morton_sorted(depth, stream, PackOptions::default())?;
+    let octree = PackedOctree::from_morton_sorted(depth, stream, budget.pack_options()).map_err(|e| match e {
+        svo::SvoError::OverBudget { .. } => SceneError::BadSpec(format!(
+            "{name}: {e} (--max-memory sets the budget; the default is 3/4 of the available memory)"
+        )),
+        e => e.into(),
+    })?;
     Ok(Scene { name, octree, extent, materials: svo::MaterialTable::default() })
 }
 
@@ -134,6 +139,11 @@ fn landscape_color(height: f32, slope: f32, j: f32) -> Vec3 {
 /// The design's test scene: 3D Perlin noise sampled on an `size^3` grid, a voxel wherever the
 /// (two-octave) density passes a threshold; coloured by height and slope.
 pub fn perlin(size: u32, seed: u32) -> Result<Scene, SceneError> {
+    perlin_within(size, seed, &Budget::machine_default())
+}
+
+/// [`perlin`], packed within `budget`.
+pub fn perlin_within(size: u32, seed: u32, budget: &Budget) -> Result<Scene, SceneError> {
     let noise = Perlin::new(seed);
     // A fixed number of features across the grid, whatever its resolution.
     let freq = 3.0 / size as f64;
@@ -143,7 +153,7 @@ pub fn perlin(size: u32, seed: u32) -> Result<Scene, SceneError> {
         (noise.get(q) + 0.5 * noise.get(q2)) as f32 - 0.18
     };
     let extent = UVec3::splat(size);
-    generate(format!("perlin:{size}:{seed}"), extent, density, |field, local, p| {
+    generate(format!("perlin:{size}:{seed}"), extent, budget, density, |field, local, p| {
         // The surface normal points down the density gradient.
         let n = (-field.gradient(local)).normalize_or(Vec3::Z);
         landscape_color(p.z as f32 / size as f32, 1.0 - n.z.abs(), jitter(p))
@@ -153,6 +163,11 @@ pub fn perlin(size: u32, seed: u32) -> Result<Scene, SceneError> {
 /// A terrain: a two-octave Perlin height field over `size x size`, at most `size/2` high, with
 /// caves carved by 3D noise; grass, rock and snow on top, dirt and stone below.
 pub fn terrain(size: u32, seed: u32) -> Result<Scene, SceneError> {
+    terrain_within(size, seed, &Budget::machine_default())
+}
+
+/// [`terrain`], packed within `budget`.
+pub fn terrain_within(size: u32, seed: u32, budget: &Budget) -> Result<Scene, SceneError> {
     let height_noise = Perlin::new(seed);
     let cave_noise = Perlin::new(seed.wrapping_add(101));
     let f = 2.5 / size as f64;
@@ -173,7 +188,7 @@ pub fn terrain(size: u32, seed: u32) -> Result<Scene, SceneError> {
         let h = height(p.x, p.y) - p.z;
         if h > 3.0 && p.z > 1.0 && cave(p) < 0.07 { -1.0 } else { h }
     };
-    generate(format!("terrain:{size}:{seed}"), extent, solid, |_, _, p| {
+    generate(format!("terrain:{size}:{seed}"), extent, budget, solid, |_, _, p| {
         let c = p.as_vec3() + Vec3::splat(0.5);
         let h = height(c.x, c.y);
         let depth_below = h - c.z;

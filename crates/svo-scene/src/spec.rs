@@ -1,7 +1,7 @@
 //! Scene specs as typed on the command line.
 
 use crate::procedural::{self, MAX_PROCEDURAL_SIZE};
-use crate::{Scene, SceneError};
+use crate::{Budget, Scene, SceneError};
 use std::path::PathBuf;
 
 /// A scene the user named.
@@ -86,12 +86,17 @@ impl std::fmt::Display for SceneSpec {
     }
 }
 
-/// Makes the scene a spec names.
+/// Makes the scene a spec names, within the machine's default [`Budget`].
 pub fn load(spec: &SceneSpec) -> Result<Scene, SceneError> {
+    load_with(spec, &Budget::machine_default())
+}
+
+/// Makes the scene a spec names, within `budget`.
+pub fn load_with(spec: &SceneSpec, budget: &Budget) -> Result<Scene, SceneError> {
     match spec {
-        SceneSpec::Perlin { size, seed } => procedural::perlin(*size, *seed),
-        SceneSpec::Terrain { size, seed } => procedural::terrain(*size, *seed),
-        SceneSpec::File(p) => crate::vox::load_vox(p),
+        SceneSpec::Perlin { size, seed } => procedural::perlin_within(*size, *seed, budget),
+        SceneSpec::Terrain { size, seed } => procedural::terrain_within(*size, *seed, budget),
+        SceneSpec::File(p) => crate::vox::load_vox_with(p, budget),
     }
 }
 

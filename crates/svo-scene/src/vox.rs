@@ -16,6 +16,12 @@
 //! models the half-voxel offset decides the rounding). The scene is then shifted so that the
 //! bounding box of the models' declared sizes, placed the same way, starts at 0.
 //!
+//! Hostile files: everything read from the file is checked before it sizes an allocation or
+//! enters arithmetic (placement is done in `i64`); chunk nesting below MAIN's children is never
+//! handed to `dot_vox`, whose parser recurses once per level (only the childless chunks it is
+//! needed for reach it); the scene graph's expansion is counted, instances and voxels, before it
+//! is expanded; and the whole build is held to a [`Budget`]. Chunk ids in messages are escaped.
+//!
 //! Materials (MATL `_type`, or MATT for old files), per palette index:
 //! `_diffuse` → diffuse; `_metal` → metal (`_rough` as fuzz, `_metal` as metalness);
 //! `_glass` → glass (`_ri`, or `_ior` + 1 when `_ior` < 1 as MagicaVoxel stores n − 1; `_trans`,
@@ -23,12 +29,13 @@
 //! `_blend` → glass if `_trans` ≥ 0.5, else metal if `_metal` > 0, else diffuse; `_media` →
 //! glass (its scattering medium is not modelled). Files without materials are diffuse.
 
+use crate::budget::{BUILD_BYTES_PER_VOXEL, Budget, MAX_INSTANCES};
 use crate::{Scene, SceneError};
-use glam::{IVec3, UVec3};
+use glam::{I64Vec3, UVec3};
 use std::collections::HashMap;
 use std::io::Read;
 use std::path::Path;
-use svo::{MAX_DEPTH, Material, MaterialTable, PackOptions, PackedOctree, Surface, Voxel};
+use svo::{MAX_DEPTH, Material, MaterialTable, PackedOctree, Surface, Voxel};
 
 /// Largest side a model may declare (MagicaVoxel's own limit is 256; other tools go further).
 const MAX_MODEL_SIDE: u32 = 2048;
@@ -36,43 +43,104 @@ const MAX_MODEL_SIDE: u32 = 2048;
 const MAX_DENSE_VOXELS: u64 = 512 * 512 * 512;
 /// Deepest scene graph followed.
 const MAX_GRAPH_DEPTH: usize = 64;
+/// Most node visits the scene graph's expansion may take (paths through groups that place
+/// nothing cost time too).
+const MAX_GRAPH_VISITS: u64 = 4 * MAX_INSTANCES;
 
-/// Loads a `.vox` file.
+/// Loads a `.vox` file within the machine's default [`Budget`].
 pub fn load_vox(path: &Path) -> Result<Scene, SceneError> {
-    let file = path.display().to_string();
-    if path.is_dir() {
-        return Err(SceneError::Vox { file, problem: "is a directory, not a .vox file".into() });
-    }
-    let bytes = std::fs::read(path).map_err(|e| SceneError::Io { file: file.clone(), source: e })?;
-    parse_vox(&bytes, &file)
+    load_vox_with(path, &Budget::machine_default())
 }
 
-/// Parses the bytes of a `.vox` file; `file` names it in errors.
+/// Loads a `.vox` file within `budget`. Only a regular file is opened: a directory, FIFO, socket
+/// or device is refused before it is read (a FIFO would block forever).
+pub fn load_vox_with(path: &Path, budget: &Budget) -> Result<Scene, SceneError> {
+    let file = path.display().to_string();
+    let bytes = crate::read_regular_file(path, budget, "a .vox file")?;
+    parse_vox_with(&bytes, &file, budget)
+}
+
+/// Parses the bytes of a `.vox` file within the machine's default [`Budget`]; `file` names it in
+/// errors.
 pub fn parse_vox(bytes: &[u8], file: &str) -> Result<Scene, SceneError> {
+    parse_vox_with(bytes, file, &Budget::machine_default())
+}
+
+/// Parses the bytes of a `.vox` file within `budget`; `file` names it in errors.
+pub fn parse_vox_with(bytes: &[u8], file: &str, budget: &Budget) -> Result<Scene, SceneError> {
     let err = |problem: String| SceneError::Vox { file: file.to_string(), problem };
     let chunks = walk_chunks(bytes).map_err(err)?;
-    let raw = read_raw(&chunks).map_err(err)?;
-    let data = dot_vox::load_bytes(bytes).map_err(|e| err(format!("dot_vox: {e}")))?;
+    let raw = read_raw(&chunks, budget).map_err(err)?;
+    let data = dot_vox::load_bytes(&for_dot_vox(bytes, &chunks)).map_err(|e| err(format!("dot_vox: {e}")))?;
     let instances = if data.scenes.is_empty() {
         // No scene graph: the first model (animation frames and extra models are not placed).
         if raw.models.is_empty() {
             Vec::new()
         } else {
-            vec![Instance { model: 0, rot: IDENTITY, t: IVec3::ZERO, graph: false }]
+            vec![Instance { model: 0, rot: IDENTITY, t: I64Vec3::ZERO, graph: false }]
         }
     } else {
+        check_expansion(count_graph(&data, &raw).map_err(err)?, budget).map_err(err)?;
         let mut out = Vec::new();
-        walk_graph(&data, &raw, 0, IDENTITY, IVec3::ZERO, 0, &mut out).map_err(err)?;
+        walk_graph(&data, &raw, 0, IDENTITY, I64Vec3::ZERO, 0, &mut out).map_err(err)?;
         out
     };
+    if !instances.is_empty() && data.scenes.is_empty() {
+        let e = Expansion { visits: 1, instances: 1, voxels: raw.models[0].voxel_count };
+        check_expansion(e, budget).map_err(err)?;
+    }
     let materials = palette_materials(&data, &raw);
-    build_scene(file, &raw, &instances, &materials).map_err(err)
+    build_scene(file, &raw, &instances, &materials, budget).map_err(err)
+}
+
+/// Refuses a scene whose instances or listed voxels pass the limits, before they are expanded.
+fn check_expansion(e: Expansion, budget: &Budget) -> Result<(), String> {
+    let Expansion { visits, instances, voxels } = e;
+    if instances > MAX_INSTANCES {
+        return Err(format!(
+            "the scene graph expands to {instances} model instances, more than the {MAX_INSTANCES} taken"
+        ));
+    }
+    if visits > MAX_GRAPH_VISITS {
+        return Err(format!("the scene graph expands to {visits} node visits, more than the {MAX_GRAPH_VISITS} taken"));
+    }
+    budget.check(voxels.saturating_mul(BUILD_BYTES_PER_VOXEL), || {
+        format!("building the scene's {voxels} voxels ({instances} model instances)")
+    })
+}
+
+/// The chunks `dot_vox` is asked to parse (materials, scene graph, layers), as a file of their
+/// own: only MAIN's childless children, so its recursive chunk parser never sees nesting, nor
+/// voxel data it would copy for nothing. `dot_vox` turns a chunk with children into an unknown
+/// chunk, so leaving those out changes nothing it returns.
+fn for_dot_vox(bytes: &[u8], chunks: &[Chunk]) -> Vec<u8> {
+    let wanted = |c: &&Chunk| c.children == 0 && matches!(&c.id, b"MATL" | b"nTRN" | b"nGRP" | b"nSHP" | b"LAYR");
+    let body: usize = chunks.iter().filter(wanted).map(|c| 12 + c.content.len()).sum();
+    let mut out = Vec::with_capacity(20 + body);
+    out.extend_from_slice(&bytes[..8]);
+    out.extend_from_slice(b"MAIN");
+    out.extend_from_slice(&0u32.to_le_bytes());
+    out.extend_from_slice(&(body as u32).to_le_bytes());
+    for c in chunks.iter().filter(wanted) {
+        out.extend_from_slice(&c.id);
+        out.extend_from_slice(&(c.content.len() as u32).to_le_bytes());
+        out.extend_from_slice(&0u32.to_le_bytes());
+        out.extend_from_slice(c.content);
+    }
+    out
+}
+
+/// A chunk id as it may be printed: bytes outside printable ASCII escaped.
+fn shown(id: &[u8; 4]) -> String {
+    id.escape_ascii().to_string()
 }
 
 /// One chunk: its id, content, and where it starts in the file.
 struct Chunk<'a> {
     id: [u8; 4],
     content: &'a [u8],
+    /// Bytes of child chunks (skipped).
+    children: usize,
     offset: usize,
 }
 
@@ -108,12 +176,12 @@ fn walk_chunks(bytes: &[u8]) -> Result<Vec<Chunk<'_>>, String> {
         if next > end {
             return Err(format!(
                 "truncated: chunk '{}' at byte {at} declares {} bytes, only {} remain",
-                String::from_utf8_lossy(&id),
+                shown(&id),
                 n.saturating_add(m),
                 end - at - 12
             ));
         }
-        out.push(Chunk { id, content: &bytes[at + 12..at + 12 + n], offset: at });
+        out.push(Chunk { id, content: &bytes[at + 12..at + 12 + n], children: m, offset: at });
         at = next;
     }
     Ok(out)
@@ -125,6 +193,8 @@ struct Model {
     voxels: Vec<[u8; 4]>,
     /// For TDCZ models, whose coordinates can exceed 255.
     dense: Option<Vec<u8>>,
+    /// Voxels the model holds (non-zero indices).
+    voxel_count: u64,
 }
 
 /// What the chunk walk reads itself.
@@ -136,9 +206,11 @@ struct Raw {
     matt: HashMap<u32, Material>,
 }
 
-fn read_raw(chunks: &[Chunk]) -> Result<Raw, String> {
+fn read_raw(chunks: &[Chunk], budget: &Budget) -> Result<Raw, String> {
     let mut raw = Raw { models: Vec::new(), palette: Vec::new(), matt: HashMap::new() };
     let mut size: Option<UVec3> = None;
+    // Bytes of dense TDCZ arrays inflated so far: the budget covers them all together.
+    let mut dense_bytes = 0u64;
     for c in chunks {
         let at = c.offset;
         match &c.id {
@@ -173,11 +245,14 @@ fn read_raw(chunks: &[Chunk]) -> Result<Raw, String> {
                         v[0], v[1], v[2], s.x, s.y, s.z
                     ));
                 }
-                raw.models.push(Model { size: s, voxels, dense: None });
+                let voxel_count = voxels.iter().filter(|v| v[3] != 0).count() as u64;
+                raw.models.push(Model { size: s, voxels, dense: None, voxel_count });
             }
             b"TDCZ" => {
                 size = None;
-                raw.models.push(read_tdcz(c)?);
+                let model = read_tdcz(c, budget, dense_bytes)?;
+                dense_bytes += model.dense.as_ref().map_or(0, |d| d.len() as u64);
+                raw.models.push(model);
             }
             b"RGBA" => {
                 raw.palette = c.content.chunks_exact(4).map(|p| [p[0], p[1], p[2]]).collect();
@@ -195,7 +270,8 @@ fn read_raw(chunks: &[Chunk]) -> Result<Raw, String> {
 
 /// Teardown's dense chunk: three u32 sizes, then a zlib stream of `x * y * z` palette indices,
 /// x fastest, then y, then z.
-fn read_tdcz(c: &Chunk) -> Result<Model, String> {
+/// `held` bytes of earlier dense models are already in memory.
+fn read_tdcz(c: &Chunk, budget: &Budget, held: u64) -> Result<Model, String> {
     let at = c.offset;
     let (Some(x), Some(y), Some(z)) = (u32_at(c.content, 0), u32_at(c.content, 4), u32_at(c.content, 8)) else {
         return Err(format!("TDCZ chunk at byte {at} is shorter than its 12-byte header"));
@@ -204,7 +280,14 @@ fn read_tdcz(c: &Chunk) -> Result<Model, String> {
     if total == 0 || total > MAX_DENSE_VOXELS || x.max(y).max(z) > MAX_MODEL_SIDE {
         return Err(format!("TDCZ chunk at byte {at} declares an absurd size {x} x {y} x {z}"));
     }
-    let mut dense = vec![0u8; total as usize];
+    budget.check(held + total, || {
+        format!("TDCZ chunk at byte {at} ({x} x {y} x {z} dense voxels, after {held} bytes of earlier ones)")
+    })?;
+    let mut dense = Vec::new();
+    dense
+        .try_reserve_exact(total as usize)
+        .map_err(|_| format!("TDCZ chunk at byte {at}: no memory for its {total} dense voxels"))?;
+    dense.resize(total as usize, 0u8);
     let mut decoder = flate2::read::ZlibDecoder::new(&c.content[12..]);
     let mut filled = 0;
     // Teardown's streams may lack their final checksum: read until the array is full.
@@ -219,7 +302,8 @@ fn read_tdcz(c: &Chunk) -> Result<Model, String> {
     if filled < dense.len() {
         return Err(format!("TDCZ chunk at byte {at}: holds {filled} voxels of the {total} it declares"));
     }
-    Ok(Model { size: UVec3::new(x, y, z), voxels: Vec::new(), dense: Some(dense) })
+    let voxel_count = dense.iter().filter(|&&i| i != 0).count() as u64;
+    Ok(Model { size: UVec3::new(x, y, z), voxels: Vec::new(), dense: Some(dense), voxel_count })
 }
 
 /// An old MATT chunk: id, type (0 diffuse, 1 metal, 2 glass, 3 emissive), weight, then property
@@ -245,7 +329,8 @@ fn read_matt(b: &[u8]) -> Option<(u32, Material)> {
 struct Instance {
     model: usize,
     rot: [[i32; 3]; 3],
-    t: IVec3,
+    /// Translation: the sum of up to [`MAX_GRAPH_DEPTH`] `i32` translations, so `i64` holds it.
+    t: I64Vec3,
     /// Placed by a scene graph (else: the model's own indices).
     graph: bool,
 }
@@ -262,12 +347,10 @@ fn mat_mul(a: &[[i32; 3]; 3], b: &[[i32; 3]; 3]) -> [[i32; 3]; 3] {
     m
 }
 
-fn mat_vec(a: &[[i32; 3]; 3], v: IVec3) -> IVec3 {
-    IVec3::new(
-        a[0][0] * v.x + a[0][1] * v.y + a[0][2] * v.z,
-        a[1][0] * v.x + a[1][1] * v.y + a[1][2] * v.z,
-        a[2][0] * v.x + a[2][1] * v.y + a[2][2] * v.z,
-    )
+/// `a v` for a signed permutation `a`, in `i64` (no product of file values can overflow).
+fn mat_vec(a: &[[i32; 3]; 3], v: I64Vec3) -> I64Vec3 {
+    let row = |r: &[i32; 3]| i64::from(r[0]) * v.x + i64::from(r[1]) * v.y + i64::from(r[2]) * v.z;
+    I64Vec3::new(row(&a[0]), row(&a[1]), row(&a[2]))
 }
 
 /// MagicaVoxel's rotation byte: row indices of the non-zero entries and their signs.
@@ -288,12 +371,93 @@ fn hidden(attrs: &dot_vox::Dict) -> bool {
     attrs.get("_hidden").is_some_and(|v| v == "1")
 }
 
+/// What the scene graph expands to, before it is expanded.
+#[derive(Clone, Copy, Debug, Default)]
+struct Expansion {
+    /// Nodes the walk visits (one per path from the root).
+    visits: u64,
+    /// Model instances placed.
+    instances: u64,
+    /// Voxels those instances list.
+    voxels: u64,
+}
+
+impl Expansion {
+    fn add(self, o: Expansion) -> Expansion {
+        Expansion {
+            visits: self.visits.saturating_add(o.visits),
+            instances: self.instances.saturating_add(o.instances),
+            voxels: self.voxels.saturating_add(o.voxels),
+        }
+    }
+}
+
+/// Counts the scene graph's expansion with each node counted once (memoised), so 16 edges to the
+/// same node on each of 8 levels costs 8 steps, not 16^8. The counts follow [`walk_graph`]'s rules
+/// (hidden nodes and layers add nothing below them) and saturate; nodes on the current path
+/// detect cycles.
+fn count_graph(data: &dot_vox::DotVoxData, raw: &Raw) -> Result<Expansion, String> {
+    #[derive(Clone, Copy)]
+    enum Memo {
+        Unseen,
+        OnPath,
+        Done(Expansion),
+    }
+    fn count(
+        data: &dot_vox::DotVoxData,
+        raw: &Raw,
+        node: u32,
+        depth: usize,
+        memo: &mut [Memo],
+    ) -> Result<Expansion, String> {
+        if depth > MAX_GRAPH_DEPTH {
+            return Err(format!("the scene graph is deeper than {MAX_GRAPH_DEPTH} nodes (a cycle?)"));
+        }
+        let slot = node as usize;
+        let n = data
+            .scenes
+            .get(slot)
+            .ok_or_else(|| format!("the scene graph names node {node}, which the file does not have"))?;
+        match memo[slot] {
+            Memo::Done(e) => return Ok(e),
+            Memo::OnPath => return Err(format!("the scene graph has a cycle through node {node}")),
+            Memo::Unseen => memo[slot] = Memo::OnPath,
+        }
+        let mut e = Expansion { visits: 1, ..Default::default() };
+        match n {
+            dot_vox::SceneNode::Transform { attributes, child, layer_id, .. } => {
+                let layer_hidden = data.layers.get(*layer_id as usize).is_some_and(|l| l.hidden());
+                if !(hidden(attributes) || layer_hidden) {
+                    e = e.add(count(data, raw, *child, depth + 1, memo)?);
+                }
+            }
+            dot_vox::SceneNode::Group { attributes, children } => {
+                if !hidden(attributes) {
+                    for c in children {
+                        e = e.add(count(data, raw, *c, depth + 1, memo)?);
+                    }
+                }
+            }
+            dot_vox::SceneNode::Shape { attributes, models } => {
+                let m = models.iter().find(|m| m.frame_index().unwrap_or(0) == 0).or(models.first());
+                if let Some(m) = m.filter(|_| !hidden(attributes)) {
+                    e.instances = 1;
+                    e.voxels = raw.models.get(m.model_id as usize).map_or(0, |model| model.voxel_count);
+                }
+            }
+        }
+        memo[slot] = Memo::Done(e);
+        Ok(e)
+    }
+    count(data, raw, 0, 0, &mut vec![Memo::Unseen; data.scenes.len()])
+}
+
 fn walk_graph(
     data: &dot_vox::DotVoxData,
     raw: &Raw,
     node: u32,
     rot: [[i32; 3]; 3],
-    t: IVec3,
+    t: I64Vec3,
     depth: usize,
     out: &mut Vec<Instance>,
 ) -> Result<(), String> {
@@ -320,7 +484,9 @@ fn walk_graph(
                     .and_then(decode_rotation)
                     .ok_or_else(|| format!("transform node {node} has an invalid rotation '{s}'"))?,
             };
-            let local_t = frame.and_then(|f| f.position()).map_or(IVec3::ZERO, |p| IVec3::new(p.x, p.y, p.z));
+            let local_t = frame
+                .and_then(|f| f.position())
+                .map_or(I64Vec3::ZERO, |p| I64Vec3::new(p.x.into(), p.y.into(), p.z.into()));
             walk_graph(data, raw, *child, mat_mul(&rot, &local_r), mat_vec(&rot, local_t) + t, depth + 1, out)
         }
         dot_vox::SceneNode::Group { attributes, children } => {
@@ -353,13 +519,13 @@ fn walk_graph(
 }
 
 /// Where an instance puts a model voxel.
-fn place(inst: &Instance, size: UVec3, v: UVec3) -> IVec3 {
+fn place(inst: &Instance, size: UVec3, v: UVec3) -> I64Vec3 {
     if !inst.graph {
-        return v.as_ivec3();
+        return v.as_i64vec3();
     }
-    let c = v.as_ivec3() - (size / 2).as_ivec3();
+    let c = v.as_i64vec3() - (size / 2).as_i64vec3();
     let w = mat_vec(&inst.rot, c * 2 + 1);
-    IVec3::new((w.x - 1).div_euclid(2), (w.y - 1).div_euclid(2), (w.z - 1).div_euclid(2)) + inst.t
+    I64Vec3::new((w.x - 1).div_euclid(2), (w.y - 1).div_euclid(2), (w.z - 1).div_euclid(2)) + inst.t
 }
 
 fn parse_f32(d: &dot_vox::Dict, key: &str) -> Option<f32> {
@@ -404,10 +570,11 @@ fn build_scene(
     raw: &Raw,
     instances: &[Instance],
     materials: &HashMap<u32, Material>,
+    budget: &Budget,
 ) -> Result<Scene, String> {
     // The bounding box of the declared sizes, placed.
-    let mut lo = IVec3::splat(i32::MAX);
-    let mut hi = IVec3::splat(i32::MIN);
+    let mut lo = I64Vec3::splat(i64::MAX);
+    let mut hi = I64Vec3::splat(i64::MIN);
     for inst in instances {
         let s = raw.models[inst.model].size;
         for corner in [UVec3::ZERO, s - 1] {
@@ -417,16 +584,22 @@ fn build_scene(
         }
     }
     if instances.is_empty() {
-        lo = IVec3::ZERO;
-        hi = IVec3::ZERO;
+        lo = I64Vec3::ZERO;
+        hi = I64Vec3::ZERO;
     }
-    let extent = (hi - lo + 1).as_uvec3();
-    let depth = crate::depth_for(extent).ok_or_else(|| {
+    // Each coordinate is within 2^38 of zero (64 levels of i32 translations), so this is exact.
+    let span = hi - lo + 1;
+    let too_large = || {
         format!(
-            "the scene spans {} x {} x {} voxels, more than the largest octree (2^{MAX_DEPTH} a side)",
-            extent.x, extent.y, extent.z
+            "the scene spans {} x {} x {} voxels (from ({}, {}, {}) to ({}, {}, {})), more than the largest octree (2^{MAX_DEPTH} a side)",
+            span.x, span.y, span.z, lo.x, lo.y, lo.z, hi.x, hi.y, hi.z
         )
-    })?;
+    };
+    if span.max_element() > 1i64 << MAX_DEPTH {
+        return Err(too_large());
+    }
+    let extent = span.as_uvec3();
+    let depth = crate::depth_for(extent).ok_or_else(too_large)?;
     let mut table = MaterialTable::default();
     let mut ids: HashMap<u8, u8> = HashMap::new();
     let mut voxel_of = |index: u8| -> Result<Voxel, String> {
@@ -446,7 +619,9 @@ fn build_scene(
         };
         Ok(Voxel { color, material: id })
     };
+    let listed: u64 = instances.iter().map(|i| raw.models[i.model].voxel_count).sum();
     let mut voxels = Vec::new();
+    voxels.try_reserve_exact(listed as usize).map_err(|_| format!("no memory to list the scene's {listed} voxels"))?;
     for inst in instances {
         let m = &raw.models[inst.model];
         let mut put = |v: UVec3, index: u8| -> Result<(), String> {
@@ -472,7 +647,7 @@ fn build_scene(
             }
         }
     }
-    let octree = PackedOctree::from_voxels(depth, voxels, PackOptions::default()).map_err(|e| e.to_string())?;
+    let octree = PackedOctree::from_voxels(depth, voxels, budget.pack_options()).map_err(|e| e.to_string())?;
     let name = Path::new(file).file_name().map_or(file.to_string(), |n| n.to_string_lossy().into_owned());
     Ok(Scene { name, octree, extent, materials: table })
 }
@@ -506,15 +681,15 @@ mod tests {
 
     #[test]
     fn placement_rounds_about_the_pivot() {
-        let flip_x = Instance { model: 0, rot: [[-1, 0, 0], [0, 1, 0], [0, 0, 1]], t: IVec3::ZERO, graph: true };
+        let flip_x = Instance { model: 0, rot: [[-1, 0, 0], [0, 1, 0], [0, 0, 1]], t: I64Vec3::ZERO, graph: true };
         // Odd size 3: pivot 1; centres 0, 1, 2 sit at -0.5, 0.5, 1.5 about it and mirror to
         // 0.5, -0.5, -1.5: voxels 0, -1, -2 (floor(M (v - pivot + 1/2))).
-        let xs: Vec<i32> = (0..3).map(|x| place(&flip_x, UVec3::new(3, 1, 1), UVec3::new(x, 0, 0)).x).collect();
+        let xs: Vec<i64> = (0..3).map(|x| place(&flip_x, UVec3::new(3, 1, 1), UVec3::new(x, 0, 0)).x).collect();
         assert_eq!(xs, [0, -1, -2]);
         // Even size 4: pivot 2; voxels 0..4 (at -2..2) mirror to 1, 0, -1, -2.
-        let xs: Vec<i32> = (0..4).map(|x| place(&flip_x, UVec3::new(4, 1, 1), UVec3::new(x, 0, 0)).x).collect();
+        let xs: Vec<i64> = (0..4).map(|x| place(&flip_x, UVec3::new(4, 1, 1), UVec3::new(x, 0, 0)).x).collect();
         assert_eq!(xs, [1, 0, -1, -2]);
-        let id = Instance { model: 0, rot: IDENTITY, t: IVec3::new(10, 0, 0), graph: true };
+        let id = Instance { model: 0, rot: IDENTITY, t: I64Vec3::new(10, 0, 0), graph: true };
         assert_eq!(place(&id, UVec3::new(4, 1, 1), UVec3::ZERO).x, 8);
     }
 }

@@ -56,7 +56,7 @@ pub fn write_vox(scene: &Scene) -> Result<Vec<u8>, SceneError> {
         layers: Vec::new(),
     };
     let mut out = Vec::new();
-    data.write_vox(&mut out).map_err(|e| SceneError::Io { file: scene.name.clone(), source: e })?;
+    data.write_vox(&mut out).map_err(|e| SceneError::Io { file: scene.name.clone(), error: e })?;
     Ok(out)
 }
 
