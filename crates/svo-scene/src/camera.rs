@@ -66,6 +66,12 @@ pub enum CameraError {
     /// Non-finite numbers.
     #[error("the camera has non-finite coordinates")]
     NotFinite,
+    /// The up vector is zero.
+    #[error("the camera's up vector is zero")]
+    ZeroUp,
+    /// Lengths overflow `f32`.
+    #[error("the camera's coordinates are too large (the eye-to-target distance or the up vector's length overflows)")]
+    TooLarge,
 }
 
 impl Camera {
@@ -91,12 +97,19 @@ impl Camera {
         if f.length() == 0.0 {
             return Err(CameraError::EyeIsTarget);
         }
+        let up_length = self.up.length();
+        if up_length == 0.0 {
+            return Err(CameraError::ZeroUp);
+        }
+        if !f.length().is_finite() || !up_length.is_finite() {
+            return Err(CameraError::TooLarge);
+        }
         if !(self.fov_deg > 0.0 && self.fov_deg < 180.0) {
             return Err(CameraError::BadFov);
         }
         let forward = f / f.length();
         let r = forward.cross(self.up);
-        if r.length() < 1e-6 * self.up.length() {
+        if r.length() < 1e-6 * up_length {
             return Err(CameraError::UpParallel);
         }
         let right = r / r.length();
@@ -233,5 +246,15 @@ mod tests {
         assert_eq!(c.basis(4, 4).unwrap_err(), CameraError::UpParallel);
         let c = Camera { eye: Vec3::ZERO, target: Vec3::X, up: Vec3::Z, fov_deg: 180.0 };
         assert_eq!(c.basis(4, 4).unwrap_err(), CameraError::BadFov);
+        // `--up 0,0,0` once passed the parallel check as 0 < 0.
+        let c = Camera { eye: Vec3::ZERO, target: Vec3::X, up: Vec3::ZERO, fov_deg: 45.0 };
+        assert_eq!(c.basis(4, 4).unwrap_err(), CameraError::ZeroUp);
+        // `--eye 1e30,1e30,1e30`: the distance overflows; that is not a parallel up vector.
+        let c = Camera { eye: Vec3::splat(1e30), target: Vec3::ZERO, up: Vec3::Z, fov_deg: 45.0 };
+        assert_eq!(c.basis(4, 4).unwrap_err(), CameraError::TooLarge);
+        let c = Camera { eye: Vec3::ZERO, target: Vec3::X, up: Vec3::splat(3e38), fov_deg: 45.0 };
+        assert_eq!(c.basis(4, 4).unwrap_err(), CameraError::TooLarge);
+        let c = Camera { eye: Vec3::ZERO, target: Vec3::X, up: Vec3::new(0.0, 1e-10, 1e-10), fov_deg: 45.0 };
+        assert!(c.basis(4, 4).is_ok(), "a tiny up vector is still a direction");
     }
 }
