@@ -16,7 +16,13 @@
 //!   reflection says so; `1 - transparency` of hits scatter diffusely instead;
 //! - the **sky** is seen by rays that miss; the sun's disc ([`SUN_COS`]) only after a specular
 //!   event (after diffuse hits the sun came through next-event estimation);
-//! - **Russian roulette** from bounce 3, and a maximum bounce count.
+//! - **Russian roulette** from bounce 3, and a maximum bounce count `B` (`--bounces`), which
+//!   means one thing for every light: light that reaches the camera after at most `B`
+//!   scattering events. The sun comes by next-event estimation at each of the first `B`
+//!   scattering vertices; the sky and emissive voxels along the rays that leave them (so a ray
+//!   scattered at the `B`-th vertex is still traced, but scatters no further). At `B = 1` this is
+//!   direct light: the sun with its shadows and the sky seen from every first hit. Passing
+//!   through glass (in, internal reflections, out) is one scattering event.
 //!
 //! Shadow rays treat glass as opaque (no caustics through next-event estimation).
 
@@ -247,7 +253,10 @@ impl<'a> PathTracer<'a> {
         let mut throughput = Vec3::ONE;
         let mut specular = true;
         let mut pending: Option<Hit> = None;
-        for bounce in 0..self.settings.max_bounces {
+        // Segment `bounce` leaves the bounce-th scattering event (0: the camera). The last one,
+        // after `max_bounces` events, only gathers what it sees (sky, emission): every light
+        // counts up to the same number of scattering events.
+        for bounce in 0..=self.settings.max_bounces {
             let hit = match pending.take() {
                 Some(h) => Some(h),
                 None if bounce == 0 => start.and_then(|t_min| {
@@ -272,6 +281,9 @@ impl<'a> PathTracer<'a> {
             }
             let material = self.materials.get(h.voxel.material);
             out.radiance += throughput * albedo * material.emission;
+            if bounce == self.settings.max_bounces {
+                break;
+            }
             if n == Vec3::ZERO {
                 // The ray started inside a voxel: nothing sensible to scatter.
                 break;

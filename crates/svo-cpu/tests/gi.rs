@@ -95,6 +95,31 @@ fn metal_and_glass_never_add_energy() {
     assert!(m > 0.9, "white surfaces under a white sky lose little (mean {m})");
 }
 
+/// `--bounces B` counts every light up to B scattering events: at B = 1 a diffuse floor under a
+/// uniform sky of radiance 1 and no sun sees the sky from its first hit, radiance = its albedo
+/// (the sky's irradiance pi times albedo / pi). Once the sky was counted only up to B - 1 events,
+/// and this floor was black. With B = 0 only the camera rays' own hits remain: black, no emission.
+#[test]
+fn one_bounce_gathers_the_sky_like_the_sun() {
+    let byte = 200u8;
+    let mut voxels = Vec::new();
+    for y in 0..64 {
+        for x in 0..64 {
+            voxels.push(([x, y, 0], Voxel::rgb(byte, byte, byte)));
+        }
+    }
+    let scene = scene_of(6, voxels, MaterialTable::default(), UVec3::new(64, 64, 1));
+    let sky = Sky { sun_dir: Vec3::Z, sun: Vec3::ZERO, zenith: Vec3::ONE, horizon: Vec3::ONE };
+    let cam =
+        Camera { eye: Vec3::new(32.0, 20.0, 40.0), target: Vec3::new(32.0, 32.0, 0.0), up: Vec3::Z, fov_deg: 40.0 };
+    let settings = |max_bounces| GiSettings { max_bounces, russian_roulette: false, seed: 5, sky };
+    let l = mean(&render(&scene, &cam, 32, 24, 64, settings(1))).x;
+    let a = srgb_to_linear(byte);
+    assert!((l - a).abs() < 0.02 * a, "floor radiance {l} at one bounce, albedo {a}");
+    let l0 = mean(&render(&scene, &cam, 8, 6, 4, settings(0))).x;
+    assert_eq!(l0, 0.0, "no scattering event: the floor reflects nothing");
+}
+
 /// The error against a 1024-spp reference falls like 1/sqrt(spp): from 4 to 64 spp by about
 /// 4x (accepted: 2.8x to 5.7x, i.e. the exponent within 0.5 ± 0.13).
 #[test]

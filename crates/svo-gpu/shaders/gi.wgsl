@@ -200,7 +200,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var specular = true;
     var pending = false;
     var ph: Hit;
-    for (var bounce = 0u; bounce < gp.max_bounces; bounce++) {
+    // Segment `bounce` leaves the bounce-th scattering event (0: the camera); the last one,
+    // after max_bounces events, gathers sky and emission only (see svo-cpu's gi.rs).
+    for (var bounce = 0u; bounce <= gp.max_bounces; bounce++) {
         var h: Hit;
         if pending {
             h = ph;
@@ -223,7 +225,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let m0 = materials[2u * id];
         let m1 = materials[2u * id + 1u];
         radiance += throughput * albedo * m1.x;
-        if all(n == vec3<f32>(0.0)) {
+        if bounce == gp.max_bounces || all(n == vec3<f32>(0.0)) {
             break;
         }
         let p = hit_point(ro, rd, h);
