@@ -88,6 +88,38 @@ impl Camera {
         Camera { eye, target, up: Vec3::Z, fov_deg: 45.0 }
     }
 
+    /// The orbit distance, in multiples of the largest extent, at which the whole extent (its
+    /// eight corners) just fits a `fov_deg` (vertical) view of aspect `aspect` (width over
+    /// height) from the orbit's direction, with a 5% margin: the default view, which frames the
+    /// whole scene whatever its shape and the image's. A corner `a` from the centre, at
+    /// `(x, y, z)` along the camera's right, up and forward axes, is in view from distance `d`
+    /// when `|x| <= (z + d) tan_h` and `|y| <= (z + d) tan_v`.
+    pub fn fit_distance(extent: UVec3, yaw_deg: f32, pitch_deg: f32, fov_deg: f32, aspect: f32) -> f32 {
+        let m = extent.max_element().max(1) as f32;
+        let probe = Camera::orbit(extent, Orbit { yaw_deg, pitch_deg, dist: 1.0 });
+        let forward = (probe.target - probe.eye).normalize_or_zero();
+        let right = forward.cross(Vec3::Z).normalize_or_zero();
+        let up = right.cross(forward);
+        let tan_v = (fov_deg * 0.5).to_radians().tan() / 1.05;
+        let tan_h = tan_v * aspect;
+        if !(tan_v > 0.0 && tan_h > 0.0 && tan_h.is_finite()) || right == Vec3::ZERO {
+            return Orbit::default().dist;
+        }
+        let half = extent.as_vec3() * 0.5;
+        let mut d = 0.0f32;
+        for i in 0..8 {
+            let a = Vec3::new(
+                if i & 1 == 0 { -half.x } else { half.x },
+                if i & 2 == 0 { -half.y } else { half.y },
+                if i & 4 == 0 { -half.z } else { half.z },
+            );
+            let z = a.dot(forward);
+            d = d.max(a.dot(right).abs() / tan_h - z).max(a.dot(up).abs() / tan_v - z);
+        }
+        // Never inside the box.
+        d.max(half.length() * 1.05) / m
+    }
+
     /// The frame for a `width x height` image.
     pub fn basis(&self, width: u32, height: u32) -> Result<CameraBasis, CameraError> {
         if ![self.eye, self.target, self.up].iter().all(|v| v.is_finite()) || !self.fov_deg.is_finite() {
@@ -236,6 +268,34 @@ mod tests {
         // The top edge of a 90° view is 45° up.
         let top = b.ray_at(50.5, 0.0);
         assert!((top.dir.z - top.dir.y).abs() < 1e-5);
+    }
+
+    #[test]
+    fn the_fitted_orbit_shows_the_whole_extent_tightly() {
+        for (extent, yaw, pitch, fov, (w, h)) in [
+            (UVec3::new(256, 256, 128), 35.0, 30.0, 45.0, (1280, 720)),
+            (UVec3::new(40, 10, 90), -70.0, 10.0, 30.0, (300, 900)),
+            (UVec3::splat(7), 120.0, 60.0, 90.0, (64, 64)),
+        ] {
+            let dist = Camera::fit_distance(extent, yaw, pitch, fov, w as f32 / h as f32);
+            let mut cam = Camera::orbit(extent, Orbit { yaw_deg: yaw, pitch_deg: pitch, dist });
+            cam.fov_deg = fov;
+            let b = cam.basis(w, h).unwrap();
+            // Every corner projects inside the image; the outermost near its border.
+            let mut outermost = 0.0f32;
+            for i in 0..8u32 {
+                let corner = UVec3::new(i & 1, (i >> 1) & 1, (i >> 2) & 1) * extent;
+                let v = corner.as_vec3() - b.eye();
+                let z = v.dot(b.forward());
+                let sx = v.dot(b.right()) / (z * b.tan_half() * b.aspect());
+                let sy = v.dot(b.up()) / (z * b.tan_half());
+                outermost = outermost.max(sx.abs()).max(sy.abs());
+            }
+            assert!(
+                outermost <= 1.0 && outermost > 0.9,
+                "{extent}: outermost corner at {outermost} of the half-screen"
+            );
+        }
     }
 
     #[test]
