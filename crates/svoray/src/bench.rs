@@ -134,12 +134,14 @@ fn time_frames(
 }
 
 /// Runs `svoray bench`.
-pub fn run(args: BenchArgs) -> Result<()> {
+pub fn run(args: BenchArgs, budget: &svo_scene::Budget) -> Result<()> {
     let spec = SceneSpec::parse_or_default(args.scene.as_deref())?;
     let start = Instant::now();
-    let scene = svo_scene::load(&spec)?;
+    let scene = svo_scene::load_with(&spec, budget)?;
     let build_ms = start.elapsed().as_secs_f64() * 1e3;
-    let cam = camera(&args.camera, &scene);
+    // The camera of ../shared/peers by default, so rows compare with Embree's; the table's
+    // sizes share it.
+    let cam = camera(&args.camera, &scene, args.size, Some(svo_scene::Orbit::default().dist));
     let pool = crate::render::thread_pool(args.threads)?;
     let threads = pool.current_num_threads();
     let stats = scene.octree.stats();

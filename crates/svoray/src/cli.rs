@@ -12,6 +12,10 @@ pub struct Cli {
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
+    /// Most memory a scene build may use, like 8G or 512M, or none (default: 3/4 of the available
+    /// memory). A scene estimated to need more is refused before it is built.
+    #[arg(long, global = true, value_parser = parse_budget)]
+    pub max_memory: Option<svo_scene::Budget>,
 }
 
 /// The subcommands.
@@ -43,13 +47,13 @@ pub struct RenderArgs {
     #[command(flatten)]
     pub gi: GiArgs,
     /// Image size, WIDTHxHEIGHT.
-    #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+    #[arg(long, default_value = "1280x720", value_parser = parse_size, allow_hyphen_values = true)]
     pub size: (u32, u32),
     /// Output image: .png (8-bit sRGB) or .exr (linear float: radiance, distance, normal...).
     #[arg(long, short, default_value = "render.png")]
     pub output: PathBuf,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub threads: Option<usize>,
     /// Where to render: auto (a hardware GPU adapter if there is one, else the CPU), gpu (any
     /// adapter, software Vulkan included) or cpu.
@@ -71,7 +75,7 @@ pub struct RenderArgs {
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub sun: Option<Vec3>,
     /// Sky colour at the zenith, linear R,G,B (shaded mode; the horizon is lightened from it).
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub sky: Option<Vec3>,
 }
 
@@ -109,13 +113,13 @@ pub struct BenchArgs {
     #[arg(long, default_value = "primary", value_parser = parse_bench_mode)]
     pub mode: BenchMode,
     /// Image size, WIDTHxHEIGHT.
-    #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+    #[arg(long, default_value = "1280x720", value_parser = parse_size, allow_hyphen_values = true)]
     pub size: (u32, u32),
     /// Timed frames, after one warm-up frame.
-    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub frames: u32,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub threads: Option<usize>,
     /// cpu or gpu.
     #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu"])]
@@ -133,7 +137,7 @@ pub struct BenchArgs {
     #[arg(long)]
     pub table: bool,
     /// The table's resolutions, comma-separated (default 1280x720,1920x1080,2560x1440,3840x2160).
-    #[arg(long, value_delimiter = ',', value_parser = parse_size)]
+    #[arg(long, value_delimiter = ',', value_parser = parse_size, allow_hyphen_values = true)]
     pub sizes: Option<Vec<(u32, u32)>>,
     /// Where the table's figure goes (SVG).
     #[arg(long, default_value = "frame-time-per-pixel.svg")]
@@ -152,7 +156,7 @@ pub struct ViewArgs {
     #[arg(long, default_value = "shaded", value_parser = ["shaded", "steps", "normals", "gi", "depth", "primary"])]
     pub mode: String,
     /// Window size, WIDTHxHEIGHT.
-    #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+    #[arg(long, default_value = "1280x720", value_parser = parse_size, allow_hyphen_values = true)]
     pub size: (u32, u32),
     /// Denoise gi while it converges (key N toggles).
     #[arg(long)]
@@ -164,7 +168,7 @@ pub struct ViewArgs {
     #[command(flatten)]
     pub orbit: OrbitArgs,
     /// Render this many frames, then exit.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub frames: Option<u32>,
     /// With --frames: save the last frame, as presented, to this PNG.
     #[arg(long, requires = "frames")]
@@ -193,19 +197,19 @@ pub enum RenderMode {
 #[derive(Debug, Args, Clone)]
 pub struct GiArgs {
     /// Samples per pixel.
-    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
     pub spp: u32,
     /// Instead of a sample count: render for this many seconds (at least one sample).
-    #[arg(long, value_parser = parse_seconds)]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_seconds)]
     pub time: Option<f64>,
     /// Denoiser for the result: none, atrous (built in) or oidn (Open Image Denoise).
     #[arg(long, default_value = "none", value_parser = parse_denoiser)]
     pub denoise: svo_cpu::Denoiser,
     /// Most bounces per path.
-    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub bounces: u32,
     /// Random seed: the same seed gives the same image on any thread count.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1)]
     pub seed: u64,
     /// Exposure in stops: the radiance is scaled by 2^EV before tone mapping (and in EXR).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = parse_exposure)]
@@ -225,7 +229,7 @@ pub struct CameraArgs {
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, default_value = "0,0,1")]
     pub up: Vec3,
     /// Vertical field of view, degrees.
-    #[arg(long, default_value_t = 45.0)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 45.0)]
     pub fov: f32,
     /// The orbit around the scene's centre.
     #[command(flatten)]
@@ -241,15 +245,19 @@ pub struct OrbitArgs {
     /// Orbit pitch, degrees.
     #[arg(long, default_value_t = 30.0, allow_hyphen_values = true)]
     pub pitch: f32,
-    /// Orbit distance, in multiples of the scene's largest extent.
-    #[arg(long, default_value_t = 1.6)]
-    pub dist: f32,
+    /// Orbit distance, in multiples of the scene's largest extent (default: the whole scene in
+    /// view; `svoray bench`: 1.6, the camera of ../shared/peers).
+    #[arg(long, allow_hyphen_values = true)]
+    pub dist: Option<f32>,
 }
 
 impl OrbitArgs {
-    /// As the scene crate's orbit.
-    pub fn orbit(&self) -> svo_scene::Orbit {
-        svo_scene::Orbit { yaw_deg: self.yaw, pitch_deg: self.pitch, dist: self.dist }
+    /// As the scene crate's orbit: `--dist`, or the distance that frames the whole extent in a
+    /// `fov_deg` view of the given aspect.
+    pub fn orbit(&self, extent: glam::UVec3, fov_deg: f32, aspect: f32) -> svo_scene::Orbit {
+        let dist =
+            self.dist.unwrap_or_else(|| svo_scene::Camera::fit_distance(extent, self.yaw, self.pitch, fov_deg, aspect));
+        svo_scene::Orbit { yaw_deg: self.yaw, pitch_deg: self.pitch, dist }
     }
 }
 
@@ -296,6 +304,10 @@ fn parse_seconds(s: &str) -> Result<f64, String> {
         Ok(t) if t > 0.0 && t.is_finite() => Ok(t),
         _ => Err(format!("'{s}' is not a positive number of seconds")),
     }
+}
+
+fn parse_budget(s: &str) -> Result<svo_scene::Budget, String> {
+    svo_scene::Budget::parse(s)
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {

@@ -6,11 +6,11 @@ use anyhow::Result;
 use svo_scene::SceneSpec;
 
 /// Runs `svoray convert`.
-pub fn run(args: ConvertArgs) -> Result<()> {
+pub fn run(args: ConvertArgs, budget: &svo_scene::Budget) -> Result<()> {
     let spec = SceneSpec::parse(&args.scene)?;
     let protect = spec.file();
     check_output(&args.output, &["vox"], protect)?;
-    let scene = svo_scene::load(&spec)?;
+    let scene = svo_scene::load_with(&spec, budget)?;
     let bytes = svo_scene::write_vox(&scene)?;
     write_bytes(&args.output, "vox", &bytes, protect)?;
     println!(

@@ -6,10 +6,10 @@ use std::time::Instant;
 use svo_scene::SceneSpec;
 
 /// Runs `svoray info`.
-pub fn run(args: InfoArgs) -> Result<()> {
+pub fn run(args: InfoArgs, budget: &svo_scene::Budget) -> Result<()> {
     let spec = SceneSpec::parse(&args.scene)?;
     let start = Instant::now();
-    let scene = svo_scene::load(&spec)?;
+    let scene = svo_scene::load_with(&spec, budget)?;
     let build = start.elapsed();
     let s = scene.octree.stats();
     let e = scene.extent;
@@ -26,5 +26,16 @@ pub fn run(args: InfoArgs) -> Result<()> {
         build.as_secs_f64() * 1e3,
         s.voxels as f64 / build.as_secs_f64() / 1e6
     );
+    if let Some(peak) = peak_memory() {
+        println!("peak memory     {} (resident, the whole run)", svo_scene::Bytes(peak));
+    }
+    println!("memory budget   {}", svo_scene::Bytes(budget.bytes));
     Ok(())
+}
+
+/// The process's peak resident memory (`VmHWM`), where the system reports it.
+fn peak_memory() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb = status.lines().find_map(|l| l.strip_prefix("VmHWM:"))?.trim().trim_end_matches("kB").trim();
+    kb.parse::<u64>().ok().map(|k| k * 1024)
 }

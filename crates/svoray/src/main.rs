@@ -31,21 +31,39 @@ fn gpus() -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `message` with every control character but the newline escaped: error messages quote file
+/// names and file bytes, which must not drive the user's terminal.
+fn printable(message: &str) -> String {
+    message
+        .chars()
+        .map(|c| if c.is_control() && c != '\n' { c.escape_default().to_string() } else { c.to_string() })
+        .collect()
+}
+
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
+    let budget = cli.max_memory.unwrap_or_else(svo_scene::Budget::machine_default);
     let result = match cli.command {
-        cli::Command::Render(args) => render::run(*args),
-        cli::Command::Info(args) => info::run(args),
-        cli::Command::Convert(args) => convert::run(args),
+        cli::Command::Render(args) => render::run(*args, &budget),
+        cli::Command::Info(args) => info::run(args, &budget),
+        cli::Command::Convert(args) => convert::run(args, &budget),
         cli::Command::Gpus => gpus(),
-        cli::Command::Bench(args) => bench::run(*args),
-        cli::Command::View(args) => view::run(args),
+        cli::Command::Bench(args) => bench::run(*args, &budget),
+        cli::Command::View(args) => view::run(args, &budget),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", printable(&format!("{e:#}")));
             ExitCode::from(2)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn control_characters_are_escaped() {
+        assert_eq!(super::printable("a\u{1b}[2Jb\nc\r"), "a\\u{1b}[2Jb\nc\\r");
     }
 }

@@ -20,9 +20,14 @@ pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     pool.build().context("cannot start the worker threads")
 }
 
-/// The camera the flags describe for a scene.
-pub fn camera(args: &CameraArgs, scene: &Scene) -> Camera {
-    let mut cam = Camera::orbit(scene.extent, args.orbit.orbit());
+/// The camera the flags describe for a scene and an image of `size`; without `--dist` the orbit
+/// stands at `default_dist`, or where it frames the whole scene when that is `None`.
+pub fn camera(args: &CameraArgs, scene: &Scene, size: (u32, u32), default_dist: Option<f32>) -> Camera {
+    let mut orbit = args.orbit.orbit(scene.extent, args.fov, size.0 as f32 / size.1 as f32);
+    if let (None, Some(d)) = (args.orbit.dist, default_dist) {
+        orbit.dist = d;
+    }
+    let mut cam = Camera::orbit(scene.extent, orbit);
     if let Some(eye) = args.eye {
         cam.eye = eye;
     }
@@ -35,12 +40,12 @@ pub fn camera(args: &CameraArgs, scene: &Scene) -> Camera {
 }
 
 /// Runs `svoray render`.
-pub fn run(args: RenderArgs) -> Result<()> {
+pub fn run(args: RenderArgs, budget: &svo_scene::Budget) -> Result<()> {
     let spec = SceneSpec::parse_or_default(args.scene.as_deref())?;
     let protect = spec.file();
     let ext = check_output(&args.output, &["png", "exr"], protect)?;
     let start = Instant::now();
-    let scene = svo_scene::load(&spec)?;
+    let scene = svo_scene::load_with(&spec, budget)?;
     let build = start.elapsed();
     let stats = scene.octree.stats();
     println!(
@@ -52,7 +57,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         stats.bytes_per_voxel,
         build.as_secs_f64() * 1e3
     );
-    let cam = camera(&args.camera, &scene);
+    let cam = camera(&args.camera, &scene, args.size, None);
     let mut sky = Sky::default();
     if let Some(sun) = args.sun {
         anyhow::ensure!(sun.length() > 0.0, "--sun must be a non-zero direction");

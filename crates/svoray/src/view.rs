@@ -118,6 +118,8 @@ struct Viewer {
     frame_ms: f64,
     frames: u32,
     message: Option<String>,
+    /// The memory budget dropped files are built within.
+    budget: svo_scene::Budget,
 }
 
 impl Viewer {
@@ -127,13 +129,24 @@ impl Viewer {
     }
 
     fn load(&mut self, path: PathBuf) {
-        match svo_scene::load(&SceneSpec::File(path.clone())).map_err(anyhow::Error::from).and_then(|s| {
-            let up = self.renderer.upload(&s)?;
-            Ok((s, up))
-        }) {
+        match svo_scene::load_with(&SceneSpec::File(path.clone()), &self.budget).map_err(anyhow::Error::from).and_then(
+            |s| {
+                let up = self.renderer.upload(&s)?;
+                Ok((s, up))
+            },
+        ) {
             Ok((s, up)) => {
                 self.spec = path.display().to_string();
-                self.cam = CameraState::new(&s, Orbit::default(), self.cam.fov);
+                let size = self.window.inner_size();
+                let (yaw, pitch) = (Orbit::default().yaw_deg, Orbit::default().pitch_deg);
+                let dist = Camera::fit_distance(
+                    s.extent,
+                    yaw,
+                    pitch,
+                    self.cam.fov,
+                    size.width as f32 / size.height.max(1) as f32,
+                );
+                self.cam = CameraState::new(&s, Orbit { dist, ..Orbit::default() }, self.cam.fov);
                 self.scene = s;
                 self.uploaded = up;
                 self.message = None;
@@ -264,6 +277,7 @@ impl Viewer {
 /// The winit application: opens the window on `resumed`.
 struct App {
     args: ViewArgs,
+    budget: svo_scene::Budget,
     scene: Option<Scene>,
     viewer: Option<Viewer>,
     error: Option<anyhow::Error>,
@@ -286,7 +300,7 @@ impl App {
         let size = window.inner_size();
         let target = WindowTarget::new(gpu, window.clone(), size.width, size.height)?;
         let uploaded = renderer.upload(&scene)?;
-        let orbit = self.args.orbit.orbit();
+        let orbit = self.args.orbit.orbit(scene.extent, 45.0, size.width as f32 / size.height.max(1) as f32);
         let mode = match self.args.mode.as_str() {
             "gi" => ViewMode::Gi,
             m => ViewMode::Direct(Mode::from_name(m).context("unknown mode")?),
@@ -311,6 +325,7 @@ impl App {
             frame_ms: 0.0,
             frames: 0,
             message: None,
+            budget: self.budget,
         });
         Ok(())
     }
@@ -419,7 +434,7 @@ impl ApplicationHandler for App {
 }
 
 /// Runs `svoray view`.
-pub fn run(args: ViewArgs) -> Result<()> {
+pub fn run(args: ViewArgs, budget: &svo_scene::Budget) -> Result<()> {
     let spec = SceneSpec::parse_or_default(args.scene.as_deref())?;
     if let Some(p) = &args.screenshot {
         crate::output::check_output(p, &["png"], None)?;
@@ -427,11 +442,11 @@ pub fn run(args: ViewArgs) -> Result<()> {
     if args.frames == Some(0) {
         bail!("--frames must be at least 1");
     }
-    let scene = svo_scene::load(&spec)?;
+    let scene = svo_scene::load_with(&spec, budget)?;
     let event_loop =
         EventLoop::new().context("cannot open a window: no display (set DISPLAY, or run under xvfb-run)")?;
     event_loop.set_control_flow(ControlFlow::Poll);
-    let mut app = App { args, scene: Some(scene), viewer: None, error: None };
+    let mut app = App { args, budget: *budget, scene: Some(scene), viewer: None, error: None };
     event_loop.run_app(&mut app).context("the window's event loop failed")?;
     match app.error {
         Some(e) => Err(e),

@@ -136,16 +136,99 @@ fn bad_scene_files_exit_2_naming_the_file() {
     assert!(!out.exists(), "no image is written for a bad scene");
 }
 
+/// Runs svoray, killing it if it has not finished in `secs` (a hang is a failure, not a stuck
+/// test run).
+fn svoray_within(args: &[&str], secs: u64) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_svoray"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run svoray");
+    let start = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed().as_secs() >= secs {
+            child.kill().unwrap();
+            panic!("svoray {args:?} still running after {secs} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn special_files_are_refused_at_once() {
+    let dir = scratch("fifo");
+    let fifo = dir.join("scene.vox");
+    let made = Command::new("mkfifo").arg(&fifo).status();
+    if !made.is_ok_and(|s| s.success()) {
+        eprintln!("mkfifo unavailable: skipping the FIFO case");
+    } else {
+        let fifo = fifo.to_str().unwrap();
+        let (png, vox) = (dir.join("o.png"), dir.join("o.vox"));
+        let (png, vox) = (png.to_str().unwrap(), vox.to_str().unwrap());
+        for args in [vec!["info", fifo], vec!["render", fifo, "--cpu", "-o", png], vec!["convert", fifo, vox]] {
+            let o = svoray_within(&args, 20);
+            assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+            assert!(stderr(&o).contains("is a FIFO"), "{args:?}: {}", stderr(&o));
+        }
+    }
+    let o = svoray_within(&["info", "/dev/zero"], 20);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("/dev/zero: is a device"), "{}", stderr(&o));
+}
+
+#[test]
+fn hostile_flags_are_parsed_and_judged() {
+    let dir = scratch("hostile-flags");
+    let out = dir.join("x.png");
+    let out = out.to_str().unwrap();
+    let missing = dir.join("missing.vox");
+    let missing = missing.to_str().unwrap();
+    let cases: &[(&[&str], &str)] = &[
+        (&["render", "perlin:16", "--up", "0,0,0", "-o", out], "up vector is zero"),
+        (&["render", "perlin:16", "--eye", "1e30,1e30,1e30", "-o", out], "too large"),
+        (&["render", "perlin:16", "--sky", "-1,0,0", "-o", out], "--sky"),
+        (&["render", "perlin:16", "--size", "-1x5", "-o", out], "'-1x5' is not a size"),
+        (&["render", "perlin:16", "--threads", "-3", "-o", out], "-3"),
+        (&["info", "perlin:16", "--max-memory", "lots"], "'lots' is not a memory size"),
+        (&["info", "perlin:256", "--max-memory", "1M"], "memory budget"),
+    ];
+    for (args, needle) in cases {
+        let o = svoray(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        let e = stderr(&o);
+        assert!(e.contains(needle), "{args:?}: message lacks '{needle}': {e}");
+        assert!(!e.contains("unexpected argument"), "{args:?}: the value must be judged, not refused as a flag: {e}");
+    }
+    // Each cause once: not "No such file or directory (os error 2): No such file or directory (os error 2)".
+    let o = svoray(&["info", missing]);
+    let e = stderr(&o);
+    assert_eq!(e.matches("No such file").count(), 1, "{e}");
+    assert!(leftovers(&dir).is_empty());
+}
+
 #[test]
 fn exr_output_holds_linear_values() {
     let dir = scratch("exr");
     let exr = dir.join("d.exr");
-    let o = svoray(&["render", "perlin:32", "--mode", "depth", "--size", "48x32", "-o", exr.to_str().unwrap()]);
+    let o = svoray(&[
+        "render",
+        "perlin:32",
+        "--mode",
+        "depth",
+        "--size",
+        "48x32",
+        "--dist",
+        "1.6",
+        "-o",
+        exr.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let img = image::open(&exr).unwrap().to_rgb32f();
     let depths: Vec<f32> = img.pixels().map(|p| p.0[0]).filter(|&d| d > 0.0).collect();
     assert!(!depths.is_empty() && depths.len() < 48 * 32, "some pixels hit, some miss");
-    // The default camera stands 1.6 x 32 voxels from the centre: hits are distances in voxels.
+    // The camera stands 1.6 x 32 voxels from the centre: hits are distances in voxels.
     let (lo, hi) = depths.iter().fold((f32::MAX, 0f32), |(a, b), &d| (a.min(d), b.max(d)));
     assert!(lo > 51.2 - 28.0 && hi < 51.2 + 28.0, "distances {lo}..{hi}");
 }
