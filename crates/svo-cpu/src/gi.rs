@@ -26,68 +26,22 @@
 //!
 //! Shadow rays treat glass as opaque (no caustics through next-event estimation).
 
+use crate::TILE;
 use crate::beam::tile_bound;
-use crate::color::rgb_to_linear;
 use crate::rng::Pcg32;
 use crate::sampling::{cosine_hemisphere, fresnel, in_unit_ball, reflect, refract};
-use crate::shade::Sky;
-use crate::{RenderError, TILE, check_size};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::f32::consts::PI;
 use svo::{Hit, MaterialTable, PackedOctree, Ray, Span, Surface};
+use svo_core::color::{luminance, rgb_to_linear};
+use svo_core::{ABSORPTION_LENGTH, Features, GiSettings, RenderError, SKY_DEPTH, SUN_COS, check_size};
 use svo_scene::{Camera, CameraBasis, Scene};
 
-/// Distance (in voxels) over which glass transmits its colour once: transmittance is
-/// `colour ^ (distance / ABSORPTION_LENGTH)`.
-pub const ABSORPTION_LENGTH: f32 = 8.0;
-/// Cosine of the sun disc's angular radius (1°) as seen by specular paths.
-pub const SUN_COS: f32 = 0.999_847_7;
 /// How far new rays start off a surface, in voxels.
 const EPS: f32 = 1e-3;
 /// Most reflections inside one glass body before the path is dropped.
 const MAX_INTERNAL: u32 = 32;
-
-/// Path tracer settings.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct GiSettings {
-    /// Most scattering events on a path.
-    pub max_bounces: u32,
-    /// Russian roulette from the third bounce on (off: paths run to `max_bounces`).
-    pub russian_roulette: bool,
-    /// Seed of every random stream.
-    pub seed: u64,
-    /// Sun and sky.
-    pub sky: Sky,
-}
-
-impl Default for GiSettings {
-    fn default() -> Self {
-        GiSettings { max_bounces: 8, russian_roulette: true, seed: 1, sky: Sky::default() }
-    }
-}
-
-/// Guide buffers from each pixel's first hit, averaged over its samples: what denoisers use.
-#[derive(Clone, Debug, Default)]
-pub struct Features {
-    /// Linear albedo of the first surface (1 where the ray sees the sky).
-    pub albedo: Vec<Vec3>,
-    /// Its face normal (zero for the sky).
-    pub normal: Vec<Vec3>,
-    /// Its distance (a large constant for the sky).
-    pub depth: Vec<f32>,
-    /// Variance of the pixel's mean luminance (sample variance over the sample count): how
-    /// noisy it still is.
-    pub variance: Vec<f32>,
-}
-
-/// Luminance (Rec. 709) of linear RGB.
-pub fn luminance(c: Vec3) -> f32 {
-    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
-}
-
-/// Depth recorded for sky pixels.
-pub const SKY_DEPTH: f32 = 1e6;
 
 /// A progressive path-traced image.
 pub struct PathTracer<'a> {

@@ -15,91 +15,25 @@
 //! - [`Frame`]: the 8-bit sRGB image and what the frame cost (rays, hits, traversal steps).
 
 mod beam;
-mod color;
 pub mod denoise;
-mod frame;
 pub mod gi;
 mod rng;
 mod sampling;
 pub mod shade;
 
-pub use denoise::{DenoiseError, Denoiser, denoise};
-pub use frame::{Frame, FrameStats};
-pub use gi::{Features, GiSettings, PathTracer};
-pub use shade::{Mode, Sky};
+pub use denoise::{DenoiseError, denoise};
+pub use gi::PathTracer;
 
 use glam::UVec3;
 use rayon::prelude::*;
 use svo::{Ray, Span};
-use svo_scene::{Camera, CameraError, Scene};
-use thiserror::Error;
+use svo_core::{Frame, FrameStats, Mode, RenderError, RenderOptions, check_size};
+use svo_scene::{Camera, Scene};
 
 /// Tile side in pixels: the unit of work of a thread, of the beam pre-pass and of a batch of
 /// primary rays. 32 measured a few percent faster than 16 with the SIMD batch walk (bigger
 /// batches keep the lanes busier at their end; the looser beam costs less than that).
 pub const TILE: u32 = 32;
-/// Largest image, in pixels, that a render accepts (1 GiB of 8-bit RGB would be far past it).
-pub const MAX_PIXELS: u64 = 1 << 28;
-
-/// How to render.
-#[derive(Clone, Copy, Debug)]
-pub struct RenderOptions {
-    /// Image width in pixels.
-    pub width: u32,
-    /// Image height in pixels.
-    pub height: u32,
-    /// What each pixel shows.
-    pub mode: Mode,
-    /// Sun and sky, for the `shaded` mode.
-    pub sky: Sky,
-    /// Also keep the linear float image ([`Frame::linear`]), for EXR output.
-    pub linear: bool,
-    /// Trace primary rays with the float-coordinate walk ([`svo::PackedOctree::trace_float`])
-    /// instead of the fixed-point one, to compare the two (shadow rays stay fixed point).
-    pub float_traversal: bool,
-}
-
-impl Default for RenderOptions {
-    fn default() -> Self {
-        RenderOptions {
-            width: 1280,
-            height: 720,
-            mode: Mode::Shaded,
-            sky: Sky::default(),
-            linear: false,
-            float_traversal: false,
-        }
-    }
-}
-
-/// Why a render could not start.
-#[derive(Debug, Error, PartialEq)]
-pub enum RenderError {
-    /// Zero or too many pixels.
-    #[error(
-        "image size {width}x{height} is not renderable: each side must be at least 1 and the image at most {max} pixels"
-    )]
-    BadSize {
-        /// Width asked for.
-        width: u32,
-        /// Height asked for.
-        height: u32,
-        /// Largest pixel count.
-        max: u64,
-    },
-    /// The camera is degenerate.
-    #[error(transparent)]
-    Camera(#[from] CameraError),
-}
-
-/// Checks an image size.
-pub fn check_size(width: u32, height: u32) -> Result<(), RenderError> {
-    if width == 0 || height == 0 || u64::from(width) * u64::from(height) > MAX_PIXELS {
-        return Err(RenderError::BadSize { width, height, max: MAX_PIXELS });
-    }
-    Ok(())
-}
-
 /// Renders one frame.
 pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Frame, RenderError> {
     check_size(opts.width, opts.height)?;

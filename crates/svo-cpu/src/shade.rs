@@ -1,86 +1,10 @@
 //! What a pixel shows: one function per [`Mode`], all from the first hit of the pixel's ray.
 
-use crate::RenderOptions;
-use crate::color::{linear_to_rgb, rgb_to_linear, turbo};
-use crate::frame::FrameStats;
 use glam::Vec3;
 use svo::{Hit, MaterialTable, PackedOctree, Ray, Span};
+use svo_core::color::{aces, linear_to_rgb, rgb_to_linear, turbo};
+use svo_core::{FrameStats, Mode, RenderOptions, Sky, depth_range, steps_scale};
 use svo_scene::{CameraBasis, Scene};
-
-/// A render mode.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Mode {
-    /// Sun (N·L, one shadow ray) plus sky light on the voxel's colour; emissive voxels glow.
-    Shaded,
-    /// The baseline's flat shading: colour x (0.35 + 0.65 |N·L|), L = (0.4, 0.3, 0.866), no
-    /// shadow, background (40, 40, 50). The benchmark mode.
-    Primary,
-    /// Face normals, `(n + 1) / 2`.
-    Normals,
-    /// Distance from the eye, white near, black far (over the scene's bounding sphere).
-    Depth,
-    /// The voxel's colour, unlit.
-    Albedo,
-    /// White where a ray hits, black where it misses.
-    Mask,
-    /// Traversal steps per pixel as a heat map (blue few, red many).
-    Steps,
-}
-
-impl Mode {
-    /// Every mode with its command-line name.
-    pub const ALL: [(&'static str, Mode); 7] = [
-        ("shaded", Mode::Shaded),
-        ("primary", Mode::Primary),
-        ("normals", Mode::Normals),
-        ("depth", Mode::Depth),
-        ("albedo", Mode::Albedo),
-        ("mask", Mode::Mask),
-        ("steps", Mode::Steps),
-    ];
-
-    /// The mode of a name.
-    pub fn from_name(name: &str) -> Option<Mode> {
-        Self::ALL.iter().find(|(n, _)| *n == name).map(|&(_, m)| m)
-    }
-
-    /// The mode's name.
-    pub fn name(self) -> &'static str {
-        Self::ALL.iter().find(|(_, m)| *m == self).map(|&(n, _)| n).unwrap_or("?")
-    }
-}
-
-/// Sun and sky of the `shaded` mode, linear RGB.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Sky {
-    /// Direction towards the sun (normalised when used).
-    pub sun_dir: Vec3,
-    /// Sun radiance times its solid angle: the irradiance on a surface facing it.
-    pub sun: Vec3,
-    /// Sky colour at the zenith: ambient light from above and the background.
-    pub zenith: Vec3,
-    /// Sky colour at the horizon.
-    pub horizon: Vec3,
-}
-
-impl Default for Sky {
-    fn default() -> Self {
-        Sky {
-            sun_dir: Vec3::new(0.45, 0.25, 0.85),
-            sun: Vec3::new(2.6, 2.4, 2.1),
-            zenith: Vec3::new(0.22, 0.38, 0.78),
-            horizon: Vec3::new(0.62, 0.72, 0.86),
-        }
-    }
-}
-
-impl Sky {
-    /// The background seen along a direction.
-    pub fn background(&self, dir: Vec3) -> Vec3 {
-        let t = dir.normalize_or_zero().z.clamp(0.0, 1.0).sqrt();
-        self.horizon + (self.zenith - self.horizon) * t
-    }
-}
 
 /// Whether a hit's shadow ray is still to be traced.
 #[derive(Clone, Copy, Debug)]
@@ -113,20 +37,6 @@ pub(crate) struct Context<'a> {
     /// Screen coordinates of the pixel centres, per column and per row.
     screen_x: Vec<f32>,
     screen_y: Vec<f32>,
-}
-
-/// The distances the `depth` mode maps to white and black: the scene's bounding sphere seen
-/// from `eye`.
-pub fn depth_range(extent: glam::UVec3, eye: Vec3) -> (f32, f32) {
-    let centre = extent.as_vec3() * 0.5;
-    let radius = centre.length();
-    let d = eye.distance(centre);
-    ((d - radius).max(0.0), d + radius)
-}
-
-/// The step count at the top of the `steps` heat map for an octree of `depth`.
-pub fn steps_scale(depth: u32) -> f32 {
-    (4 * depth + 16) as f32 * 2.0
 }
 
 /// The baseline's light direction, as given (not normalised).
@@ -324,12 +234,6 @@ impl<'a> Context<'a> {
     }
 }
 
-/// The ACES filmic curve (Narkowicz's fit): linear radiance to display-linear [0, 1].
-pub fn aces(x: Vec3) -> Vec3 {
-    let x = x * 0.8;
-    ((x * (x * 2.51 + 0.03)) / (x * (x * 2.43 + 0.59) + 0.14)).clamp(Vec3::ZERO, Vec3::ONE)
-}
-
 /// The baseline's flat shading of one channel value `c` on a face with `normal`, with its
 /// rounding (truncation): `c x (0.35 + 0.65 |N.L|)`. The sign of the normal does not matter.
 fn primary_shade(normal: glam::IVec3, c: u8) -> u8 {
@@ -363,14 +267,5 @@ mod tests {
                 assert_eq!(bits(ray), bits(&single), "pixel ({x}, {y})");
             }
         }
-    }
-
-    #[test]
-    fn names_round_trip() {
-        for (name, m) in Mode::ALL {
-            assert_eq!(Mode::from_name(name), Some(m));
-            assert_eq!(m.name(), name);
-        }
-        assert_eq!(Mode::from_name("nope"), None);
     }
 }

@@ -4,8 +4,9 @@
 
 use svo::glam::{UVec3, Vec3};
 use svo::{Material, MaterialTable, PackOptions, PackedOctree, Surface, Voxel};
-use svo_cpu::gi::{GiSettings, PathTracer};
-use svo_cpu::{Denoiser, Sky, denoise};
+use svo_core::{Denoiser, GiSettings, Sky};
+use svo_cpu::denoise;
+use svo_cpu::gi::PathTracer;
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 
 fn srgb_to_linear(c: u8) -> f32 {
@@ -197,7 +198,8 @@ fn oidn_without_the_feature_says_how_to_get_it() {
     if cfg!(feature = "oidn") {
         return;
     }
-    let f = svo_cpu::Features { albedo: vec![Vec3::ONE], normal: vec![Vec3::Z], depth: vec![1.0], variance: vec![0.0] };
+    let f =
+        svo_core::Features { albedo: vec![Vec3::ONE], normal: vec![Vec3::Z], depth: vec![1.0], variance: vec![0.0] };
     let e = denoise(Denoiser::Oidn, &[Vec3::ONE], &f, 1, 1).unwrap_err().to_string();
     assert!(e.contains("--features oidn") && e.contains("pyoidn"), "{e}");
 }

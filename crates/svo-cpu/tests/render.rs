@@ -2,7 +2,8 @@
 //! committed shaded image of a project-made scene.
 
 use std::path::{Path, PathBuf};
-use svo_cpu::{Mode, RenderOptions, render};
+use svo_core::{Mode, RenderOptions};
+use svo_cpu::render;
 use svo_scene::{Camera, Orbit, SceneSpec};
 
 fn data(name: &str) -> PathBuf {

@@ -1,5 +1,5 @@
 //! The path tracer on the GPU (`shaders/gi.wgsl`) and the à-trous denoiser as GPU passes
-//! (`shaders/atrous.wgsl`): the same materials, sky and guides as `svo_cpu::gi`, accumulated in
+//! (`shaders/atrous.wgsl`): the same materials, sky and guides as `svo-cpu`'s path tracer, accumulated in
 //! float buffers on the device.
 
 use crate::device::{GpuDevice, GpuError};
@@ -9,8 +9,7 @@ use crate::{
 };
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
-use svo_cpu::denoise::AtrousParams;
-use svo_cpu::gi::{ABSORPTION_LENGTH, Features, GiSettings, SUN_COS};
+use svo_core::{ABSORPTION_LENGTH, AtrousParams, Features, GiSettings, SUN_COS};
 use svo_scene::{Camera, CameraBasis};
 use wgpu::util::DeviceExt;
 
@@ -109,7 +108,7 @@ impl<'a> GpuPathTracer<'a> {
         settings: GiSettings,
     ) -> Result<Self, GpuError> {
         let err = |reason: String| GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason };
-        svo_cpu::check_size(width, height).map_err(|e| err(e.to_string()))?;
+        svo_core::check_size(width, height).map_err(|e| err(e.to_string()))?;
         let basis = camera.basis(width, height).map_err(|e| err(e.to_string()))?;
         let device = &gpu.device;
         let pixels = u64::from(width) * u64::from(height);

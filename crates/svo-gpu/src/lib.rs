@@ -13,7 +13,7 @@
 //!   passes.
 //! - [`WindowTarget`]: a window surface that shows frames and reads back what it showed.
 //! - Shaders: `shaders/traverse.wgsl` repeats `svo::traverse` step for step; `shaders/render.wgsl`
-//!   the shading of `svo_cpu::shade`; both read the packed format's constants from
+//!   the shading of `svo-cpu`'s `shade` module; both read the packed format's constants from
 //!   `shaders/generated/format.wgsl`, generated from `svo::format` and checked by a test.
 
 mod device;

@@ -5,8 +5,7 @@ use crate::scene::GpuScene;
 use crate::{WORKGROUP, buffer_entry, compute_pipeline, render_body, shader};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
-use svo_cpu::shade::{depth_range, steps_scale};
-use svo_cpu::{Frame, FrameStats, Mode, RenderOptions};
+use svo_core::{Frame, FrameStats, Mode, RenderOptions, depth_range, steps_scale};
 use svo_scene::{Camera, Scene};
 use wgpu::BufferBindingType as B;
 use wgpu::util::DeviceExt;
@@ -125,7 +124,7 @@ impl GpuRenderer {
         opts: &RenderOptions,
     ) -> Result<GpuFrame, GpuError> {
         let wgpu_err = |e: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e };
-        svo_cpu::check_size(opts.width, opts.height).map_err(|e| wgpu_err(e.to_string()))?;
+        svo_core::check_size(opts.width, opts.height).map_err(|e| wgpu_err(e.to_string()))?;
         let basis = camera.basis(opts.width, opts.height).map_err(|e| wgpu_err(e.to_string()))?;
         let device = &self.gpu.device;
         let limit = self.gpu.max_binding().min(device.limits().max_buffer_size);

@@ -3,8 +3,10 @@
 
 use svo::glam::{UVec3, Vec3};
 use svo::{Material, MaterialTable, PackOptions, PackedOctree, Surface, Voxel};
-use svo_cpu::denoise::{AtrousParams, atrous};
-use svo_cpu::gi::{GiSettings, PathTracer, luminance};
+use svo_core::color::luminance;
+use svo_core::{AtrousParams, GiSettings};
+use svo_cpu::denoise::atrous;
+use svo_cpu::gi::PathTracer;
 use svo_gpu::{GpuDevice, GpuPathTracer, GpuScene};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 

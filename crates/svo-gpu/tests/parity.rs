@@ -3,7 +3,7 @@
 //! missing adapter fails them: CI installs Mesa's lavapipe for them.
 
 use svo::PackOptions;
-use svo_cpu::{Mode, RenderOptions};
+use svo_core::{Mode, RenderOptions};
 use svo_gpu::{GpuDevice, GpuRenderer};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 

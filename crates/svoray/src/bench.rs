@@ -5,8 +5,8 @@ use crate::cli::{BenchArgs, BenchMode};
 use crate::render::camera;
 use anyhow::{Result, bail};
 use std::time::Instant;
-use svo_cpu::denoise::AtrousParams;
-use svo_cpu::{Denoiser, GiSettings, Mode, PathTracer, RenderOptions};
+use svo_core::{AtrousParams, Denoiser, GiSettings, Mode, RenderOptions};
+use svo_cpu::PathTracer;
 use svo_gpu::{GpuDevice, GpuPathTracer, GpuRenderer, GpuScene};
 use svo_scene::{Camera, Scene, SceneSpec};
 

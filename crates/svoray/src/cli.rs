@@ -42,7 +42,7 @@ pub struct RenderArgs {
     pub scene: Option<String>,
     /// What pixels show: shaded, primary, normals, depth, albedo, mask, steps, or gi (path traced).
     #[arg(long, default_value = "shaded", value_parser = parse_mode)]
-    pub mode: RenderMode,
+    pub mode: svo_core::Technique,
     /// Path tracing options (`--mode gi`).
     #[command(flatten)]
     pub gi: GiArgs,
@@ -184,15 +184,6 @@ pub struct ConvertArgs {
     pub output: PathBuf,
 }
 
-/// A render mode: one of the single-hit modes, or path tracing.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum RenderMode {
-    /// A single-hit mode.
-    Direct(svo_cpu::Mode),
-    /// Monte Carlo path tracing.
-    Gi,
-}
-
 /// Path tracing flags.
 #[derive(Debug, Args, Clone)]
 pub struct GiArgs {
@@ -204,7 +195,7 @@ pub struct GiArgs {
     pub time: Option<f64>,
     /// Denoiser for the result: none, atrous (built in) or oidn (Open Image Denoise).
     #[arg(long, default_value = "none", value_parser = parse_denoiser)]
-    pub denoise: svo_cpu::Denoiser,
+    pub denoise: svo_core::Denoiser,
     /// Most bounces per path.
     #[arg(long, allow_hyphen_values = true, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub bounces: u32,
@@ -268,14 +259,9 @@ pub struct InfoArgs {
     pub scene: String,
 }
 
-fn parse_mode(s: &str) -> Result<RenderMode, String> {
-    if s == "gi" {
-        return Ok(RenderMode::Gi);
-    }
-    svo_cpu::Mode::from_name(s).map(RenderMode::Direct).ok_or_else(|| {
-        let names: Vec<_> = svo_cpu::Mode::ALL.iter().map(|(n, _)| *n).collect();
-        format!("unknown mode '{s}' (one of: {}, gi)", names.join(", "))
-    })
+fn parse_mode(s: &str) -> Result<svo_core::Technique, String> {
+    svo_core::Technique::from_name(s)
+        .ok_or_else(|| format!("unknown mode '{s}' (one of: {})", svo_core::Technique::names()))
 }
 
 fn parse_bench_mode(s: &str) -> Result<BenchMode, String> {
@@ -288,8 +274,8 @@ fn parse_bench_mode(s: &str) -> Result<BenchMode, String> {
     }
 }
 
-fn parse_denoiser(s: &str) -> Result<svo_cpu::Denoiser, String> {
-    svo_cpu::Denoiser::from_name(s).ok_or_else(|| format!("unknown denoiser '{s}' (one of: none, atrous, oidn)"))
+fn parse_denoiser(s: &str) -> Result<svo_core::Denoiser, String> {
+    svo_core::Denoiser::from_name(s).ok_or_else(|| format!("unknown denoiser '{s}' (one of: none, atrous, oidn)"))
 }
 
 fn parse_exposure(s: &str) -> Result<f32, String> {
@@ -314,7 +300,7 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let bad = || format!("'{s}' is not a size like 1280x720");
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
     let (w, h): (u32, u32) = (w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?);
-    svo_cpu::check_size(w, h).map_err(|e| e.to_string())?;
+    svo_core::check_size(w, h).map_err(|e| e.to_string())?;
     Ok((w, h))
 }
 

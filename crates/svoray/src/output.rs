@@ -40,7 +40,7 @@ fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Res
 
 /// Writes a frame atomically: 8-bit sRGB PNG for `.png`, linear 32-bit float OpenEXR for
 /// `.exr` (the frame must then hold linear values).
-pub fn write_frame(path: &Path, frame: &svo_cpu::Frame, protect: Option<&Path>) -> Result<()> {
+pub fn write_frame(path: &Path, frame: &svo_core::Frame, protect: Option<&Path>) -> Result<()> {
     let ext = check_output(path, &["png", "exr"], protect)?;
     let (w, h) = (frame.width, frame.height);
     write_atomically(path, |tmp| {

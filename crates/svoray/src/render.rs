@@ -1,12 +1,13 @@
 //! `svoray render`: scene, camera, a GPU or CPU render (single-hit modes or path tracing), image.
 
-use crate::cli::{CameraArgs, GiArgs, RenderArgs, RenderMode};
+use crate::cli::{CameraArgs, GiArgs, RenderArgs};
 use crate::output::{check_output, write_frame};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 use std::time::Instant;
-use svo_cpu::{Denoiser, Frame, GiSettings, PathTracer, RenderOptions, Sky};
+use svo_core::{Denoiser, Frame, GiSettings, RenderOptions, Sky, Technique};
+use svo_cpu::PathTracer;
 use svo_gpu::{GpuDevice, GpuError, GpuPathTracer, GpuRenderer, GpuScene};
 use svo_scene::{Camera, Scene, SceneSpec};
 
@@ -81,7 +82,7 @@ pub fn run(args: RenderArgs, budget: &svo_scene::Budget) -> Result<()> {
     };
     let gpu = choose_gpu(device, args.adapter.as_deref())?;
     let frame = match args.mode {
-        RenderMode::Direct(mode) => {
+        Technique::Direct(mode) => {
             let opts = RenderOptions { width: w, height: h, mode, sky, linear: ext == "exr", float_traversal: false };
             let on_gpu = match gpu {
                 None => None,
@@ -114,7 +115,7 @@ pub fn run(args: RenderArgs, budget: &svo_scene::Budget) -> Result<()> {
                 }
             }
         }
-        RenderMode::Gi => pool.install(|| gi(&scene, &cam, &args.gi, sky, (w, h), ext == "exr", gpu.as_ref()))?,
+        Technique::PathTrace => pool.install(|| gi(&scene, &cam, &args.gi, sky, (w, h), ext == "exr", gpu.as_ref()))?,
     };
     write_frame(&args.output, &frame, protect)?;
     println!("wrote {}", display(&args.output));
@@ -224,7 +225,7 @@ fn gi(
             t_denoise = Instant::now();
             match g.denoise {
                 Denoiser::None => tracer.radiance()?,
-                Denoiser::Atrous => tracer.denoised(&svo_cpu::denoise::AtrousParams::default())?,
+                Denoiser::Atrous => tracer.denoised(&svo_core::AtrousParams::default())?,
                 Denoiser::Oidn => svo_cpu::denoise(Denoiser::Oidn, &tracer.radiance()?, &tracer.features()?, w, h)?,
             }
         }

@@ -8,30 +8,10 @@
 //! signal is the radiance divided by the first-hit albedo, so textures are kept and only
 //! lighting is smoothed; the albedo is multiplied back at the end.
 
-use crate::gi::{Features, luminance};
 use glam::Vec3;
 use rayon::prelude::*;
-
-/// Edge-stopping widths of the filter.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AtrousParams {
-    /// Passes (kernel spread 2^pass).
-    pub passes: u32,
-    /// Width of the signal weight, in standard deviations of the pixel's noise.
-    pub sigma_color: f32,
-    /// Width of the normal weight (on |n_p − n_q|²).
-    pub sigma_normal: f32,
-    /// Width of the depth weight, relative to the pixel's depth.
-    pub sigma_depth: f32,
-    /// Width of the albedo weight.
-    pub sigma_albedo: f32,
-}
-
-impl Default for AtrousParams {
-    fn default() -> Self {
-        AtrousParams { passes: 5, sigma_color: 4.0, sigma_normal: 0.3, sigma_depth: 0.02, sigma_albedo: 1.0 }
-    }
-}
+use svo_core::color::luminance;
+use svo_core::{AtrousParams, Features};
 
 const KERNEL: [f32; 5] = [1.0 / 16.0, 1.0 / 4.0, 3.0 / 8.0, 1.0 / 4.0, 1.0 / 16.0];
 

@@ -8,33 +8,11 @@ mod atrous;
 #[cfg(feature = "oidn")]
 mod oidn;
 
-use crate::gi::Features;
 use glam::Vec3;
+use svo_core::{AtrousParams, Denoiser, Features};
 use thiserror::Error;
 
-pub use atrous::{AtrousParams, atrous};
-
-/// A denoiser choice.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Denoiser {
-    /// Leave the image as it is.
-    None,
-    /// The edge-avoiding à-trous wavelet filter.
-    Atrous,
-    /// Intel Open Image Denoise (feature `oidn`).
-    Oidn,
-}
-
-impl Denoiser {
-    /// Every denoiser with its command-line name.
-    pub const ALL: [(&'static str, Denoiser); 3] =
-        [("none", Denoiser::None), ("atrous", Denoiser::Atrous), ("oidn", Denoiser::Oidn)];
-
-    /// The denoiser of a name.
-    pub fn from_name(name: &str) -> Option<Denoiser> {
-        Self::ALL.iter().find(|(n, _)| *n == name).map(|&(_, d)| d)
-    }
-}
+pub use atrous::atrous;
 
 /// Why denoising failed.
 #[derive(Debug, Error, PartialEq)]

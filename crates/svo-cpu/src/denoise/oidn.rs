@@ -2,8 +2,8 @@
 //! guides as the à-trous filter. Built only with the cargo feature `oidn`.
 
 use super::DenoiseError;
-use crate::gi::Features;
 use glam::Vec3;
+use svo_core::Features;
 
 /// Denoises HDR radiance with OIDN's ray-tracing filter on the CPU device.
 pub fn denoise(radiance: &[Vec3], f: &Features, width: u32, height: u32) -> Result<Vec<Vec3>, DenoiseError> {

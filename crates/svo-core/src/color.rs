@@ -1,4 +1,4 @@
-//! Colour conversions and ramps.
+//! Colour: sRGB encoding, luminance, the ACES tone curve, the Turbo ramp.
 
 use glam::Vec3;
 
@@ -23,6 +23,17 @@ pub fn rgb_to_linear(c: [u8; 3]) -> Vec3 {
 /// A linear colour to sRGB bytes.
 pub fn linear_to_rgb(c: Vec3) -> [u8; 3] {
     [linear_to_srgb(c.x), linear_to_srgb(c.y), linear_to_srgb(c.z)]
+}
+
+/// The ACES filmic curve (Narkowicz's fit): linear radiance to display-linear [0, 1].
+pub fn aces(x: Vec3) -> Vec3 {
+    let x = x * 0.8;
+    ((x * (x * 2.51 + 0.03)) / (x * (x * 2.43 + 0.59) + 0.14)).clamp(Vec3::ZERO, Vec3::ONE)
+}
+
+/// Luminance (Rec. 709) of linear RGB.
+pub fn luminance(c: Vec3) -> f32 {
+    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
 }
 
 /// The Turbo colour map (Google, 2019; polynomial fit), `t` in [0, 1]: blue, green, yellow, red.

@@ -49,7 +49,7 @@ impl Frame {
     /// A frame from linear radiance: ACES filmic tone mapping, then sRGB; the radiance is kept
     /// as the linear values when `keep_linear`.
     pub fn from_radiance(width: u32, height: u32, radiance: &[glam::Vec3], keep_linear: bool) -> Self {
-        let rgb = radiance.iter().flat_map(|&l| crate::color::linear_to_rgb(crate::shade::aces(l))).collect();
+        let rgb = radiance.iter().flat_map(|&l| crate::color::linear_to_rgb(crate::color::aces(l))).collect();
         let linear = keep_linear.then(|| radiance.iter().flat_map(|l| l.to_array()).collect());
         Frame { width, height, rgb, linear, stats: FrameStats::default() }
     }
@@ -62,7 +62,7 @@ impl Frame {
 
     /// Copies a tile of width `w` (rows of `w * 3` values) to `(x0, y0)`; `linear` is empty
     /// unless the frame keeps linear values.
-    pub(crate) fn blit(&mut self, x0: u32, y0: u32, w: u32, rgb: &[u8], linear: &[f32]) {
+    pub fn blit(&mut self, x0: u32, y0: u32, w: u32, rgb: &[u8], linear: &[f32]) {
         let row = w as usize * 3;
         for (j, src) in rgb.chunks_exact(row).enumerate() {
             let at = ((y0 as usize + j) * self.width as usize + x0 as usize) * 3;

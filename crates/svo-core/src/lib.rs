@@ -1,0 +1,31 @@
+//! # svo-core — what both renderers share
+//!
+//! The CPU renderer (`svo-cpu`) and the GPU renderer (`svo-gpu`) are siblings: each takes a
+//! [`svo_scene::Scene`] and a [`svo_scene::Camera`] and returns a [`Frame`], and both speak the
+//! vocabulary defined here, which neither owns:
+//!
+//! - [`Technique`] and [`Mode`]: what a frame is asked to be (a single-hit mode, or path
+//!   tracing), with the names the command line and the viewer use.
+//! - [`RenderOptions`], [`GiSettings`], [`Denoiser`], [`AtrousParams`]: how, and [`check_size`]
+//!   with [`MAX_PIXELS`], the limit every renderer checks.
+//! - [`Sky`] and [`SUN_COS`]: the sun and the sky; [`depth_range`] and [`steps_scale`], what the
+//!   `depth` and `steps` modes map to colours.
+//! - [`color`]: sRGB encoding, luminance, the ACES tone curve and the Turbo ramp.
+//! - [`Frame`] and [`FrameStats`]: the 8-bit image that comes back, its linear values, and what
+//!   it cost; [`Features`], the first-hit guide buffers of a path-traced image.
+//!
+//! Data flows one way: scene source (`svo-scene`) → octree (`svo`) → renderer → [`Frame`].
+
+pub mod color;
+mod frame;
+mod light;
+mod options;
+mod technique;
+
+pub use frame::{Frame, FrameStats};
+pub use light::{SUN_COS, Sky, depth_range, steps_scale};
+pub use options::{
+    ABSORPTION_LENGTH, AtrousParams, Denoiser, Features, GiSettings, MAX_PIXELS, RenderError, RenderOptions, SKY_DEPTH,
+    check_size,
+};
+pub use technique::{Mode, Technique};

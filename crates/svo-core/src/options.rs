@@ -1,0 +1,152 @@
+//! What a frame is asked for beyond its technique: size and single-hit options, path-tracing
+//! settings, the guide buffers and the denoiser, and the limits every renderer checks.
+
+use crate::Mode;
+use crate::light::Sky;
+use glam::Vec3;
+use svo_scene::CameraError;
+use thiserror::Error;
+
+/// Largest image, in pixels, that a render accepts (1 GiB of 8-bit RGB would be far past it).
+pub const MAX_PIXELS: u64 = 1 << 28;
+
+/// How to render.
+#[derive(Clone, Copy, Debug)]
+pub struct RenderOptions {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// What each pixel shows.
+    pub mode: Mode,
+    /// Sun and sky, for the `shaded` mode.
+    pub sky: Sky,
+    /// Also keep the linear float image ([`Frame::linear`]), for EXR output.
+    pub linear: bool,
+    /// Trace primary rays with the float-coordinate walk ([`svo::PackedOctree::trace_float`])
+    /// instead of the fixed-point one, to compare the two (shadow rays stay fixed point).
+    pub float_traversal: bool,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        RenderOptions {
+            width: 1280,
+            height: 720,
+            mode: Mode::Shaded,
+            sky: Sky::default(),
+            linear: false,
+            float_traversal: false,
+        }
+    }
+}
+
+/// Why a render could not start.
+#[derive(Debug, Error, PartialEq)]
+pub enum RenderError {
+    /// Zero or too many pixels.
+    #[error(
+        "image size {width}x{height} is not renderable: each side must be at least 1 and the image at most {max} pixels"
+    )]
+    BadSize {
+        /// Width asked for.
+        width: u32,
+        /// Height asked for.
+        height: u32,
+        /// Largest pixel count.
+        max: u64,
+    },
+    /// The camera is degenerate.
+    #[error(transparent)]
+    Camera(#[from] CameraError),
+}
+
+/// Checks an image size.
+pub fn check_size(width: u32, height: u32) -> Result<(), RenderError> {
+    if width == 0 || height == 0 || u64::from(width) * u64::from(height) > MAX_PIXELS {
+        return Err(RenderError::BadSize { width, height, max: MAX_PIXELS });
+    }
+    Ok(())
+}
+
+/// Distance (in voxels) over which glass transmits its colour once: transmittance is
+/// `colour ^ (distance / ABSORPTION_LENGTH)`.
+pub const ABSORPTION_LENGTH: f32 = 8.0;
+/// Path tracer settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GiSettings {
+    /// Most scattering events on a path.
+    pub max_bounces: u32,
+    /// Russian roulette from the third bounce on (off: paths run to `max_bounces`).
+    pub russian_roulette: bool,
+    /// Seed of every random stream.
+    pub seed: u64,
+    /// Sun and sky.
+    pub sky: Sky,
+}
+
+impl Default for GiSettings {
+    fn default() -> Self {
+        GiSettings { max_bounces: 8, russian_roulette: true, seed: 1, sky: Sky::default() }
+    }
+}
+
+/// Guide buffers from each pixel's first hit, averaged over its samples: what denoisers use.
+#[derive(Clone, Debug, Default)]
+pub struct Features {
+    /// Linear albedo of the first surface (1 where the ray sees the sky).
+    pub albedo: Vec<Vec3>,
+    /// Its face normal (zero for the sky).
+    pub normal: Vec<Vec3>,
+    /// Its distance (a large constant for the sky).
+    pub depth: Vec<f32>,
+    /// Variance of the pixel's mean luminance (sample variance over the sample count): how
+    /// noisy it still is.
+    pub variance: Vec<f32>,
+}
+
+/// Depth recorded for sky pixels.
+pub const SKY_DEPTH: f32 = 1e6;
+
+/// Edge-stopping widths of the filter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AtrousParams {
+    /// Passes (kernel spread 2^pass).
+    pub passes: u32,
+    /// Width of the signal weight, in standard deviations of the pixel's noise.
+    pub sigma_color: f32,
+    /// Width of the normal weight (on |n_p − n_q|²).
+    pub sigma_normal: f32,
+    /// Width of the depth weight, relative to the pixel's depth.
+    pub sigma_depth: f32,
+    /// Width of the albedo weight.
+    pub sigma_albedo: f32,
+}
+
+impl Default for AtrousParams {
+    fn default() -> Self {
+        AtrousParams { passes: 5, sigma_color: 4.0, sigma_normal: 0.3, sigma_depth: 0.02, sigma_albedo: 1.0 }
+    }
+}
+
+/// A denoiser choice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Denoiser {
+    /// Leave the image as it is.
+    None,
+    /// The edge-avoiding à-trous wavelet filter.
+    Atrous,
+    /// Intel Open Image Denoise (feature `oidn`).
+    Oidn,
+}
+
+impl Denoiser {
+    /// Every denoiser with its command-line name.
+    pub const ALL: [(&'static str, Denoiser); 3] =
+        [("none", Denoiser::None), ("atrous", Denoiser::Atrous), ("oidn", Denoiser::Oidn)];
+
+    /// The denoiser of a name.
+    pub fn from_name(name: &str) -> Option<Denoiser> {
+        Self::ALL.iter().find(|(n, _)| *n == name).map(|&(_, d)| d)
+    }
+}
