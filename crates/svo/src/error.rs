@@ -60,11 +60,7 @@ pub enum SvoError {
     },
     /// Packing would pass its memory budget ([`crate::PackOptions::max_bytes`]), or the system
     /// refused the memory.
-    #[error(
-        "packing the octree needs more than {} MB, over its memory budget of {} MB",
-        bytes / 1_000_000,
-        budget / 1_000_000
-    )]
+    #[error("packing the octree needs more than {bytes} bytes, over its memory budget of {budget} bytes")]
     OverBudget {
         /// Bytes the packer would hold with the next step.
         bytes: u64,
