@@ -353,11 +353,35 @@ impl<'a> PathTracer<'a> {
 mod tests {
     use super::*;
 
+    /// What specular paths see of the sun, integrated over directions around it, is the sun's
+    /// irradiance: the disc's radiance and its solid angle agree with `Sky::sun`.
     #[test]
     fn sun_disc_has_the_sun_irradiance() {
-        // Radiance times solid angle gives back the irradiance.
-        let omega = 2.0 * PI * (1.0 - SUN_COS);
-        assert!((omega * (1.0 / omega) - 1.0).abs() < 1e-6);
-        assert!(omega > 9e-4 && omega < 1e-3);
+        let scene = svo_scene::load(&svo_scene::SceneSpec::Perlin { size: 8, seed: 1 }).unwrap();
+        let cam = Camera::orbit(scene.extent, svo_scene::Orbit::default());
+        let tracer = PathTracer::new(&scene, &cam, 4, 4, GiSettings::default()).unwrap();
+        let sun = tracer.sun_dir;
+        let (t, b) = {
+            let t = sun.cross(Vec3::X).normalize();
+            (t, sun.cross(t))
+        };
+        // Directions uniform in a cone of 2 degrees around the sun (the disc is 1 degree).
+        let cos_max = 2f32.to_radians().cos();
+        let cone = 2.0 * PI * (1.0 - cos_max);
+        let mut rng = Pcg32::for_sample(7, 1, 0);
+        let n = 200_000;
+        let mut sum = Vec3::ZERO;
+        for _ in 0..n {
+            let cos = 1.0 - rng.next_f32() * (1.0 - cos_max);
+            let sin = (1.0 - cos * cos).max(0.0).sqrt();
+            let phi = 2.0 * PI * rng.next_f32();
+            let d = sun * cos + (t * phi.cos() + b * phi.sin()) * sin;
+            sum += tracer.sky(d, true) - tracer.sky(d, false);
+        }
+        let irradiance = sum * (cone / n as f32);
+        let want = GiSettings::default().sky.sun;
+        for (got, want) in irradiance.to_array().into_iter().zip(want.to_array()) {
+            assert!((got - want).abs() < 0.03 * want, "sun disc gives {got}, the sun's irradiance is {want}");
+        }
     }
 }
