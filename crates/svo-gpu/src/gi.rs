@@ -95,6 +95,57 @@ pub struct GpuPathTracer<'a> {
     bind: wgpu::BindGroup,
     pipeline: wgpu::ComputePipeline,
     spp: u32,
+    /// The denoiser's pipelines and buffers, made on the first [`GpuPathTracer::denoised`] and
+    /// kept (they once were compiled again on every call).
+    atrous: std::cell::OnceCell<AtrousKit>,
+}
+
+/// What the à-trous passes need besides their uniforms: made once per tracer.
+struct AtrousKit {
+    layout: wgpu::BindGroupLayout,
+    prepare: wgpu::ComputePipeline,
+    filter: wgpu::ComputePipeline,
+    finish: wgpu::ComputePipeline,
+    a: wgpu::Buffer,
+    b: wgpu::Buffer,
+    guide: wgpu::Buffer,
+}
+
+impl AtrousKit {
+    fn new(device: &wgpu::Device, pixels: u64) -> Self {
+        let rw = |label| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: pixels * 16,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
+        };
+        let (a, b) = (rw("atrous a"), rw("atrous b"));
+        let guide = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("atrous guide"),
+            size: pixels * 32,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
+        use wgpu::BufferBindingType as B;
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("atrous"),
+            entries: &[
+                buffer_entry(0, B::Uniform),
+                buffer_entry(1, B::Storage { read_only: true }),
+                buffer_entry(2, B::Storage { read_only: true }),
+                buffer_entry(3, B::Storage { read_only: false }),
+                buffer_entry(4, B::Storage { read_only: false }),
+                buffer_entry(5, B::Storage { read_only: false }),
+            ],
+        });
+        let module = shader(device, "atrous", ATROUS_WGSL);
+        let prepare = compute_pipeline(device, "atrous prepare", &module, &layout, "prepare");
+        let filter = compute_pipeline(device, "atrous filter", &module, &layout, "filter_pass");
+        let finish = compute_pipeline(device, "atrous finish", &module, &layout, "finish");
+        AtrousKit { layout, prepare, filter, finish, a, b, guide }
+    }
 }
 
 impl<'a> GpuPathTracer<'a> {
@@ -188,7 +239,17 @@ impl<'a> GpuPathTracer<'a> {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(err(e.to_string()));
         }
-        Ok(GpuPathTracer { gpu, params, params_buf, accum, feats, bind, pipeline, spp: 0 })
+        Ok(GpuPathTracer {
+            gpu,
+            params,
+            params_buf,
+            accum,
+            feats,
+            bind,
+            pipeline,
+            spp: 0,
+            atrous: std::cell::OnceCell::new(),
+        })
     }
 
     /// Starts over from a new camera (or the same one) and seed, at 0 samples, keeping the
@@ -271,7 +332,7 @@ impl<'a> GpuPathTracer<'a> {
         let k = 1.0 / n;
         let acc = self.read(&self.accum)?;
         let f = self.read(&self.feats)?;
-        let lum = |c: Vec3| c.dot(Vec3::new(0.2126, 0.7152, 0.0722));
+        let lum = svo_core::color::luminance;
         Ok(Features {
             albedo: f.chunks_exact(2).map(|p| Vec3::new(p[0][0], p[0][1], p[0][2]) * k).collect(),
             depth: f.chunks_exact(2).map(|p| p[0][3] * k).collect(),
@@ -293,37 +354,8 @@ impl<'a> GpuPathTracer<'a> {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let (w, h) = (self.params.width, self.params.height);
         let pixels = u64::from(w) * u64::from(h);
-        let rw = |label| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: pixels * 16,
-                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: false,
-            })
-        };
-        let (a, b) = (rw("atrous a"), rw("atrous b"));
-        let guide = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("atrous guide"),
-            size: pixels * 32,
-            usage: wgpu::BufferUsages::STORAGE,
-            mapped_at_creation: false,
-        });
-        use wgpu::BufferBindingType as B;
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("atrous"),
-            entries: &[
-                buffer_entry(0, B::Uniform),
-                buffer_entry(1, B::Storage { read_only: true }),
-                buffer_entry(2, B::Storage { read_only: true }),
-                buffer_entry(3, B::Storage { read_only: false }),
-                buffer_entry(4, B::Storage { read_only: false }),
-                buffer_entry(5, B::Storage { read_only: false }),
-            ],
-        });
-        let module = shader(device, "atrous", ATROUS_WGSL);
-        let prepare = compute_pipeline(device, "atrous prepare", &module, &layout, "prepare");
-        let filter = compute_pipeline(device, "atrous filter", &module, &layout, "filter_pass");
-        let finish = compute_pipeline(device, "atrous finish", &module, &layout, "finish");
+        let AtrousKit { layout, prepare, filter, finish, a, b, guide } =
+            self.atrous.get_or_init(|| AtrousKit::new(device, pixels));
         let uniform = |step: u32, falloff: f32| AtrousUniform {
             width: w,
             height: h,
@@ -350,10 +382,10 @@ impl<'a> GpuPathTracer<'a> {
             });
             // prepare writes `src` (a); every later dispatch reads the current buffer and writes
             // the other.
-            let (src, dst) = if k == 0 || current_is_a { (&a, &b) } else { (&b, &a) };
+            let (src, dst) = if k == 0 || current_is_a { (a, b) } else { (b, a) };
             let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("atrous"),
-                layout: &layout,
+                layout,
                 entries: &[
                     wgpu::BindGroupEntry { binding: 0, resource: ubuf.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 1, resource: self.accum.as_entire_binding() },
@@ -364,11 +396,11 @@ impl<'a> GpuPathTracer<'a> {
                 ],
             });
             let pipe = if k == 0 {
-                &prepare
+                prepare
             } else if k == steps.len() - 1 {
-                &finish
+                finish
             } else {
-                &filter
+                filter
             };
             let mut pass =
                 enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("atrous"), timestamp_writes: None });
@@ -384,7 +416,7 @@ impl<'a> GpuPathTracer<'a> {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(err(e.to_string()));
         }
-        let out = if current_is_a { &a } else { &b };
+        let out = if current_is_a { a } else { b };
         Ok(self.read(out)?.iter().map(|c| Vec3::new(c[0], c[1], c[2])).collect())
     }
 }
