@@ -49,6 +49,10 @@ pub enum GpuError {
         /// The message.
         reason: String,
     },
+    /// The frame asked for cannot be rendered (image size, camera): the same errors as the CPU
+    /// renderer's, not wgpu's.
+    #[error(transparent)]
+    Render(#[from] svo_core::RenderError),
     /// The device was lost mid-render.
     #[error("the GPU device {0} was lost")]
     DeviceLost(String),

@@ -159,8 +159,8 @@ impl<'a> GpuPathTracer<'a> {
         settings: GiSettings,
     ) -> Result<Self, GpuError> {
         let err = |reason: String| GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason };
-        svo_core::check_size(width, height).map_err(|e| err(e.to_string()))?;
-        let basis = camera.basis(width, height).map_err(|e| err(e.to_string()))?;
+        svo_core::check_size(width, height)?;
+        let basis = camera.basis(width, height).map_err(svo_core::RenderError::from)?;
         let device = &gpu.device;
         let pixels = u64::from(width) * u64::from(height);
         let limit = gpu.max_binding().min(device.limits().max_buffer_size);

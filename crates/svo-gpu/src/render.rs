@@ -124,8 +124,8 @@ impl GpuRenderer {
         opts: &RenderOptions,
     ) -> Result<GpuFrame, GpuError> {
         let wgpu_err = |e: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e };
-        svo_core::check_size(opts.width, opts.height).map_err(|e| wgpu_err(e.to_string()))?;
-        let basis = camera.basis(opts.width, opts.height).map_err(|e| wgpu_err(e.to_string()))?;
+        svo_core::check_size(opts.width, opts.height)?;
+        let basis = camera.basis(opts.width, opts.height).map_err(svo_core::RenderError::from)?;
         let device = &self.gpu.device;
         let limit = self.gpu.max_binding().min(device.limits().max_buffer_size);
         let (w, h) = (opts.width, opts.height);

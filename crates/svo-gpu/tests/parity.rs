@@ -134,3 +134,20 @@ fn too_large_scenes_fail_clearly() {
     eprintln!("{msg}");
     assert!(msg.contains(&bytes.to_string()) && msg.contains(&limit.to_string()), "{msg}");
 }
+
+/// A frame that cannot be rendered is refused with the CPU renderer's own error, not a wgpu one.
+#[test]
+fn bad_frames_get_the_cpu_renderers_errors() {
+    let Some(g) = gpu() else { return };
+    let (scene, cam) = scenes().remove(0);
+    let flat = Camera { target: cam.eye, ..cam };
+    let opts = RenderOptions { width: 8, height: 8, ..Default::default() };
+    let cpu = svo_cpu::render(&scene, &flat, &opts).unwrap_err();
+    match g.render(&scene, &flat, &opts) {
+        Err(svo_gpu::GpuError::Render(e)) => assert_eq!(e, cpu),
+        Err(e) => panic!("expected the render error {cpu}, got {e}"),
+        Ok(_) => panic!("rendered with eye = target"),
+    }
+    let huge = RenderOptions { width: 1 << 15, height: 1 << 15, ..Default::default() };
+    assert!(matches!(g.render(&scene, &cam, &huge), Err(svo_gpu::GpuError::Render(_))));
+}
