@@ -33,7 +33,7 @@ pub fn aces(x: Vec3) -> Vec3 {
 
 /// Luminance (Rec. 709) of linear RGB.
 pub fn luminance(c: Vec3) -> f32 {
-    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
+    c.dot(Vec3::from(crate::contract::LUMINANCE))
 }
 
 /// The Turbo colour map (Google, 2019; polynomial fit), `t` in [0, 1]: blue, green, yellow, red.

@@ -11,12 +11,14 @@
 //! - [`Sky`] and [`SUN_COS`]: the sun and the sky; [`depth_range`] and [`steps_scale`], what the
 //!   `depth` and `steps` modes map to colours.
 //! - [`color`]: sRGB encoding, luminance, the ACES tone curve and the Turbo ramp.
+//! - [`contract`]: the constants the WGSL shaders share with Rust, emitted as WGSL.
 //! - [`Frame`] and [`FrameStats`]: the 8-bit image that comes back, its linear values, and what
 //!   it cost; [`Features`], the first-hit guide buffers of a path-traced image.
 //!
 //! Data flows one way: scene source (`svo-scene`) → octree (`svo`) → renderer → [`Frame`].
 
 pub mod color;
+pub mod contract;
 mod frame;
 mod light;
 mod options;

@@ -38,8 +38,7 @@ use svo_core::color::{luminance, rgb_to_linear};
 use svo_core::{ABSORPTION_LENGTH, Features, GiSettings, RenderError, SKY_DEPTH, SUN_COS, check_size};
 use svo_scene::{Camera, CameraBasis, Scene};
 
-/// How far new rays start off a surface, in voxels.
-const EPS: f32 = 1e-3;
+use svo_core::contract::RAY_EPS as EPS;
 /// Most reflections inside one glass body before the path is dropped.
 const MAX_INTERNAL: u32 = 32;
 

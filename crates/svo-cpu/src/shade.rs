@@ -210,7 +210,8 @@ impl<'a> Context<'a> {
             return albedo * self.sky.zenith + glow;
         }
         let ndl = n.dot(self.sun_dir);
-        let mut light = (self.sky.zenith * (0.5 + 0.5 * n.z) + self.sky.horizon * (0.5 - 0.5 * n.z)) * 0.55;
+        let mut light = (self.sky.zenith * (0.5 + 0.5 * n.z) + self.sky.horizon * (0.5 - 0.5 * n.z))
+            * svo_core::contract::SKY_AMBIENT;
         if let Some(shadow_ray) = self.shadow_ray(ray, h) {
             stats.rays += 1;
             let lit = match shadow {
@@ -230,7 +231,7 @@ impl<'a> Context<'a> {
     pub(crate) fn shadow_ray(&self, ray: &Ray, h: &Hit) -> Option<Ray> {
         let n = h.normal.as_vec3();
         (self.mode == Mode::Shaded && n != Vec3::ZERO && n.dot(self.sun_dir) > 0.0)
-            .then(|| Ray::new(h.point(ray) + n * 1e-3, self.sun_dir))
+            .then(|| Ray::new(h.point(ray) + n * svo_core::contract::RAY_EPS, self.sun_dir))
     }
 }
 

@@ -26,10 +26,6 @@ struct AtrousParams {
 // Per pixel: (albedo, depth) and (normal, noise standard deviation of the demodulated signal).
 @group(0) @binding(5) var<storage, read_write> guide: array<vec4<f32>>;
 
-fn lum(c: vec3<f32>) -> f32 {
-    return dot(c, vec3<f32>(0.2126, 0.7152, 0.0722));
-}
-
 fn pixel(gid: vec3<u32>) -> i32 {
     if gid.x >= ap.width || gid.y >= ap.height {
         return -1;
@@ -47,13 +43,13 @@ fn prepare(@builtin(global_invocation_id) gid: vec3<u32>) {
     let k = 1.0 / ap.spp;
     let a = accum[i];
     let mean = a.xyz * k;
-    let m = lum(mean);
+    let m = luminance(mean);
     let variance = max(a.w * k - m * m, 0.0) / max(ap.spp - 1.0, 1.0);
     let f0 = feats[2u * i] * k;
     let f1 = feats[2u * i + 1u] * k;
     let albedo = max(f0.xyz, vec3<f32>(1e-3));
     guide[2u * i] = f0;
-    guide[2u * i + 1u] = vec4<f32>(f1.xyz, sqrt(variance) / max(lum(f0.xyz), 1e-3));
+    guide[2u * i + 1u] = vec4<f32>(f1.xyz, sqrt(variance) / max(luminance(f0.xyz), 1e-3));
     src[i] = vec4<f32>(mean / albedo, 0.0);
 }
 
@@ -71,7 +67,7 @@ fn filter_pass(@builtin(global_invocation_id) gid: vec3<u32>) {
     let cp = src[i].xyz;
     let g0 = guide[2u * i];
     let g1 = guide[2u * i + 1u];
-    let lp = lum(cp);
+    let lp = luminance(cp);
     let width = ap.sigma_color * g1.w / ap.falloff + 1e-4;
     let step = i32(ap.step);
     var sum = vec3<f32>(0.0);
@@ -90,7 +86,7 @@ fn filter_pass(@builtin(global_invocation_id) gid: vec3<u32>) {
             let cq = src[q].xyz;
             let q0 = guide[2u * q];
             let q1 = guide[2u * q + 1u];
-            let dc = abs(lum(cq) - lp) / width;
+            let dc = abs(luminance(cq) - lp) / width;
             let dn = dot(q1.xyz - g1.xyz, q1.xyz - g1.xyz);
             let dz = (q0.w - g0.w) / (ap.sigma_depth * max(g0.w, 1e-3));
             let da = dot(q0.xyz - g0.xyz, q0.xyz - g0.xyz);

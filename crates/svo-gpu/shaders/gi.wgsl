@@ -40,7 +40,6 @@ struct GiParams {
 @group(0) @binding(4) var<storage, read_write> feats: array<vec4<f32>>;
 
 const PI: f32 = 3.14159265;
-const EPS: f32 = 1e-3;
 const MAX_INTERNAL: u32 = 32u;
 const SKY_DEPTH: f32 = 1e6;
 
@@ -55,10 +54,6 @@ fn pcg(v: u32) -> u32 {
 fn rand() -> f32 {
     rng_state = pcg(rng_state);
     return f32(rng_state >> 8u) * (1.0 / 16777216.0);
-}
-
-fn luminance(c: vec3<f32>) -> f32 {
-    return dot(c, vec3<f32>(0.2126, 0.7152, 0.0722));
 }
 
 fn background(dir: vec3<f32>) -> vec3<f32> {
@@ -232,12 +227,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let d = normalize(rd);
         let kind = u32(m0.x);
         var scattered = false;
-        if kind == 2u && rand() < m0.w {
+        if kind == MATERIAL_GLASS && rand() < m0.w {
             // glass: ior m0.y, roughness m0.z
             let ior = m0.y;
             let cos_i = -dot(d, n);
             if rand() < fresnel(cos_i, 1.0, ior) {
-                ro = p + n * EPS;
+                ro = p + n * RAY_EPS;
                 rd = fuzz(reflect_about(d, n), m0.z);
             } else {
                 let rf = refract_through(d, n, 1.0 / ior);
@@ -246,7 +241,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                     inside = fuzz(rf.dir, m0.z);
                 }
                 // walk inside the glass
-                var o2 = p - n * EPS;
+                var o2 = p - n * RAY_EPS;
                 var d2 = inside;
                 var tint = vec3<f32>(1.0);
                 var left = false;
@@ -272,7 +267,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                     let leave = rand() >= fresnel(dot(d2, n_out), ior, 1.0);
                     let out_dir = refract_through(d2, -n_out, ior);
                     if leave && out_dir.ok {
-                        ro = q + n_out * EPS;
+                        ro = q + n_out * RAY_EPS;
                         rd = out_dir.dir;
                         if e.entered {
                             ph.hit = true;
@@ -287,7 +282,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                         break;
                     }
                     d2 = reflect_about(d2, n_out);
-                    o2 = q - n_out * EPS;
+                    o2 = q - n_out * RAY_EPS;
                 }
                 if !left {
                     break;
@@ -296,20 +291,20 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             }
             specular = true;
             scattered = true;
-        } else if kind == 1u && rand() < m0.z {
+        } else if kind == MATERIAL_METAL && rand() < m0.z {
             // metal: roughness m0.y
             let r = reflect_about(d, n) + in_unit_ball() * m0.y;
             if dot(r, n) <= 0.0 {
                 break;
             }
             throughput *= albedo;
-            ro = p + n * EPS;
+            ro = p + n * RAY_EPS;
             rd = normalize(r);
             specular = true;
             scattered = true;
         }
         if !scattered {
-            let origin = p + n * EPS;
+            let origin = p + n * RAY_EPS;
             let c = dot(n, gp.sun_dir);
             if c > 0.0 && !occluded(origin, gp.sun_dir, BIG, gp.depth) {
                 radiance += throughput * albedo * (gp.sun * (c / PI));

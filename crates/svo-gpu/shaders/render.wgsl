@@ -30,13 +30,6 @@ struct Params {
 @group(0) @binding(3) var<storage, read_write> pixels: array<u32>;
 @group(0) @binding(4) var<storage, read_write> linear_out: array<f32>;
 
-const MODE_SHADED: u32 = 0u;
-const MODE_PRIMARY: u32 = 1u;
-const MODE_NORMALS: u32 = 2u;
-const MODE_DEPTH: u32 = 3u;
-const MODE_ALBEDO: u32 = 4u;
-const MODE_MASK: u32 = 5u;
-const MODE_STEPS: u32 = 6u;
 
 fn linear_to_srgb_byte(l: f32) -> u32 {
     let x = clamp(l, 0.0, 1.0);
@@ -140,9 +133,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                     radiance = albedo * params.zenith + glow;
                 } else {
                     let ndl = dot(n, params.sun_dir);
-                    var light = (params.zenith * (0.5 + 0.5 * n.z) + params.horizon * (0.5 - 0.5 * n.z)) * 0.55;
+                    var light = (params.zenith * (0.5 + 0.5 * n.z) + params.horizon * (0.5 - 0.5 * n.z)) * SKY_AMBIENT;
                     if ndl > 0.0 {
-                        let p = hit_point(o, dir, h) + n * 1e-3;
+                        let p = hit_point(o, dir, h) + n * RAY_EPS;
                         if !occluded(p, params.sun_dir, BIG, params.depth) {
                             light += params.sun * ndl;
                         }

@@ -30,6 +30,8 @@ pub use window::{BLIT_WGSL, WindowTarget};
 
 /// The WGSL declarations of the packed format's constants, as checked in.
 pub const FORMAT_WGSL: &str = include_str!("../shaders/generated/format.wgsl");
+/// The shader contract, generated from `svo_core::contract` (checked by a test).
+pub const CONTRACT_WGSL: &str = include_str!("../shaders/generated/contract.wgsl");
 /// Helpers shared by the render and path-tracing shaders.
 pub const COMMON_WGSL: &str = include_str!("../shaders/common.wgsl");
 /// The traversal.
@@ -58,7 +60,7 @@ pub(crate) fn buffer_entry(binding: u32, ty: wgpu::BufferBindingType) -> wgpu::B
 /// A shader's full source: the format constants, the workgroup size as constants, then `body`.
 pub(crate) fn source(body: &str) -> String {
     format!(
-        "{FORMAT_WGSL}\nconst WORKGROUP_X: u32 = {}u;\nconst WORKGROUP_Y: u32 = {}u;\n{body}",
+        "{FORMAT_WGSL}\n{CONTRACT_WGSL}\nconst WORKGROUP_X: u32 = {}u;\nconst WORKGROUP_Y: u32 = {}u;\n{body}",
         WORKGROUP.0, WORKGROUP.1
     )
 }
@@ -111,12 +113,15 @@ mod tests {
     #[test]
     fn checked_in_constants_match_the_rust_format() {
         let generated = svo::format::wgsl_prelude();
+        let contract = svo_core::contract::wgsl();
         if std::env::var_os("SVORAY_BLESS").is_some() {
-            let path = concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/generated/format.wgsl");
-            std::fs::write(path, &generated).unwrap();
+            let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/generated");
+            std::fs::write(format!("{dir}/format.wgsl"), &generated).unwrap();
+            std::fs::write(format!("{dir}/contract.wgsl"), &contract).unwrap();
             return;
         }
         assert_eq!(FORMAT_WGSL, generated, "shaders/generated/format.wgsl is stale: rerun with SVORAY_BLESS=1");
+        assert_eq!(CONTRACT_WGSL, contract, "shaders/generated/contract.wgsl is stale: rerun with SVORAY_BLESS=1");
     }
 
     fn validate(src: &str) {

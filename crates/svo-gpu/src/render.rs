@@ -5,7 +5,7 @@ use crate::scene::GpuScene;
 use crate::{WORKGROUP, buffer_entry, compute_pipeline, render_body, shader};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
-use svo_core::{Frame, FrameStats, Mode, RenderOptions, depth_range, steps_scale};
+use svo_core::{Frame, FrameStats, RenderOptions, depth_range, steps_scale};
 use svo_scene::{Camera, Scene};
 use wgpu::BufferBindingType as B;
 use wgpu::util::DeviceExt;
@@ -34,18 +34,6 @@ struct Params {
     pad: [u32; 3],
 }
 const _: () = assert!(std::mem::size_of::<Params>() == 144);
-
-fn mode_index(m: Mode) -> u32 {
-    match m {
-        Mode::Shaded => 0,
-        Mode::Primary => 1,
-        Mode::Normals => 2,
-        Mode::Depth => 3,
-        Mode::Albedo => 4,
-        Mode::Mask => 5,
-        Mode::Steps => 6,
-    }
-}
 
 /// Where a GPU frame's time went.
 #[derive(Clone, Copy, Debug, Default)]
@@ -158,7 +146,7 @@ impl GpuRenderer {
             height: h,
             horizon: sky.horizon.to_array(),
             depth: uploaded.depth,
-            mode: mode_index(opts.mode),
+            mode: opts.mode.index(),
             pad: [0; 3],
         };
         let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {

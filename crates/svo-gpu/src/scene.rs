@@ -4,6 +4,7 @@
 use crate::device::{GpuDevice, GpuError};
 use glam::UVec3;
 use svo::{MAX_MATERIALS, Surface};
+use svo_core::contract::MaterialKind;
 use svo_scene::Scene;
 use wgpu::util::DeviceExt;
 
@@ -37,9 +38,13 @@ impl GpuScene {
         for id in 0..MAX_MATERIALS {
             let m = scene.materials.get(id as u8);
             materials.push(match m.surface {
-                Surface::Diffuse => [0.0; 4],
-                Surface::Metal { roughness, metalness } => [1.0, roughness, metalness, 0.0],
-                Surface::Glass { ior, roughness, transparency } => [2.0, ior, roughness, transparency],
+                Surface::Diffuse => [MaterialKind::Diffuse as u32 as f32, 0.0, 0.0, 0.0],
+                Surface::Metal { roughness, metalness } => {
+                    [MaterialKind::Metal as u32 as f32, roughness, metalness, 0.0]
+                }
+                Surface::Glass { ior, roughness, transparency } => {
+                    [MaterialKind::Glass as u32 as f32, ior, roughness, transparency]
+                }
             });
             materials.push([m.emission, 0.0, 0.0, 0.0]);
         }
