@@ -3,12 +3,14 @@
 use glam::Vec3;
 
 /// sRGB byte to linear.
+#[inline]
 pub fn srgb_to_linear(c: u8) -> f32 {
     let c = c as f32 / 255.0;
     if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
 }
 
 /// Linear (clamped to [0, 1]) to an sRGB byte.
+#[inline]
 pub fn linear_to_srgb(l: f32) -> u8 {
     let l = l.clamp(0.0, 1.0);
     let c = if l <= 0.003_130_8 { l * 12.92 } else { 1.055 * l.powf(1.0 / 2.4) - 0.055 };
@@ -16,27 +18,32 @@ pub fn linear_to_srgb(l: f32) -> u8 {
 }
 
 /// An sRGB colour to linear.
+#[inline]
 pub fn rgb_to_linear(c: [u8; 3]) -> Vec3 {
     Vec3::new(srgb_to_linear(c[0]), srgb_to_linear(c[1]), srgb_to_linear(c[2]))
 }
 
 /// A linear colour to sRGB bytes.
+#[inline]
 pub fn linear_to_rgb(c: Vec3) -> [u8; 3] {
     [linear_to_srgb(c.x), linear_to_srgb(c.y), linear_to_srgb(c.z)]
 }
 
 /// The ACES filmic curve (Narkowicz's fit): linear radiance to display-linear [0, 1].
+#[inline]
 pub fn aces(x: Vec3) -> Vec3 {
     let x = x * 0.8;
     ((x * (x * 2.51 + 0.03)) / (x * (x * 2.43 + 0.59) + 0.14)).clamp(Vec3::ZERO, Vec3::ONE)
 }
 
 /// Luminance (Rec. 709) of linear RGB.
+#[inline]
 pub fn luminance(c: Vec3) -> f32 {
     c.dot(Vec3::from(crate::contract::LUMINANCE))
 }
 
 /// The Turbo colour map (Google, 2019; polynomial fit), `t` in [0, 1]: blue, green, yellow, red.
+#[inline]
 pub fn turbo(t: f32) -> [u8; 3] {
     let t = t.clamp(0.0, 1.0);
     let r = 0.135_721_38 + t * (4.615_392_6 + t * (-42.660_32 + t * (132.131_08 + t * (-152.942_4 + t * 59.286_38))));

@@ -32,6 +32,7 @@ impl Default for Sky {
 
 impl Sky {
     /// The background seen along a direction.
+    #[inline]
     pub fn background(&self, dir: Vec3) -> Vec3 {
         let t = dir.normalize_or_zero().z.clamp(0.0, 1.0).sqrt();
         self.horizon + (self.zenith - self.horizon) * t
@@ -40,6 +41,7 @@ impl Sky {
 
 /// The distances the `depth` mode maps to white and black: the scene's bounding sphere seen
 /// from `eye`.
+#[inline]
 pub fn depth_range(extent: glam::UVec3, eye: Vec3) -> (f32, f32) {
     let centre = extent.as_vec3() * 0.5;
     let radius = centre.length();
@@ -48,6 +50,7 @@ pub fn depth_range(extent: glam::UVec3, eye: Vec3) -> (f32, f32) {
 }
 
 /// The step count at the top of the `steps` heat map for an octree of `depth`.
+#[inline]
 pub fn steps_scale(depth: u32) -> f32 {
     (4 * depth + 16) as f32 * 2.0
 }
