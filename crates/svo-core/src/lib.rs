@@ -15,8 +15,12 @@
 //! - [`Frame`] and [`FrameStats`]: the 8-bit image that comes back, its linear values, and what
 //!   it cost; [`Features`], the first-hit guide buffers of a path-traced image.
 //!
+//! - [`Backend`], [`Uploaded`], [`Progressive`]: what both renderers implement, so that the
+//!   command line and the bench choose one once and drive it the same way.
+//!
 //! Data flows one way: scene source (`svo-scene`) → octree (`svo`) → renderer → [`Frame`].
 
+mod backend;
 pub mod color;
 pub mod contract;
 mod frame;
@@ -24,6 +28,7 @@ mod light;
 mod options;
 mod technique;
 
+pub use backend::{Backend, BackendError, Progressive, Rendered, Uploaded};
 pub use frame::{Frame, FrameStats};
 pub use light::{SUN_COS, Sky, depth_range, steps_scale};
 pub use options::{

@@ -149,4 +149,9 @@ impl Denoiser {
     pub fn from_name(name: &str) -> Option<Denoiser> {
         Self::ALL.iter().find(|(n, _)| *n == name).map(|&(_, d)| d)
     }
+
+    /// The denoiser's name.
+    pub fn name(self) -> &'static str {
+        Self::ALL.iter().find(|(_, d)| *d == self).map(|&(n, _)| n).unwrap_or("?")
+    }
 }

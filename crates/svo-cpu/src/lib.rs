@@ -14,6 +14,7 @@
 //!   (à-trous built in, Open Image Denoise with the feature `oidn`).
 //! - [`Frame`]: the 8-bit sRGB image and what the frame cost (rays, hits, traversal steps).
 
+mod backend;
 mod beam;
 pub mod denoise;
 pub mod gi;
@@ -21,6 +22,7 @@ mod rng;
 mod sampling;
 pub mod shade;
 
+pub use backend::CpuBackend;
 pub use denoise::{DenoiseError, denoise};
 pub use gi::PathTracer;
 

@@ -16,6 +16,7 @@
 //!   the shading of `svo-cpu`'s `shade` module; both read the packed format's constants from
 //!   `shaders/generated/format.wgsl`, generated from `svo::format` and checked by a test.
 
+mod backend;
 mod device;
 mod gi;
 mod render;

@@ -1,0 +1,119 @@
+//! [`CpuBackend`]: the CPU renderer behind `svo_core::Backend`, on a rayon pool of its own.
+
+use crate::{PathTracer, denoise::atrous, render};
+use glam::Vec3;
+use svo_core::{
+    AtrousParams, Backend, BackendError, Features, GiSettings, Progressive, RenderOptions, Rendered, Uploaded,
+};
+use svo_scene::{Camera, Scene};
+
+/// The CPU renderer with its worker threads.
+pub struct CpuBackend {
+    pool: rayon::ThreadPool,
+}
+
+impl CpuBackend {
+    /// A backend on `threads` workers (default: all cores).
+    pub fn new(threads: Option<usize>) -> Result<Self, BackendError> {
+        let mut pool = rayon::ThreadPoolBuilder::new();
+        if let Some(n) = threads {
+            if n == 0 {
+                return Err("the CPU renderer needs at least one thread".into());
+            }
+            pool = pool.num_threads(n);
+        }
+        Ok(CpuBackend { pool: pool.build()? })
+    }
+
+    /// Its worker threads.
+    pub fn threads(&self) -> usize {
+        self.pool.current_num_threads()
+    }
+
+    /// Runs `f` on the backend's workers.
+    pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        self.pool.install(f)
+    }
+}
+
+impl Backend for CpuBackend {
+    fn label(&self) -> String {
+        format!("the CPU ({} threads)", self.threads())
+    }
+
+    fn is_cpu(&self) -> bool {
+        true
+    }
+
+    fn upload<'a>(&'a self, scene: &'a Scene) -> Result<Box<dyn Uploaded + 'a>, BackendError> {
+        Ok(Box::new(CpuScene { backend: self, scene }))
+    }
+}
+
+/// A scene on the CPU: borrowed as it is.
+struct CpuScene<'a> {
+    backend: &'a CpuBackend,
+    scene: &'a Scene,
+}
+
+impl Uploaded for CpuScene<'_> {
+    fn render(&self, camera: &Camera, opts: &RenderOptions) -> Result<Rendered, BackendError> {
+        let frame = self.backend.install(|| render(self.scene, camera, opts))?;
+        Ok(Rendered { frame, pass_ms: None, detail: String::new() })
+    }
+
+    fn path_tracer<'s>(
+        &'s self,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        settings: GiSettings,
+    ) -> Result<Box<dyn Progressive + 's>, BackendError> {
+        let tracer = PathTracer::new(self.scene, camera, width, height, settings)?;
+        Ok(Box::new(CpuTracer { backend: self.backend, scene: self.scene, tracer, settings }))
+    }
+}
+
+/// A path tracer on the CPU.
+struct CpuTracer<'a> {
+    backend: &'a CpuBackend,
+    scene: &'a Scene,
+    tracer: PathTracer<'a>,
+    settings: GiSettings,
+}
+
+impl Progressive for CpuTracer<'_> {
+    fn add_sample(&mut self) -> Result<(), BackendError> {
+        let tracer = &mut self.tracer;
+        self.backend.install(|| tracer.add_sample());
+        Ok(())
+    }
+
+    fn spp(&self) -> u32 {
+        self.tracer.spp()
+    }
+
+    fn rays(&self) -> Option<u64> {
+        Some(self.tracer.rays())
+    }
+
+    fn restart(&mut self, camera: &Camera, seed: u64) -> Result<(), BackendError> {
+        let settings = GiSettings { seed, ..self.settings };
+        let (w, h) = (self.tracer.width(), self.tracer.height());
+        self.tracer = PathTracer::new(self.scene, camera, w, h, settings)?;
+        Ok(())
+    }
+
+    fn radiance(&self) -> Result<Vec<Vec3>, BackendError> {
+        Ok(self.tracer.radiance())
+    }
+
+    fn features(&self) -> Result<Features, BackendError> {
+        Ok(self.tracer.features())
+    }
+
+    fn atrous(&self, params: &AtrousParams) -> Result<Vec<Vec3>, BackendError> {
+        let (w, h) = (self.tracer.width(), self.tracer.height());
+        Ok(self.backend.install(|| atrous(&self.tracer.radiance(), &self.tracer.features(), w, h, params)))
+    }
+}

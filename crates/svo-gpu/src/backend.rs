@@ -1,0 +1,88 @@
+//! [`GpuRenderer`] behind `svo_core::Backend`: the scene's cells and materials uploaded once,
+//! frames and path tracers on the device.
+
+use crate::{GpuPathTracer, GpuRenderer, GpuScene};
+use glam::Vec3;
+use svo_core::{
+    AtrousParams, Backend, BackendError, Features, GiSettings, Progressive, RenderOptions, Rendered, Uploaded,
+};
+use svo_scene::{Camera, Scene};
+
+impl Backend for GpuRenderer {
+    fn label(&self) -> String {
+        self.device().summary.label()
+    }
+
+    fn is_cpu(&self) -> bool {
+        false
+    }
+
+    fn upload<'a>(&'a self, scene: &'a Scene) -> Result<Box<dyn Uploaded + 'a>, BackendError> {
+        let t0 = std::time::Instant::now();
+        let uploaded = GpuRenderer::upload(self, scene)?;
+        Ok(Box::new(OnGpu { renderer: self, scene: uploaded, upload_ms: t0.elapsed().as_secs_f64() * 1e3 }))
+    }
+}
+
+/// A scene in GPU buffers.
+struct OnGpu<'a> {
+    renderer: &'a GpuRenderer,
+    scene: GpuScene,
+    upload_ms: f64,
+}
+
+impl Uploaded for OnGpu<'_> {
+    fn render(&self, camera: &Camera, opts: &RenderOptions) -> Result<Rendered, BackendError> {
+        let out = self.renderer.render_uploaded(&self.scene, camera, opts)?;
+        let t = out.timings;
+        Ok(Rendered {
+            frame: out.frame,
+            pass_ms: t.gpu_ms,
+            detail: format!(
+                "scene upload {:.1} ms, frame buffers {:.1} ms, dispatch and readback {:.1} ms",
+                self.upload_ms, t.upload_ms, t.dispatch_and_readback_ms
+            ),
+        })
+    }
+
+    fn path_tracer<'s>(
+        &'s self,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        settings: GiSettings,
+    ) -> Result<Box<dyn Progressive + 's>, BackendError> {
+        Ok(Box::new(GpuPathTracer::new(self.renderer.device(), &self.scene, camera, width, height, settings)?))
+    }
+}
+
+impl Progressive for GpuPathTracer<'_> {
+    fn add_sample(&mut self) -> Result<(), BackendError> {
+        GpuPathTracer::add_sample(self);
+        Ok(())
+    }
+
+    fn spp(&self) -> u32 {
+        GpuPathTracer::spp(self)
+    }
+
+    fn rays(&self) -> Option<u64> {
+        None
+    }
+
+    fn restart(&mut self, camera: &Camera, seed: u64) -> Result<(), BackendError> {
+        Ok(GpuPathTracer::restart(self, camera, seed)?)
+    }
+
+    fn radiance(&self) -> Result<Vec<Vec3>, BackendError> {
+        Ok(GpuPathTracer::radiance(self)?)
+    }
+
+    fn features(&self) -> Result<Features, BackendError> {
+        Ok(GpuPathTracer::features(self)?)
+    }
+
+    fn atrous(&self, params: &AtrousParams) -> Result<Vec<Vec3>, BackendError> {
+        Ok(self.denoised(params)?)
+    }
+}
