@@ -1,13 +1,13 @@
 //! `svoray bench`: timed frames of one configuration, or the design's Table 1 (`--table`) with
 //! its figure 4 (frame time per pixel against pixel count, log-log, as SVG).
 
-use crate::cli::{BenchArgs, BenchMode};
+use crate::cli::BenchArgs;
 use crate::render::camera;
 use anyhow::{Result, bail};
 use std::time::Instant;
-use svo_core::{AtrousParams, Denoiser, GiSettings, Mode, RenderOptions};
-use svo_cpu::PathTracer;
-use svo_gpu::{GpuDevice, GpuPathTracer, GpuRenderer, GpuScene};
+use svo_core::{AtrousParams, Backend, Denoiser, GiSettings, Mode, Progressive, RenderOptions, Technique, Uploaded};
+use svo_cpu::CpuBackend;
+use svo_gpu::{GpuDevice, GpuRenderer};
 use svo_scene::{Camera, Scene, SceneSpec};
 
 /// The resolutions of the design's Table 1.
@@ -40,89 +40,77 @@ fn summarize(mut ms: Vec<f64>, rays: f64, gpu: Vec<f64>) -> Timing {
     }
 }
 
-/// Where frames run.
-enum Where<'a> {
-    Cpu,
-    /// The renderer (and its device) with the scene already uploaded: the upload is not part of
-    /// a frame.
-    Gpu(&'a GpuRenderer, &'a GpuScene),
-}
-
-/// How a configuration is traced: the walk of primary rays, the denoiser of `gi-denoise`.
+/// What one configuration times: a technique, the denoiser after each path-traced frame, and
+/// the walk of primary rays.
 #[derive(Clone, Copy)]
-struct Variant {
-    float: bool,
+struct Config {
+    technique: Technique,
     denoiser: Denoiser,
+    float: bool,
 }
 
-/// The fixed-point walk and the à-trous denoiser.
-const PLAIN: Variant = Variant { float: false, denoiser: Denoiser::Atrous };
+impl Config {
+    fn direct(mode: Mode) -> Self {
+        Config { technique: Technique::Direct(mode), denoiser: Denoiser::None, float: false }
+    }
 
-/// Runs one warm-up frame and `frames` timed ones. GPU path tracing builds its pipeline in the
-/// warm-up frame and restarts it for each timed one.
+    fn gi(denoiser: Denoiser) -> Self {
+        Config { technique: Technique::PathTrace, denoiser, float: false }
+    }
+}
+
+/// Runs one warm-up frame and `frames` timed ones on an uploaded scene, the same way on every
+/// backend. Path tracing builds its tracer in the warm-up frame and restarts it (new seed) for
+/// each timed one; a frame is one sample per pixel, read back (or denoised).
 fn time_frames(
-    scene: &Scene,
+    uploaded: &dyn Uploaded,
     cam: &Camera,
-    mode: BenchMode,
+    config: Config,
     (w, h): (u32, u32),
     frames: u32,
-    at: &Where,
-    variant: Variant,
 ) -> Result<Timing> {
+    let boxed = anyhow::Error::from_boxed;
     let mut ms = Vec::new();
     let mut gpu_ms = Vec::new();
     let mut rays = 0.0;
-    let single =
-        |m: Mode| RenderOptions { width: w, height: h, mode: m, float_traversal: variant.float, ..Default::default() };
-    let mut gpu_tracer: Option<GpuPathTracer> = None;
+    let mut tracer: Option<Box<dyn Progressive>> = None;
     for i in 0..=frames {
         let start = Instant::now();
-        let frame_rays = match (mode, at) {
-            (BenchMode::Primary | BenchMode::Shaded, Where::Cpu) => {
-                let m = if mode == BenchMode::Primary { Mode::Primary } else { Mode::Shaded };
-                svo_cpu::render(scene, cam, &single(m))?.stats.rays as f64
-            }
-            (BenchMode::Primary | BenchMode::Shaded, Where::Gpu(r, uploaded)) => {
-                let m = if mode == BenchMode::Primary { Mode::Primary } else { Mode::Shaded };
-                let out = r.render_uploaded(uploaded, cam, &single(m))?;
+        let frame_rays = match config.technique {
+            Technique::Direct(mode) => {
+                let opts =
+                    RenderOptions { width: w, height: h, mode, float_traversal: config.float, ..Default::default() };
+                let out = uploaded.render(cam, &opts).map_err(boxed)?;
                 if i > 0
-                    && let Some(g) = out.timings.gpu_ms
+                    && let Some(g) = out.pass_ms
                 {
                     gpu_ms.push(g);
                 }
                 out.frame.stats.rays as f64
             }
-            (BenchMode::Gi | BenchMode::GiDenoise, Where::Cpu) => {
-                let mut t =
-                    PathTracer::new(scene, cam, w, h, GiSettings { seed: u64::from(i), ..GiSettings::default() })?;
-                t.add_sample();
-                if mode == BenchMode::GiDenoise {
-                    svo_cpu::denoise(variant.denoiser, &t.radiance(), &t.features(), w, h)?;
-                }
-                t.rays() as f64
-            }
-            (BenchMode::Gi | BenchMode::GiDenoise, Where::Gpu(r, uploaded)) => {
-                let t = match &mut gpu_tracer {
+            Technique::PathTrace => {
+                let t = match &mut tracer {
                     Some(t) => {
-                        t.restart(cam, u64::from(i))?;
+                        t.restart(cam, u64::from(i)).map_err(boxed)?;
                         t
                     }
-                    None => gpu_tracer.insert(GpuPathTracer::new(
-                        r.device(),
-                        uploaded,
-                        cam,
-                        w,
-                        h,
-                        GiSettings { seed: u64::from(i), ..GiSettings::default() },
-                    )?),
+                    None => tracer.insert(
+                        uploaded
+                            .path_tracer(cam, w, h, GiSettings { seed: u64::from(i), ..GiSettings::default() })
+                            .map_err(boxed)?,
+                    ),
                 };
-                t.add_sample();
-                if mode == BenchMode::GiDenoise {
-                    t.denoised(&AtrousParams::default())?;
-                } else {
-                    t.radiance()?;
+                t.add_sample().map_err(boxed)?;
+                match config.denoiser {
+                    Denoiser::None => drop(t.radiance().map_err(boxed)?),
+                    Denoiser::Atrous => drop(t.atrous(&AtrousParams::default()).map_err(boxed)?),
+                    Denoiser::Oidn => {
+                        let (r, f) = (t.radiance().map_err(boxed)?, t.features().map_err(boxed)?);
+                        svo_cpu::denoise(Denoiser::Oidn, &r, &f, w, h)?;
+                    }
                 }
-                f64::from(w) * f64::from(h)
+                // The CPU counts every ray; on the GPU, one path per pixel.
+                t.rays().map_or(f64::from(w) * f64::from(h), |r| r as f64)
             }
         };
         if i > 0 {
@@ -142,34 +130,30 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget) -> Result<()> {
     // The camera of ../shared/peers by default, so rows compare with Embree's; the table's
     // sizes share it.
     let cam = camera(&args.camera, &scene, args.size, Some(svo_scene::Orbit::default().dist));
-    let pool = crate::render::thread_pool(args.threads)?;
-    let threads = pool.current_num_threads();
     let stats = scene.octree.stats();
     if args.table {
-        return pool.install(|| table(&args, &scene, &cam, build_ms, threads));
+        return table(&args, &scene, &cam, build_ms);
     }
-    let gpu = match args.device.as_str() {
-        "gpu" => {
-            let r = GpuRenderer::new(GpuDevice::open(args.adapter.as_deref())?)?;
-            let uploaded = r.upload(&scene)?;
-            Some((r, uploaded))
-        }
-        _ => None,
+    anyhow::ensure!(
+        args.denoise == Denoiser::None || args.mode == Technique::PathTrace,
+        "--denoise times a denoiser after each path-traced frame: it needs --mode gi"
+    );
+    let backend = crate::backend::choose(&args.device, args.threads)?;
+    let uploaded = backend.upload(&scene).map_err(anyhow::Error::from_boxed)?;
+    let config = Config { technique: args.mode, denoiser: args.denoise, float: args.float };
+    let t = time_frames(uploaded.as_ref(), &cam, config, args.size, args.frames)?;
+    let device_label = backend.label();
+    let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+    let mode_name = match args.denoise {
+        Denoiser::None => args.mode.name().to_string(),
+        d => format!("{}+{}", args.mode.name(), d.name()),
     };
-    let at = match &gpu {
-        Some((r, u)) => Where::Gpu(r, u),
-        None => Where::Cpu,
-    };
-    let device_label = gpu.as_ref().map_or(format!("CPU ({threads} threads)"), |(r, _)| r.device().summary.label());
-    let t = pool.install(|| {
-        time_frames(&scene, &cam, args.mode, args.size, args.frames, &at, Variant { float: args.float, ..PLAIN })
-    })?;
     let (w, h) = args.size;
     let mrays = t.rays / (t.median_ms / 1e3) / 1e6;
     if args.json {
         let v = serde_json::json!({
             "scene": scene.name,
-            "mode": args.mode.name(),
+            "mode": mode_name,
             "traversal": if args.float { "float" } else { "fixed-point" },
             "device": device_label,
             "threads": threads,
@@ -190,7 +174,7 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget) -> Result<()> {
         println!(
             "{} {} {w}x{h} on {device_label}, {} frames after 1 warm-up: median {:.2} ms, min {:.2}, max {:.2}; {:.2} Mrays/s{}",
             scene.name,
-            args.mode.name(),
+            mode_name,
             args.frames,
             t.median_ms,
             t.min_ms,
@@ -213,45 +197,35 @@ type Column<'a> = Box<dyn Fn((u32, u32)) -> Result<Timing> + 'a>;
 
 /// The design's Table 1: frames per second per configuration and resolution, plus the
 /// fixed-point against float traversal on the same primary frames, and figure 4.
-fn table(args: &BenchArgs, scene: &Scene, cam: &Camera, build_ms: f64, threads: usize) -> Result<()> {
+fn table(args: &BenchArgs, scene: &Scene, cam: &Camera, build_ms: f64) -> Result<()> {
     let sizes: Vec<(u32, u32)> = args.sizes.clone().unwrap_or(TABLE_SIZES.to_vec());
     if sizes.is_empty() {
         bail!("--sizes is empty");
     }
-    let gpu = match GpuDevice::open(args.adapter.as_deref()).ok().map(GpuRenderer::new).transpose()? {
-        Some(r) => {
-            let uploaded = r.upload(scene)?;
-            Some((r, uploaded))
-        }
-        None => None,
-    };
-    let gpu_label = gpu.as_ref().map_or("no adapter".to_string(), |(r, _)| r.device().summary.label());
+    let boxed = anyhow::Error::from_boxed;
+    let cpu_backend = CpuBackend::new(args.threads).map_err(boxed)?;
+    let threads = cpu_backend.threads();
+    let cpu = cpu_backend.upload(scene).map_err(boxed)?;
+    // The GPU column: any adapter (software too: the table says which).
+    let gpu_backend = GpuDevice::open(args.device.adapter.as_deref()).ok().map(GpuRenderer::new).transpose()?;
+    let gpu = gpu_backend.as_ref().map(|r| Backend::upload(r, scene)).transpose().map_err(boxed)?;
+    let gpu_label = gpu_backend.as_ref().map_or("no adapter".to_string(), |r| r.device().summary.label());
+    let n = args.frames;
+    let cpu = cpu.as_ref();
     let mut columns: Vec<(String, Column)> = vec![
-        (
-            "CPU shaded".into(),
-            Box::new(|s| time_frames(scene, cam, BenchMode::Shaded, s, args.frames, &Where::Cpu, PLAIN)),
-        ),
-        (
-            "CPU GI 1 spp".into(),
-            Box::new(|s| time_frames(scene, cam, BenchMode::Gi, s, args.frames, &Where::Cpu, PLAIN)),
-        ),
-        (
-            "CPU GI + à-trous".into(),
-            Box::new(|s| time_frames(scene, cam, BenchMode::GiDenoise, s, args.frames, &Where::Cpu, PLAIN)),
-        ),
+        ("CPU shaded".into(), Box::new(move |s| time_frames(cpu, cam, Config::direct(Mode::Shaded), s, n))),
+        ("CPU GI 1 spp".into(), Box::new(move |s| time_frames(cpu, cam, Config::gi(Denoiser::None), s, n))),
+        ("CPU GI + à-trous".into(), Box::new(move |s| time_frames(cpu, cam, Config::gi(Denoiser::Atrous), s, n))),
     ];
     if cfg!(feature = "oidn") {
-        let oidn = Variant { denoiser: Denoiser::Oidn, ..PLAIN };
-        columns.push((
-            "CPU GI + OIDN".into(),
-            Box::new(move |s| time_frames(scene, cam, BenchMode::GiDenoise, s, args.frames, &Where::Cpu, oidn)),
-        ));
+        columns
+            .push(("CPU GI + OIDN".into(), Box::new(move |s| time_frames(cpu, cam, Config::gi(Denoiser::Oidn), s, n))));
     }
-    if let Some((r, u)) = &gpu {
-        let at = Where::Gpu(r, u);
+    if let Some(g) = &gpu {
+        let g = g.as_ref();
         columns.push((
             "GPU shaded".to_string(),
-            Box::new(move |s| time_frames(scene, cam, BenchMode::Shaded, s, args.frames, &at, PLAIN)),
+            Box::new(move |s| time_frames(g, cam, Config::direct(Mode::Shaded), s, n)),
         ));
     }
     let mut rows: Vec<Vec<Timing>> = Vec::new();
@@ -262,9 +236,8 @@ fn table(args: &BenchArgs, scene: &Scene, cam: &Camera, build_ms: f64, threads: 
             row.push(f(s)?);
         }
         rows.push(row);
-        let fixed = time_frames(scene, cam, BenchMode::Primary, s, args.frames, &Where::Cpu, PLAIN)?;
-        let float =
-            time_frames(scene, cam, BenchMode::Primary, s, args.frames, &Where::Cpu, Variant { float: true, ..PLAIN })?;
+        let fixed = time_frames(cpu, cam, Config::direct(Mode::Primary), s, n)?;
+        let float = time_frames(cpu, cam, Config { float: true, ..Config::direct(Mode::Primary) }, s, n)?;
         int_float.push((fixed.median_ms, float.median_ms));
     }
     println!(
@@ -284,7 +257,7 @@ fn table(args: &BenchArgs, scene: &Scene, cam: &Camera, build_ms: f64, threads: 
         let (a, b) = int_float[i];
         println!(" | {a:.1} / {b:.1} ({:+.0}%)", (b / a - 1.0) * 100.0);
     }
-    if gpu.is_none() {
+    if gpu_backend.is_none() {
         println!("(no GPU adapter: the GPU column is left out)");
     }
     let series: Vec<(String, Vec<(f64, f64)>)> = columns

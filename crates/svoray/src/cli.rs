@@ -55,6 +55,23 @@ pub struct RenderArgs {
     /// Worker threads (default: all cores).
     #[arg(long, allow_hyphen_values = true)]
     pub threads: Option<usize>,
+    /// Where to render.
+    #[command(flatten)]
+    pub device: DeviceArgs,
+    /// Camera placement.
+    #[command(flatten)]
+    pub camera: CameraArgs,
+    /// Direction towards the sun, X,Y,Z (shaded mode).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub sun: Option<Vec3>,
+    /// Sky colour at the zenith, linear R,G,B (shaded mode; the horizon is lightened from it).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub sky: Option<Vec3>,
+}
+
+/// Where frames run: the same flags and rule for `render` and `bench` (see `backend.rs`).
+#[derive(Debug, Args)]
+pub struct DeviceArgs {
     /// Where to render: auto (a hardware GPU adapter if there is one, else the CPU), gpu (any
     /// adapter, software Vulkan included) or cpu.
     #[arg(long, default_value = "auto", value_parser = ["auto", "gpu", "cpu"])]
@@ -68,40 +85,6 @@ pub struct RenderArgs {
     /// The GPU adapter to use: any part of its name (see `svoray gpus`); implies --device gpu.
     #[arg(long)]
     pub adapter: Option<String>,
-    /// Camera placement.
-    #[command(flatten)]
-    pub camera: CameraArgs,
-    /// Direction towards the sun, X,Y,Z (shaded mode).
-    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-    pub sun: Option<Vec3>,
-    /// Sky colour at the zenith, linear R,G,B (shaded mode; the horizon is lightened from it).
-    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-    pub sky: Option<Vec3>,
-}
-
-/// What `svoray bench` times.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BenchMode {
-    /// The baseline's flat shading, one primary ray per pixel.
-    Primary,
-    /// Sun with shadow rays and sky.
-    Shaded,
-    /// One path-traced sample per pixel.
-    Gi,
-    /// One sample per pixel, then the à-trous denoiser.
-    GiDenoise,
-}
-
-impl BenchMode {
-    /// The mode's name.
-    pub fn name(self) -> &'static str {
-        match self {
-            BenchMode::Primary => "primary",
-            BenchMode::Shaded => "shaded",
-            BenchMode::Gi => "gi",
-            BenchMode::GiDenoise => "gi-denoise",
-        }
-    }
 }
 
 /// `svoray bench`.
@@ -109,9 +92,12 @@ impl BenchMode {
 pub struct BenchArgs {
     /// The scene (default: the built-in terrain).
     pub scene: Option<String>,
-    /// What to time: primary, shaded, gi (1 spp) or gi-denoise (1 spp and à-trous).
-    #[arg(long, default_value = "primary", value_parser = parse_bench_mode)]
-    pub mode: BenchMode,
+    /// What to time: a single-hit mode (primary, shaded, ...) or gi (1 spp a frame).
+    #[arg(long, default_value = "primary", value_parser = parse_mode)]
+    pub mode: svo_core::Technique,
+    /// With --mode gi: the denoiser run on each frame (none, atrous, oidn).
+    #[arg(long, default_value = "none", value_parser = parse_denoiser)]
+    pub denoise: svo_core::Denoiser,
     /// Image size, WIDTHxHEIGHT.
     #[arg(long, default_value = "1280x720", value_parser = parse_size, allow_hyphen_values = true)]
     pub size: (u32, u32),
@@ -121,12 +107,9 @@ pub struct BenchArgs {
     /// Worker threads (default: all cores).
     #[arg(long, allow_hyphen_values = true)]
     pub threads: Option<usize>,
-    /// cpu or gpu.
-    #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu"])]
-    pub device: String,
-    /// The GPU adapter: any part of its name.
-    #[arg(long)]
-    pub adapter: Option<String>,
+    /// Where to run (the GPU adapter for the table's GPU column).
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// Trace primary rays with the float-coordinate walk instead of fixed point.
     #[arg(long)]
     pub float: bool,
@@ -153,8 +136,8 @@ pub struct ViewArgs {
     /// The scene (default: the built-in terrain). A .vox file dropped on the window replaces it.
     pub scene: Option<String>,
     /// The first mode: shaded, steps, normals, gi, depth, primary (keys 1 to 6 switch).
-    #[arg(long, default_value = "shaded", value_parser = ["shaded", "steps", "normals", "gi", "depth", "primary"])]
-    pub mode: String,
+    #[arg(long, default_value = "shaded", value_parser = parse_mode)]
+    pub mode: svo_core::Technique,
     /// Window size, WIDTHxHEIGHT.
     #[arg(long, default_value = "1280x720", value_parser = parse_size, allow_hyphen_values = true)]
     pub size: (u32, u32),
@@ -262,16 +245,6 @@ pub struct InfoArgs {
 fn parse_mode(s: &str) -> Result<svo_core::Technique, String> {
     svo_core::Technique::from_name(s)
         .ok_or_else(|| format!("unknown mode '{s}' (one of: {})", svo_core::Technique::names()))
-}
-
-fn parse_bench_mode(s: &str) -> Result<BenchMode, String> {
-    match s {
-        "primary" => Ok(BenchMode::Primary),
-        "shaded" => Ok(BenchMode::Shaded),
-        "gi" => Ok(BenchMode::Gi),
-        "gi-denoise" => Ok(BenchMode::GiDenoise),
-        _ => Err(format!("unknown bench mode '{s}' (one of: primary, shaded, gi, gi-denoise)")),
-    }
 }
 
 fn parse_denoiser(s: &str) -> Result<svo_core::Denoiser, String> {

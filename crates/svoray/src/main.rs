@@ -1,6 +1,7 @@
 //! `svoray`: the command line. Thin: it parses flags, calls the library crates and reports.
 //! Every failure prints `error: ...` with its causes and exits with status 2.
 
+mod backend;
 mod bench;
 mod cli;
 mod convert;

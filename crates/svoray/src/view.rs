@@ -10,7 +10,7 @@ use glam::Vec3;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
-use svo_core::{AtrousParams, Frame, GiSettings, Mode, RenderOptions};
+use svo_core::{AtrousParams, Frame, GiSettings, Mode, RenderOptions, Technique};
 use svo_gpu::{GpuDevice, GpuPathTracer, GpuRenderer, GpuScene, WindowTarget};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 use winit::application::ApplicationHandler;
@@ -19,22 +19,6 @@ use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::keyboard::{KeyCode, PhysicalKey};
 use winit::window::{Window, WindowId};
-
-/// What the window shows.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum ViewMode {
-    Direct(Mode),
-    Gi,
-}
-
-impl ViewMode {
-    fn name(self) -> &'static str {
-        match self {
-            ViewMode::Direct(m) => m.name(),
-            ViewMode::Gi => "gi",
-        }
-    }
-}
 
 /// The camera: orbiting the scene's centre (as `svoray render`'s orbit flags), or flying.
 #[derive(Clone, Copy, Debug)]
@@ -103,7 +87,7 @@ struct Viewer {
     scene: Scene,
     uploaded: GpuScene,
     cam: CameraState,
-    mode: ViewMode,
+    mode: Technique,
     denoise: bool,
     /// The path tracer of `gi`, bound to `uploaded`'s buffers: restarted when the view changes,
     /// rebuilt for a new size or scene.
@@ -165,11 +149,11 @@ impl Viewer {
         let cam = self.cam.camera();
         let start = Instant::now();
         let rgb = match self.mode {
-            ViewMode::Direct(mode) => {
+            Technique::Direct(mode) => {
                 let opts = RenderOptions { width: w, height: h, mode, ..Default::default() };
                 self.renderer.render_uploaded(&self.uploaded, &cam, &opts)?.frame.rgb
             }
-            ViewMode::Gi => {
+            Technique::PathTrace => {
                 if self.tracer.as_ref().is_none_or(|t| t.width() != w || t.height() != h) {
                     self.tracer =
                         Some(GpuPathTracer::new(self.gpu, &self.uploaded, &cam, w, h, GiSettings::default())?);
@@ -187,10 +171,10 @@ impl Viewer {
         self.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         self.frames += 1;
         let spp = match (&self.tracer, self.mode) {
-            (Some(t), ViewMode::Gi) => format!(" — {} spp", t.spp()),
+            (Some(t), Technique::PathTrace) => format!(" — {} spp", t.spp()),
             _ => String::new(),
         };
-        let denoise = if self.mode == ViewMode::Gi && self.denoise { " denoised" } else { "" };
+        let denoise = if self.mode == Technique::PathTrace && self.denoise { " denoised" } else { "" };
         let msg = self.message.as_deref().map_or(String::new(), |m| format!(" — {m}"));
         self.window.set_title(&format!(
             "svoray — {} — {}{denoise} — {:.1} ms ({:.0} fps){spp} — {}{msg}",
@@ -205,12 +189,12 @@ impl Viewer {
 
     fn key(&mut self, code: KeyCode) {
         let modes = [
-            (KeyCode::Digit1, ViewMode::Direct(Mode::Shaded)),
-            (KeyCode::Digit2, ViewMode::Direct(Mode::Steps)),
-            (KeyCode::Digit3, ViewMode::Direct(Mode::Normals)),
-            (KeyCode::Digit4, ViewMode::Gi),
-            (KeyCode::Digit5, ViewMode::Direct(Mode::Depth)),
-            (KeyCode::Digit6, ViewMode::Direct(Mode::Primary)),
+            (KeyCode::Digit1, Technique::Direct(Mode::Shaded)),
+            (KeyCode::Digit2, Technique::Direct(Mode::Steps)),
+            (KeyCode::Digit3, Technique::Direct(Mode::Normals)),
+            (KeyCode::Digit4, Technique::PathTrace),
+            (KeyCode::Digit5, Technique::Direct(Mode::Depth)),
+            (KeyCode::Digit6, Technique::Direct(Mode::Primary)),
         ];
         if let Some(&(_, m)) = modes.iter().find(|(k, _)| *k == code) {
             self.mode = m;
@@ -300,10 +284,7 @@ impl App {
         let target = WindowTarget::new(gpu, window.clone(), size.width, size.height)?;
         let uploaded = renderer.upload(&scene)?;
         let orbit = self.args.orbit.orbit(scene.extent, 45.0, size.width as f32 / size.height.max(1) as f32);
-        let mode = match self.args.mode.as_str() {
-            "gi" => ViewMode::Gi,
-            m => ViewMode::Direct(Mode::from_name(m).context("unknown mode")?),
-        };
+        let mode = self.args.mode;
         self.viewer = Some(Viewer {
             spec: self.args.scene.clone().unwrap_or_else(|| SceneSpec::default_scene().to_string()),
             window,
