@@ -2,6 +2,7 @@
 
 use crate::device::{GpuDevice, GpuError};
 use crate::scene::GpuScene;
+use crate::window::WindowTarget;
 use crate::{WORKGROUP, buffer_entry, compute_pipeline, render_body, shader};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
@@ -111,6 +112,91 @@ impl GpuRenderer {
         camera: &Camera,
         opts: &RenderOptions,
     ) -> Result<GpuFrame, GpuError> {
+        let device = &self.gpu.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let Recorded { mut enc, pixel_buf, linear_buf, queries, pixels, upload_ms, started } =
+            self.record(uploaded, camera, opts)?;
+        let staging = |label, size| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let pixel_read = staging("pixels readback", pixels * 4);
+        let linear_read = opts.linear.then(|| staging("linear readback", pixels * 12));
+        enc.copy_buffer_to_buffer(&pixel_buf, 0, &pixel_read, 0, pixels * 4);
+        if let Some(lr) = &linear_read {
+            enc.copy_buffer_to_buffer(&linear_buf, 0, lr, 0, pixels * 12);
+        }
+        let timestamps = queries.map(|(set, resolve)| {
+            let read = staging("timestamps readback", 16);
+            enc.resolve_query_set(&set, 0..2, &resolve, 0);
+            enc.copy_buffer_to_buffer(&resolve, 0, &read, 0, 16);
+            read
+        });
+        self.gpu.queue.submit([enc.finish()]);
+        self.check(scope, oom)?;
+        let read = |buf: &wgpu::Buffer| self.gpu.read_mapped(buf);
+        let packed = read(&pixel_read)?;
+        let (w, h) = (opts.width, opts.height);
+        let mut frame = Frame::new(w, h);
+        for (dst, src) in frame.rgb.chunks_exact_mut(3).zip(packed.chunks_exact(4)) {
+            dst.copy_from_slice(&src[..3]);
+        }
+        if let Some(lr) = &linear_read {
+            frame.linear = Some(bytemuck::cast_slice::<u8, f32>(&read(lr)?).to_vec());
+        }
+        let gpu_ms = match &timestamps {
+            Some(r) => {
+                let t = read(r)?;
+                let ts: &[u64] = bytemuck::cast_slice(&t);
+                let period = f64::from(self.gpu.queue.get_timestamp_period());
+                Some(ts[1].saturating_sub(ts[0]) as f64 * period / 1e6)
+            }
+            None => None,
+        };
+        frame.stats = FrameStats { rays: pixels, ..FrameStats::default() };
+        let dispatch_and_readback_ms = started.elapsed().as_secs_f64() * 1e3;
+        Ok(GpuFrame { frame, timings: GpuTimings { upload_ms, gpu_ms, dispatch_and_readback_ms } })
+    }
+
+    /// Renders one frame of a single-hit mode straight into a window: the compute pass writes
+    /// the pixel buffer that the window's blit pass reads, in one submission, with no readback
+    /// (except the presented pixels, with `screenshot`). The frame must have the window's size.
+    pub fn render_into(
+        &self,
+        uploaded: &GpuScene,
+        camera: &Camera,
+        opts: &RenderOptions,
+        target: &mut WindowTarget,
+        screenshot: bool,
+    ) -> Result<Option<Vec<u8>>, GpuError> {
+        let device = &self.gpu.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let recorded = self.record(uploaded, camera, &RenderOptions { linear: false, ..*opts })?;
+        let shot = target.present_pixels(&self.gpu, &recorded.pixel_buf, recorded.enc, screenshot);
+        self.check(scope, oom)?;
+        shot
+    }
+
+    /// Pops the error scopes of a frame.
+    fn check(&self, scope: wgpu::ErrorScopeGuard, oom: wgpu::ErrorScopeGuard) -> Result<(), GpuError> {
+        let err = |e: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e };
+        if let Some(e) = pollster::block_on(oom.pop()) {
+            return Err(err(format!("out of memory: {e}")));
+        }
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(err(e.to_string()));
+        }
+        Ok(())
+    }
+
+    /// Records a frame's compute pass: its buffers, bindings and an encoder not yet submitted.
+    fn record(&self, uploaded: &GpuScene, camera: &Camera, opts: &RenderOptions) -> Result<Recorded, GpuError> {
         let wgpu_err = |e: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e };
         svo_core::check_size(opts.width, opts.height)?;
         let basis = camera.basis(opts.width, opts.height).map_err(svo_core::RenderError::from)?;
@@ -124,8 +210,6 @@ impl GpuRenderer {
                 pixels * 12
             )));
         }
-        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let t0 = Instant::now();
         let (near, far) = depth_range(uploaded.extent, basis.eye());
         let sky = &opts.sky;
@@ -162,18 +246,8 @@ impl GpuRenderer {
                 mapped_at_creation: false,
             })
         };
-        let staging = |label, size| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        };
         let pixel_buf = out("pixels", pixels * 4);
         let linear_buf = out("linear", pixels * 12);
-        let pixel_read = staging("pixels readback", pixels * 4);
-        let linear_read = opts.linear.then(|| staging("linear readback", pixels * 12));
         let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("svoray render"),
             layout: &self.layout,
@@ -197,15 +271,15 @@ impl GpuRenderer {
                 usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
                 mapped_at_creation: false,
             });
-            (set, resolve, staging("timestamps readback", 16))
+            (set, resolve)
         });
         let upload_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let t1 = Instant::now();
+        let started = Instant::now();
         let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("svoray render") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("svoray render"),
-                timestamp_writes: queries.as_ref().map(|(set, _, _)| wgpu::ComputePassTimestampWrites {
+                timestamp_writes: queries.as_ref().map(|(set, _)| wgpu::ComputePassTimestampWrites {
                     query_set: set,
                     beginning_of_pass_write_index: Some(0),
                     end_of_pass_write_index: Some(1),
@@ -215,41 +289,19 @@ impl GpuRenderer {
             pass.set_bind_group(0, &bind, &[]);
             pass.dispatch_workgroups(w.div_ceil(WORKGROUP.0), h.div_ceil(WORKGROUP.1), 1);
         }
-        enc.copy_buffer_to_buffer(&pixel_buf, 0, &pixel_read, 0, pixels * 4);
-        if let Some(lr) = &linear_read {
-            enc.copy_buffer_to_buffer(&linear_buf, 0, lr, 0, pixels * 12);
-        }
-        if let Some((set, resolve, read)) = &queries {
-            enc.resolve_query_set(set, 0..2, resolve, 0);
-            enc.copy_buffer_to_buffer(resolve, 0, read, 0, 16);
-        }
-        self.gpu.queue.submit([enc.finish()]);
-        if let Some(e) = pollster::block_on(oom.pop()) {
-            return Err(wgpu_err(format!("out of memory: {e}")));
-        }
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(wgpu_err(e.to_string()));
-        }
-        let read = |buf: &wgpu::Buffer| self.gpu.read_mapped(buf);
-        let packed = read(&pixel_read)?;
-        let mut frame = Frame::new(w, h);
-        for (dst, src) in frame.rgb.chunks_exact_mut(3).zip(packed.chunks_exact(4)) {
-            dst.copy_from_slice(&src[..3]);
-        }
-        if let Some(lr) = &linear_read {
-            frame.linear = Some(bytemuck::cast_slice::<u8, f32>(&read(lr)?).to_vec());
-        }
-        let gpu_ms = match &queries {
-            Some((_, _, r)) => {
-                let t = read(r)?;
-                let ts: &[u64] = bytemuck::cast_slice(&t);
-                let period = f64::from(self.gpu.queue.get_timestamp_period());
-                Some(ts[1].saturating_sub(ts[0]) as f64 * period / 1e6)
-            }
-            None => None,
-        };
-        frame.stats = FrameStats { rays: pixels, ..FrameStats::default() };
-        let dispatch_and_readback_ms = t1.elapsed().as_secs_f64() * 1e3;
-        Ok(GpuFrame { frame, timings: GpuTimings { upload_ms, gpu_ms, dispatch_and_readback_ms } })
+        Ok(Recorded { enc, pixel_buf, linear_buf, queries, pixels, upload_ms, started })
     }
+}
+
+/// A frame's compute pass, recorded and not yet submitted.
+struct Recorded {
+    enc: wgpu::CommandEncoder,
+    /// Packed RGBA8 pixels, as the blit reads them.
+    pixel_buf: wgpu::Buffer,
+    linear_buf: wgpu::Buffer,
+    /// Timestamp queries and their resolve buffer.
+    queries: Option<(wgpu::QuerySet, wgpu::Buffer)>,
+    pixels: u64,
+    upload_ms: f64,
+    started: Instant,
 }

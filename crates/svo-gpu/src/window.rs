@@ -119,13 +119,41 @@ impl WindowTarget {
         }
     }
 
-    /// Shows an RGB8 frame of the surface's size. With `screenshot`, returns the RGB8 pixels read
-    /// back from the surface texture that was presented.
+    /// Shows an RGB8 frame of the surface's size (packed and uploaded first: frames made on
+    /// the CPU). With `screenshot`, returns the RGB8 pixels read back from the surface texture
+    /// that was presented.
     pub fn present(&mut self, gpu: &GpuDevice, rgb: &[u8], screenshot: bool) -> Result<Option<Vec<u8>>, GpuError> {
         let err = |reason: String| GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason };
         let (w, h) = self.size();
         if rgb.len() != (w * h * 3) as usize {
             return Err(err(format!("a frame of {} bytes for a {w}x{h} surface", rgb.len())));
+        }
+        let packed: Vec<u32> =
+            rgb.chunks_exact(3).map(|p| u32::from(p[0]) | u32::from(p[1]) << 8 | u32::from(p[2]) << 16).collect();
+        let pixels = gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("frame"),
+            contents: bytemuck::cast_slice(&packed),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("present") });
+        self.present_pixels(gpu, &pixels, enc, screenshot)
+    }
+
+    /// Shows a GPU buffer of packed RGBA8 pixels of the surface's size (as the render pass
+    /// writes them), blitting it in `enc` after whatever `enc` already holds, then submitting and
+    /// presenting: a frame rendered on the GPU never leaves it. With `screenshot`, returns the
+    /// presented pixels.
+    pub fn present_pixels(
+        &mut self,
+        gpu: &GpuDevice,
+        pixels: &wgpu::Buffer,
+        mut enc: wgpu::CommandEncoder,
+        screenshot: bool,
+    ) -> Result<Option<Vec<u8>>, GpuError> {
+        let err = |reason: String| GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason };
+        let (w, h) = self.size();
+        if pixels.size() < u64::from(w) * u64::from(h) * 4 {
+            return Err(err(format!("a frame of {} bytes for a {w}x{h} surface", pixels.size())));
         }
         let frame = match self.surface.get_current_texture() {
             wgpu::CurrentSurfaceTexture::Success(t) | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,
@@ -136,13 +164,6 @@ impl WindowTarget {
             other => return Err(err(format!("cannot get the window's next frame: {other:?}"))),
         };
         let device = &gpu.device;
-        let packed: Vec<u32> =
-            rgb.chunks_exact(3).map(|p| u32::from(p[0]) | u32::from(p[1]) << 8 | u32::from(p[2]) << 16).collect();
-        let pixels = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("frame"),
-            contents: bytemuck::cast_slice(&packed),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
         let srgb_surface = u32::from(self.config.format.is_srgb());
         let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("blit"),
@@ -158,7 +179,6 @@ impl WindowTarget {
             ],
         });
         let view = frame.texture.create_view(&wgpu::TextureViewDescriptor::default());
-        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("present") });
         {
             let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("blit"),

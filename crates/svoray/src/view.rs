@@ -99,6 +99,8 @@ struct Viewer {
     cursor: Option<(f64, f64)>,
     last_frame: Instant,
     frame_ms: f64,
+    /// Every frame's time, for the summary `--frames` prints.
+    times: Vec<f64>,
     frames: u32,
     message: Option<String>,
     /// The memory budget dropped files are built within.
@@ -148,10 +150,11 @@ impl Viewer {
         let (w, h) = self.target.size();
         let cam = self.cam.camera();
         let start = Instant::now();
-        let rgb = match self.mode {
+        let shot = match self.mode {
             Technique::Direct(mode) => {
+                // Rendered into the window's pixel buffer on the GPU: no readback, no upload.
                 let opts = RenderOptions { width: w, height: h, mode, ..Default::default() };
-                self.renderer.render_uploaded(&self.uploaded, &cam, &opts)?.frame.rgb
+                self.renderer.render_into(&self.uploaded, &cam, &opts, &mut self.target, screenshot)?
             }
             Technique::PathTrace => {
                 if self.tracer.as_ref().is_none_or(|t| t.width() != w || t.height() != h) {
@@ -164,11 +167,12 @@ impl Viewer {
                 let t = self.tracer.as_mut().expect("made above");
                 t.add_sample();
                 let radiance = if self.denoise { t.denoised(&AtrousParams::default())? } else { t.radiance()? };
-                Frame::from_radiance(w, h, &radiance, false).rgb
+                let rgb = Frame::from_radiance(w, h, &radiance, false).rgb;
+                self.target.present(self.gpu, &rgb, screenshot)?
             }
         };
-        let shot = self.target.present(self.gpu, &rgb, screenshot)?;
         self.frame_ms = start.elapsed().as_secs_f64() * 1e3;
+        self.times.push(self.frame_ms);
         self.frames += 1;
         let spp = match (&self.tracer, self.mode) {
             (Some(t), Technique::PathTrace) => format!(" — {} spp", t.spp()),
@@ -303,6 +307,7 @@ impl App {
             cursor: None,
             last_frame: Instant::now(),
             frame_ms: 0.0,
+            times: Vec::new(),
             frames: 0,
             message: None,
             budget: self.budget,
@@ -399,6 +404,19 @@ impl ApplicationHandler for App {
                     Err(e) => return self.fail(el, e),
                 }
                 if last {
+                    let mut ms = v.times.clone();
+                    ms.sort_by(f64::total_cmp);
+                    if let Some(median) = ms.get(ms.len() / 2) {
+                        println!(
+                            "{} frames of {} at {}x{}: median {median:.2} ms, min {:.2} ms (frame and present, {})",
+                            ms.len(),
+                            v.mode.name(),
+                            v.target.size().0,
+                            v.target.size().1,
+                            ms[0],
+                            v.gpu.summary.label()
+                        );
+                    }
                     el.exit();
                 }
             }
