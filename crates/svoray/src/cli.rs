@@ -144,9 +144,10 @@ pub struct ViewArgs {
     /// Denoise gi while it converges (key N toggles).
     #[arg(long)]
     pub denoise: bool,
-    /// The GPU adapter: any part of its name.
-    #[arg(long)]
-    pub adapter: Option<String>,
+    /// Where frames are drawn: the same rule as render's (auto: a hardware GPU, else the CPU
+    /// into the window).
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// The orbit around the scene's centre.
     #[command(flatten)]
     pub orbit: OrbitArgs,

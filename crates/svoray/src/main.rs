@@ -10,6 +10,7 @@ mod output;
 mod plot;
 mod render;
 mod view;
+mod view_draw;
 
 use clap::Parser;
 use std::process::ExitCode;

@@ -5,13 +5,13 @@
 //! exits, for tests.
 
 use crate::cli::ViewArgs;
+use crate::view_draw::Drawer;
 use anyhow::{Context, Result, bail};
 use glam::Vec3;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
-use svo_core::{AtrousParams, Frame, GiSettings, Mode, RenderOptions, Technique};
-use svo_gpu::{GpuDevice, GpuPathTracer, GpuRenderer, GpuScene, WindowTarget};
+use svo_core::{Frame, Mode, Technique};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 use winit::application::ApplicationHandler;
 use winit::dpi::PhysicalSize;
@@ -81,17 +81,12 @@ struct Viewer {
     /// The scene as named on the command line (or dropped), for printed camera flags.
     spec: String,
     window: Arc<Window>,
-    gpu: &'static GpuDevice,
-    renderer: &'static GpuRenderer,
-    target: WindowTarget,
-    scene: Scene,
-    uploaded: GpuScene,
+    /// How frames reach the window: the GPU renderer, or the CPU one.
+    draw: Drawer,
+    scene: Arc<Scene>,
     cam: CameraState,
     mode: Technique,
     denoise: bool,
-    /// The path tracer of `gi`, bound to `uploaded`'s buffers: restarted when the view changes,
-    /// rebuilt for a new size or scene.
-    tracer: Option<GpuPathTracer<'static>>,
     /// The view changed since gi last accumulated.
     restart: bool,
     keys: std::collections::HashSet<KeyCode>,
@@ -114,13 +109,11 @@ impl Viewer {
     }
 
     fn load(&mut self, path: PathBuf) {
-        match svo_scene::load_with(&SceneSpec::File(path.clone()), &self.budget).map_err(anyhow::Error::from).and_then(
-            |s| {
-                let up = self.renderer.upload(&s)?;
-                Ok((s, up))
-            },
-        ) {
-            Ok((s, up)) => {
+        match svo_scene::load_with(&SceneSpec::File(path.clone()), &self.budget)
+            .map_err(anyhow::Error::from)
+            .and_then(|s| self.draw.take(Arc::new(s)))
+        {
+            Ok(s) => {
                 self.spec = path.display().to_string();
                 let size = self.window.inner_size();
                 let (yaw, pitch) = (Orbit::default().yaw_deg, Orbit::default().pitch_deg);
@@ -133,10 +126,7 @@ impl Viewer {
                 );
                 self.cam = CameraState::new(&s, Orbit { dist, ..Orbit::default() }, self.cam.fov);
                 self.scene = s;
-                self.uploaded = up;
                 self.message = None;
-                // The path tracer is bound to the old scene's buffers.
-                self.tracer = None;
             }
             Err(e) => {
                 eprintln!("error: {e:#}");
@@ -147,35 +137,16 @@ impl Viewer {
 
     /// Renders one frame into the window; returns the presented pixels when asked.
     fn frame(&mut self, screenshot: bool) -> Result<Option<Vec<u8>>> {
-        let (w, h) = self.target.size();
         let cam = self.cam.camera();
         let start = Instant::now();
-        let shot = match self.mode {
-            Technique::Direct(mode) => {
-                // Rendered into the window's pixel buffer on the GPU: no readback, no upload.
-                let opts = RenderOptions { width: w, height: h, mode, ..Default::default() };
-                self.renderer.render_into(&self.uploaded, &cam, &opts, &mut self.target, screenshot)?
-            }
-            Technique::PathTrace => {
-                if self.tracer.as_ref().is_none_or(|t| t.width() != w || t.height() != h) {
-                    self.tracer =
-                        Some(GpuPathTracer::new(self.gpu, &self.uploaded, &cam, w, h, GiSettings::default())?);
-                } else if self.restart {
-                    self.tracer.as_mut().expect("checked above").restart(&cam, GiSettings::default().seed)?;
-                }
-                self.restart = false;
-                let t = self.tracer.as_mut().expect("made above");
-                t.add_sample();
-                let radiance = if self.denoise { t.denoised(&AtrousParams::default())? } else { t.radiance()? };
-                let rgb = Frame::from_radiance(w, h, &radiance, false).rgb;
-                self.target.present(self.gpu, &rgb, screenshot)?
-            }
-        };
+        let restart = std::mem::take(&mut self.restart);
+        let size = self.window.inner_size();
+        let shot = self.draw.frame(&self.scene, &cam, self.mode, self.denoise, restart, screenshot, size)?;
         self.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         self.times.push(self.frame_ms);
         self.frames += 1;
-        let spp = match (&self.tracer, self.mode) {
-            (Some(t), Technique::PathTrace) => format!(" — {} spp", t.spp()),
+        let spp = match (self.draw.spp(), self.mode) {
+            (Some(n), Technique::PathTrace) => format!(" — {n} spp"),
             _ => String::new(),
         };
         let denoise = if self.mode == Technique::PathTrace && self.denoise { " denoised" } else { "" };
@@ -186,7 +157,7 @@ impl Viewer {
             self.mode.name(),
             self.frame_ms,
             1e3 / self.frame_ms.max(1e-3),
-            self.gpu.summary.label()
+            self.draw.label()
         ));
         Ok(shot)
     }
@@ -218,7 +189,7 @@ impl Viewer {
             KeyCode::KeyP => println!("svoray render {} {}", self.spec, self.cam.flags()),
             KeyCode::F12 => match self.frame(true) {
                 Ok(Some(rgb)) => {
-                    let (w, h) = self.target.size();
+                    let (w, h) = self.draw.size();
                     let name = format!("svoray-{}.png", std::process::id() as u64 * 1000 + u64::from(self.frames));
                     match image::save_buffer(&name, &rgb, w, h, image::ColorType::Rgb8) {
                         Ok(()) => println!("saved {name}"),
@@ -278,29 +249,19 @@ impl App {
             .with_title(format!("svoray — {}", scene.name))
             .with_inner_size(PhysicalSize::new(w, h));
         let window = Arc::new(el.create_window(attrs).context("cannot open a window")?);
-        // One device for the program's life: the renderer, the path tracer and the surface share it.
-        let renderer: &'static GpuRenderer = Box::leak(Box::new(GpuRenderer::new(
-            GpuDevice::open(self.args.adapter.as_deref())
-                .context("svoray view draws with the GPU renderer and needs a GPU adapter")?,
-        )?));
-        let gpu = renderer.device();
         let size = window.inner_size();
-        let target = WindowTarget::new(gpu, window.clone(), size.width, size.height)?;
-        let uploaded = renderer.upload(&scene)?;
+        let scene = Arc::new(scene);
+        let draw = Drawer::open(&self.args.device, window.clone(), &scene)?;
         let orbit = self.args.orbit.orbit(scene.extent, 45.0, size.width as f32 / size.height.max(1) as f32);
         let mode = self.args.mode;
         self.viewer = Some(Viewer {
             spec: self.args.scene.clone().unwrap_or_else(|| SceneSpec::default_scene().to_string()),
             window,
-            gpu,
-            renderer,
-            target,
+            draw,
             cam: CameraState::new(&scene, orbit, 45.0),
             scene,
-            uploaded,
             mode,
             denoise: self.args.denoise,
-            tracer: None,
             restart: false,
             keys: Default::default(),
             drag: None,
@@ -335,7 +296,7 @@ impl ApplicationHandler for App {
         match event {
             WindowEvent::CloseRequested => el.exit(),
             WindowEvent::Resized(size) => {
-                v.target.resize(v.gpu, size.width, size.height);
+                v.draw.resize(size.width, size.height);
                 v.invalidate();
             }
             WindowEvent::DroppedFile(path) => v.load(path),
@@ -391,7 +352,7 @@ impl ApplicationHandler for App {
                 let shot = last && self.args.screenshot.is_some();
                 match v.frame(shot) {
                     Ok(Some(rgb)) => {
-                        let (w, h) = v.target.size();
+                        let (w, h) = v.draw.size();
                         let path = self.args.screenshot.clone().expect("asked for");
                         let mut shot = Frame::new(w, h);
                         shot.rgb = rgb;
@@ -411,10 +372,10 @@ impl ApplicationHandler for App {
                             "{} frames of {} at {}x{}: median {median:.2} ms, min {:.2} ms (frame and present, {})",
                             ms.len(),
                             v.mode.name(),
-                            v.target.size().0,
-                            v.target.size().1,
+                            v.draw.size().0,
+                            v.draw.size().1,
                             ms[0],
-                            v.gpu.summary.label()
+                            v.draw.label()
                         );
                     }
                     el.exit();
