@@ -5,8 +5,9 @@ use glam::Vec3;
 /// sRGB byte to linear.
 #[inline]
 pub fn srgb_to_linear(c: u8) -> f32 {
+    use crate::contract::{SRGB_GAMMA, SRGB_KNEE, SRGB_OFFSET, SRGB_SLOPE};
     let c = c as f32 / 255.0;
-    if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
+    if c <= SRGB_KNEE { c / SRGB_SLOPE } else { ((c + SRGB_OFFSET) / (1.0 + SRGB_OFFSET)).powf(SRGB_GAMMA) }
 }
 
 /// Linear (clamped to [0, 1]) to an sRGB byte.

@@ -2,9 +2,109 @@
 //! and emitted by [`wgsl`] into `svo-gpu/shaders/generated/contract.wgsl`, which every GPU pass
 //! includes after the format constants (`svo-gpu`'s staleness test fails when the checked-in
 //! file differs; `SVORAY_BLESS=1` rewrites it). Mode ids, material kinds, the ray offset, the
-//! shaded mode's sky weight and the luminance weights; the CPU renderer uses the same constants.
+//! shaded mode's sky weight, the luminance weights and the sRGB curve; the CPU renderer uses
+//! the same constants. And [`FrameConstants`], the block every pass binds first: declared once
+//! here in Rust, emitted as a WGSL struct from its field table (whose offsets come from the Rust
+//! struct itself; svo-gpu's tests check naga lays the WGSL struct out at the same offsets).
 
-use crate::Mode;
+use crate::{Mode, Sky};
+use std::mem::offset_of;
+use svo_scene::CameraBasis;
+
+/// What every GPU pass knows of the frame: the camera, the image size, the octree's depth, the
+/// sun and the sky. 128 bytes, as WGSL's uniform layout rules place it (each `vec3` on 16 bytes,
+/// followed by one 4-byte scalar).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct FrameConstants {
+    /// Camera position.
+    pub eye: [f32; 3],
+    /// Tangent of half the vertical field of view.
+    pub tan_half: f32,
+    /// Unit view direction.
+    pub forward: [f32; 3],
+    /// Width over height.
+    pub aspect: f32,
+    /// Unit right vector of the image plane.
+    pub right: [f32; 3],
+    /// Image width.
+    pub width: u32,
+    /// Unit up vector of the image plane.
+    pub up: [f32; 3],
+    /// Image height.
+    pub height: u32,
+    /// Unit direction towards the sun.
+    pub sun_dir: [f32; 3],
+    /// The octree's depth.
+    pub depth: u32,
+    /// Sun irradiance.
+    pub sun: [f32; 3],
+    /// Unused.
+    pub pad0: u32,
+    /// Sky at the zenith.
+    pub zenith: [f32; 3],
+    /// Unused.
+    pub pad1: u32,
+    /// Sky at the horizon.
+    pub horizon: [f32; 3],
+    /// Unused.
+    pub pad2: u32,
+}
+const _: () = assert!(std::mem::size_of::<FrameConstants>() == 128);
+
+impl FrameConstants {
+    /// The block for a camera basis, a sky and an octree of `depth`.
+    pub fn new(basis: &CameraBasis, sky: &Sky, depth: u32) -> Self {
+        FrameConstants {
+            eye: basis.eye().to_array(),
+            tan_half: basis.tan_half(),
+            forward: basis.forward().to_array(),
+            aspect: basis.aspect(),
+            right: basis.right().to_array(),
+            width: basis.width(),
+            up: basis.up().to_array(),
+            height: basis.height(),
+            sun_dir: sky.sun_dir.normalize_or(glam::Vec3::Z).to_array(),
+            depth,
+            sun: sky.sun.to_array(),
+            zenith: sky.zenith.to_array(),
+            horizon: sky.horizon.to_array(),
+            ..Default::default()
+        }
+    }
+
+    /// Moves the camera: a new basis (of the same image size); sun, sky and depth kept.
+    pub fn set_camera(&mut self, basis: &CameraBasis) {
+        self.eye = basis.eye().to_array();
+        self.tan_half = basis.tan_half();
+        self.forward = basis.forward().to_array();
+        self.aspect = basis.aspect();
+        self.right = basis.right().to_array();
+        self.up = basis.up().to_array();
+        self.width = basis.width();
+        self.height = basis.height();
+    }
+}
+
+/// [`FrameConstants`]' fields: name, WGSL type, offset in the Rust struct.
+pub const FRAME_FIELDS: [(&str, &str, usize); 16] = [
+    ("eye", "vec3<f32>", offset_of!(FrameConstants, eye)),
+    ("tan_half", "f32", offset_of!(FrameConstants, tan_half)),
+    ("forward", "vec3<f32>", offset_of!(FrameConstants, forward)),
+    ("aspect", "f32", offset_of!(FrameConstants, aspect)),
+    ("right", "vec3<f32>", offset_of!(FrameConstants, right)),
+    ("width", "u32", offset_of!(FrameConstants, width)),
+    ("up", "vec3<f32>", offset_of!(FrameConstants, up)),
+    ("height", "u32", offset_of!(FrameConstants, height)),
+    ("sun_dir", "vec3<f32>", offset_of!(FrameConstants, sun_dir)),
+    ("depth", "u32", offset_of!(FrameConstants, depth)),
+    ("sun", "vec3<f32>", offset_of!(FrameConstants, sun)),
+    ("pad0", "u32", offset_of!(FrameConstants, pad0)),
+    ("zenith", "vec3<f32>", offset_of!(FrameConstants, zenith)),
+    ("pad1", "u32", offset_of!(FrameConstants, pad1)),
+    ("horizon", "vec3<f32>", offset_of!(FrameConstants, horizon)),
+    ("pad2", "u32", offset_of!(FrameConstants, pad2)),
+];
 
 /// How far new rays start off a surface, in voxels (shadow rays, scattered rays).
 pub const RAY_EPS: f32 = 1e-3;
@@ -12,6 +112,14 @@ pub const RAY_EPS: f32 = 1e-3;
 pub const LUMINANCE: [f32; 3] = [0.2126, 0.7152, 0.0722];
 /// Weight of the sky's ambient term in the `shaded` mode.
 pub const SKY_AMBIENT: f32 = 0.55;
+/// The sRGB curve: below this encoded value it is linear...
+pub const SRGB_KNEE: f32 = 0.04045;
+/// ... with this slope (encoded over linear);
+pub const SRGB_SLOPE: f32 = 12.92;
+/// above it, `((c + SRGB_OFFSET) / (1 + SRGB_OFFSET)) ^ SRGB_GAMMA`.
+pub const SRGB_OFFSET: f32 = 0.055;
+/// The curve's exponent.
+pub const SRGB_GAMMA: f32 = 2.4;
 
 /// A material's kind as the GPU's material table stores it (the first float of its record).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -61,6 +169,15 @@ pub fn wgsl() -> String {
     out += &format!("const SKY_AMBIENT: f32 = {:?};\n", SKY_AMBIENT);
     let [r, g, b] = LUMINANCE;
     out += &format!("fn luminance(c: vec3<f32>) -> f32 {{\n    return dot(c, vec3<f32>({r:?}, {g:?}, {b:?}));\n}}\n");
+    out += &format!(
+        "fn srgb_to_linear(c: f32) -> f32 {{\n    if c <= {SRGB_KNEE:?} {{\n        return c / {SRGB_SLOPE:?};\n    }}\n    return pow((c + {SRGB_OFFSET:?}) / {:?}, {SRGB_GAMMA:?});\n}}\n",
+        1.0 + SRGB_OFFSET
+    );
+    out += "// The frame block every pass binds first (svo_core::contract::FrameConstants).\nstruct FrameConstants {\n";
+    for (name, ty, _) in FRAME_FIELDS {
+        out += &format!("    {name}: {ty},\n");
+    }
+    out += "}\n";
     out
 }
 

@@ -1,11 +1,5 @@
-// Helpers shared by render.wgsl and gi.wgsl (crates/svo-cpu/src/color.rs on the CPU).
-
-fn srgb_to_linear(c: f32) -> f32 {
-    if c <= 0.04045 {
-        return c / 12.92;
-    }
-    return pow((c + 0.055) / 1.055, 2.4);
-}
+// Helpers shared by render.wgsl and gi.wgsl (svo-core's color.rs on the CPU; srgb_to_linear
+// comes from the generated contract).
 
 // The linear colour of a voxel cell's sRGB payload.
 fn voxel_albedo(cell: u32) -> vec3<f32> {

@@ -5,28 +5,17 @@
 // Expects format.wgsl, common.wgsl and traverse.wgsl.
 
 struct GiParams {
-    eye: vec3<f32>,
-    tan_half: f32,
-    forward: vec3<f32>,
-    aspect: f32,
-    right: vec3<f32>,
-    sun_cos: f32,
-    up: vec3<f32>,
-    absorption_length: f32,
-    sun_dir: vec3<f32>,
-    seed: u32,
-    sun: vec3<f32>,
-    width: u32,
-    zenith: vec3<f32>,
-    height: u32,
-    horizon: vec3<f32>,
-    depth: u32,
+    frame: FrameConstants,
     sun_radiance: vec3<f32>,
+    sun_cos: f32,
+    absorption_length: f32,
+    seed: u32,
     max_bounces: u32,
     russian_roulette: u32,
     sample_index: u32,
     pad0: u32,
     pad1: u32,
+    pad2: u32,
 }
 
 @group(0) @binding(0) var<storage, read> cells: array<u32>;
@@ -58,13 +47,13 @@ fn rand() -> f32 {
 
 fn background(dir: vec3<f32>) -> vec3<f32> {
     let t = sqrt(clamp(normalize(dir).z, 0.0, 1.0));
-    return gp.horizon + (gp.zenith - gp.horizon) * t;
+    return gp.frame.horizon + (gp.frame.zenith - gp.frame.horizon) * t;
 }
 
 fn sky(dir: vec3<f32>, with_sun: bool) -> vec3<f32> {
     let d = normalize(dir);
     var l = background(d);
-    if with_sun && dot(d, gp.sun_dir) >= gp.sun_cos {
+    if with_sun && dot(d, gp.frame.sun_dir) >= gp.sun_cos {
         l += gp.sun_radiance;
     }
     return l;
@@ -149,11 +138,11 @@ fn trace_exit(o: vec3<f32>, d: vec3<f32>, id: u32) -> Exit {
     var e: Exit;
     e.ok = false;
     e.entered = false;
-    let s = setup(o, d, 0.0, BIG, gp.depth);
+    let s = setup(o, d, 0.0, BIG, gp.frame.depth);
     if !s.ok {
         return e;
     }
-    let r = march(s, gp.depth, STOP_LEAVING, id);
+    let r = march(s, gp.frame.depth, STOP_LEAVING, id);
     if r.kind == BEYOND {
         return e;
     }
@@ -164,7 +153,7 @@ fn trace_exit(o: vec3<f32>, d: vec3<f32>, id: u32) -> Exit {
         if is_voxel(r.cell) {
             e.entered = true;
             e.cell = r.cell;
-            e.coord = voxel_coord(r.pos, s.mirror, gp.depth);
+            e.coord = voxel_coord(r.pos, s.mirror, gp.frame.depth);
         }
     } else {
         e.normal = axis_normal(r.axis, s.mirror, 1.0);
@@ -174,17 +163,17 @@ fn trace_exit(o: vec3<f32>, d: vec3<f32>, id: u32) -> Exit {
 
 @compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if gid.x >= gp.width || gid.y >= gp.height {
+    if gid.x >= gp.frame.width || gid.y >= gp.frame.height {
         return;
     }
-    let i = gid.y * gp.width + gid.x;
+    let i = gid.y * gp.frame.width + gid.x;
     rng_state = pcg(i ^ pcg(gp.sample_index ^ pcg(gp.seed)));
     let px = f32(gid.x) + rand();
     let py = f32(gid.y) + rand();
-    let sx = (2.0 * px / f32(gp.width) - 1.0) * gp.tan_half * gp.aspect;
-    let sy = (1.0 - 2.0 * py / f32(gp.height)) * gp.tan_half;
-    let d0 = gp.forward + gp.right * sx + gp.up * sy;
-    var ro = gp.eye;
+    let sx = (2.0 * px / f32(gp.frame.width) - 1.0) * gp.frame.tan_half * gp.frame.aspect;
+    let sy = (1.0 - 2.0 * py / f32(gp.frame.height)) * gp.frame.tan_half;
+    let d0 = gp.frame.forward + gp.frame.right * sx + gp.frame.up * sy;
+    var ro = gp.frame.eye;
     var rd = d0 * (1.0 / length(d0));
 
     var radiance = vec3<f32>(0.0);
@@ -203,7 +192,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             h = ph;
             pending = false;
         } else {
-            h = trace(ro, rd, 0.0, BIG, gp.depth);
+            h = trace(ro, rd, 0.0, BIG, gp.frame.depth);
         }
         if !h.hit {
             radiance += throughput * sky(rd, specular);
@@ -305,9 +294,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         if !scattered {
             let origin = p + n * RAY_EPS;
-            let c = dot(n, gp.sun_dir);
-            if c > 0.0 && !occluded(origin, gp.sun_dir, BIG, gp.depth) {
-                radiance += throughput * albedo * (gp.sun * (c / PI));
+            let c = dot(n, gp.frame.sun_dir);
+            if c > 0.0 && !occluded(origin, gp.frame.sun_dir, BIG, gp.frame.depth) {
+                radiance += throughput * albedo * (gp.frame.sun * (c / PI));
             }
             throughput *= albedo;
             ro = origin;

@@ -2,26 +2,11 @@
 // Expects format.wgsl, common.wgsl and traverse.wgsl.
 
 struct Params {
-    eye: vec3<f32>,
-    tan_half: f32,
-    forward: vec3<f32>,
-    aspect: f32,
-    right: vec3<f32>,
+    frame: FrameConstants,
     near: f32,
-    up: vec3<f32>,
     far: f32,
-    sun_dir: vec3<f32>,
     steps_scale: f32,
-    sun: vec3<f32>,
-    width: u32,
-    zenith: vec3<f32>,
-    height: u32,
-    horizon: vec3<f32>,
-    depth: u32,
     mode: u32,
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
 }
 
 @group(0) @binding(0) var<storage, read> cells: array<u32>;
@@ -61,7 +46,7 @@ fn turbo(t0: f32) -> vec3<u32> {
 
 fn background(dir: vec3<f32>) -> vec3<f32> {
     let t = sqrt(clamp(normalize(dir).z, 0.0, 1.0));
-    return params.horizon + (params.zenith - params.horizon) * t;
+    return params.frame.horizon + (params.frame.zenith - params.frame.horizon) * t;
 }
 
 fn pack(c: vec3<u32>) -> u32 {
@@ -70,16 +55,16 @@ fn pack(c: vec3<u32>) -> u32 {
 
 @compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if gid.x >= params.width || gid.y >= params.height {
+    if gid.x >= params.frame.width || gid.y >= params.frame.height {
         return;
     }
-    let i = gid.y * params.width + gid.x;
-    let sx = (2.0 * (f32(gid.x) + 0.5) / f32(params.width) - 1.0) * params.tan_half * params.aspect;
-    let sy = (1.0 - 2.0 * (f32(gid.y) + 0.5) / f32(params.height)) * params.tan_half;
-    let d0 = params.forward + params.right * sx + params.up * sy;
+    let i = gid.y * params.frame.width + gid.x;
+    let sx = (2.0 * (f32(gid.x) + 0.5) / f32(params.frame.width) - 1.0) * params.frame.tan_half * params.frame.aspect;
+    let sy = (1.0 - 2.0 * (f32(gid.y) + 0.5) / f32(params.frame.height)) * params.frame.tan_half;
+    let d0 = params.frame.forward + params.frame.right * sx + params.frame.up * sy;
     let dir = d0 * (1.0 / length(d0));
-    let o = params.eye;
-    let h = trace(o, dir, 0.0, BIG, params.depth);
+    let o = params.frame.eye;
+    let h = trace(o, dir, 0.0, BIG, params.frame.depth);
     var rgb = vec3<u32>(0u);
     var lin = vec3<f32>(0.0);
     switch params.mode {
@@ -130,14 +115,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                 let glow = albedo * emission[(h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE];
                 let n = h.normal;
                 if all(n == vec3<f32>(0.0)) {
-                    radiance = albedo * params.zenith + glow;
+                    radiance = albedo * params.frame.zenith + glow;
                 } else {
-                    let ndl = dot(n, params.sun_dir);
-                    var light = (params.zenith * (0.5 + 0.5 * n.z) + params.horizon * (0.5 - 0.5 * n.z)) * SKY_AMBIENT;
+                    let ndl = dot(n, params.frame.sun_dir);
+                    var light = (params.frame.zenith * (0.5 + 0.5 * n.z) + params.frame.horizon * (0.5 - 0.5 * n.z)) * SKY_AMBIENT;
                     if ndl > 0.0 {
                         let p = hit_point(o, dir, h) + n * RAY_EPS;
-                        if !occluded(p, params.sun_dir, BIG, params.depth) {
-                            light += params.sun * ndl;
+                        if !occluded(p, params.frame.sun_dir, BIG, params.frame.depth) {
+                            light += params.frame.sun * ndl;
                         }
                     }
                     radiance = albedo * light + glow;

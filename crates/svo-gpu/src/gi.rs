@@ -9,47 +9,25 @@ use crate::{
 };
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
+use svo_core::contract::FrameConstants;
 use svo_core::{ABSORPTION_LENGTH, AtrousParams, Features, GiSettings, SUN_COS};
-use svo_scene::{Camera, CameraBasis};
+use svo_scene::Camera;
 use wgpu::util::DeviceExt;
 
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 struct GiParams {
-    eye: [f32; 3],
-    tan_half: f32,
-    forward: [f32; 3],
-    aspect: f32,
-    right: [f32; 3],
-    sun_cos: f32,
-    up: [f32; 3],
-    absorption_length: f32,
-    sun_dir: [f32; 3],
-    seed: u32,
-    sun: [f32; 3],
-    width: u32,
-    zenith: [f32; 3],
-    height: u32,
-    horizon: [f32; 3],
-    depth: u32,
+    frame: FrameConstants,
     sun_radiance: [f32; 3],
+    sun_cos: f32,
+    absorption_length: f32,
+    seed: u32,
     max_bounces: u32,
     russian_roulette: u32,
     sample_index: u32,
-    pad: [u32; 2],
+    pad: [u32; 3],
 }
-const _: () = assert!(std::mem::size_of::<GiParams>() == 160);
-
-impl GiParams {
-    fn set_camera(&mut self, basis: &CameraBasis) {
-        self.eye = basis.eye().to_array();
-        self.tan_half = basis.tan_half();
-        self.forward = basis.forward().to_array();
-        self.aspect = basis.aspect();
-        self.right = basis.right().to_array();
-        self.up = basis.up().to_array();
-    }
-}
+const _: () = assert!(std::mem::size_of::<GiParams>() == 176);
 
 /// The shader's 32-bit seed from the settings' 64-bit one.
 fn fold_seed(seed: u64) -> u32 {
@@ -172,31 +150,17 @@ impl<'a> GpuPathTracer<'a> {
         }
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let sky = settings.sky;
-        let sun_dir = sky.sun_dir.normalize_or(Vec3::Z);
-        let mut params = GiParams {
-            eye: [0.0; 3],
-            tan_half: 0.0,
-            forward: [0.0; 3],
-            aspect: 0.0,
-            right: [0.0; 3],
-            sun_cos: SUN_COS,
-            up: [0.0; 3],
-            absorption_length: ABSORPTION_LENGTH,
-            sun_dir: sun_dir.to_array(),
-            seed: fold_seed(settings.seed),
-            sun: sky.sun.to_array(),
-            width,
-            zenith: sky.zenith.to_array(),
-            height,
-            horizon: sky.horizon.to_array(),
-            depth: scene.depth,
+        let params = GiParams {
+            frame: FrameConstants::new(&basis, &sky, scene.depth),
             sun_radiance: (sky.sun / (2.0 * std::f32::consts::PI * (1.0 - SUN_COS))).to_array(),
+            sun_cos: SUN_COS,
+            absorption_length: ABSORPTION_LENGTH,
+            seed: fold_seed(settings.seed),
             max_bounces: settings.max_bounces,
             russian_roulette: u32::from(settings.russian_roulette),
             sample_index: 0,
-            pad: [0; 2],
+            pad: [0; 3],
         };
-        params.set_camera(&basis);
         let init = |label, contents: &[u8], usage| {
             device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
         };
@@ -256,9 +220,9 @@ impl<'a> GpuPathTracer<'a> {
     /// pipeline and buffers: what a viewer does when the view changes.
     pub fn restart(&mut self, camera: &Camera, seed: u64) -> Result<(), GpuError> {
         let basis = camera
-            .basis(self.params.width, self.params.height)
+            .basis(self.params.frame.width, self.params.frame.height)
             .map_err(|e| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e.to_string() })?;
-        self.params.set_camera(&basis);
+        self.params.frame.set_camera(&basis);
         self.params.seed = fold_seed(seed);
         let mut enc =
             self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gi restart") });
@@ -276,12 +240,12 @@ impl<'a> GpuPathTracer<'a> {
 
     /// Image width.
     pub fn width(&self) -> u32 {
-        self.params.width
+        self.params.frame.width
     }
 
     /// Image height.
     pub fn height(&self) -> u32 {
-        self.params.height
+        self.params.frame.height
     }
 
     /// Queues one more sample per pixel.
@@ -295,8 +259,8 @@ impl<'a> GpuPathTracer<'a> {
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &self.bind, &[]);
             pass.dispatch_workgroups(
-                self.params.width.div_ceil(WORKGROUP.0),
-                self.params.height.div_ceil(WORKGROUP.1),
+                self.params.frame.width.div_ceil(WORKGROUP.0),
+                self.params.frame.height.div_ceil(WORKGROUP.1),
                 1,
             );
         }
@@ -352,7 +316,7 @@ impl<'a> GpuPathTracer<'a> {
         let device = &self.gpu.device;
         let err = |reason: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason };
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let (w, h) = (self.params.width, self.params.height);
+        let (w, h) = (self.params.frame.width, self.params.frame.height);
         let pixels = u64::from(w) * u64::from(h);
         let AtrousKit { layout, prepare, filter, finish, a, b, guide } =
             self.atrous.get_or_init(|| AtrousKit::new(device, pixels));

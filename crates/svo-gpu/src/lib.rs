@@ -137,6 +137,26 @@ mod tests {
         validate(&render_shader_source());
         validate(&gi_shader_source());
         validate(&atrous_shader_source());
-        validate(BLIT_WGSL);
+        validate(&format!("{CONTRACT_WGSL}\n{BLIT_WGSL}"));
+    }
+
+    /// The generated WGSL struct has the Rust struct's layout: naga's offsets for every member
+    /// are the Rust offsets, and the sizes agree.
+    #[test]
+    fn the_frame_block_has_the_rust_layout() {
+        let module = naga::front::wgsl::parse_str(CONTRACT_WGSL).unwrap();
+        let (members, span) = module
+            .types
+            .iter()
+            .find_map(|(_, t)| match (&t.name, &t.inner) {
+                (Some(n), naga::TypeInner::Struct { members, span }) if n == "FrameConstants" => Some((members, *span)),
+                _ => None,
+            })
+            .expect("the contract declares FrameConstants");
+        assert_eq!(span as usize, std::mem::size_of::<svo_core::contract::FrameConstants>());
+        assert_eq!(members.len(), svo_core::contract::FRAME_FIELDS.len());
+        for (m, (name, _, offset)) in members.iter().zip(svo_core::contract::FRAME_FIELDS) {
+            assert_eq!((m.name.as_deref(), m.offset as usize), (Some(name), offset), "member {name}");
+        }
     }
 }

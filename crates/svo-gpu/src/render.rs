@@ -6,6 +6,7 @@ use crate::window::WindowTarget;
 use crate::{WORKGROUP, buffer_entry, compute_pipeline, render_body, shader};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
+use svo_core::contract::FrameConstants;
 use svo_core::{Frame, FrameStats, RenderOptions, depth_range, steps_scale};
 use svo_scene::{Camera, Scene};
 use wgpu::BufferBindingType as B;
@@ -15,24 +16,11 @@ use wgpu::util::DeviceExt;
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 struct Params {
-    eye: [f32; 3],
-    tan_half: f32,
-    forward: [f32; 3],
-    aspect: f32,
-    right: [f32; 3],
+    frame: FrameConstants,
     near: f32,
-    up: [f32; 3],
     far: f32,
-    sun_dir: [f32; 3],
     steps_scale: f32,
-    sun: [f32; 3],
-    width: u32,
-    zenith: [f32; 3],
-    height: u32,
-    horizon: [f32; 3],
-    depth: u32,
     mode: u32,
-    pad: [u32; 3],
 }
 const _: () = assert!(std::mem::size_of::<Params>() == 144);
 
@@ -212,26 +200,12 @@ impl GpuRenderer {
         }
         let t0 = Instant::now();
         let (near, far) = depth_range(uploaded.extent, basis.eye());
-        let sky = &opts.sky;
         let params = Params {
-            eye: basis.eye().to_array(),
-            tan_half: basis.tan_half(),
-            forward: basis.forward().to_array(),
-            aspect: basis.aspect(),
-            right: basis.right().to_array(),
+            frame: FrameConstants::new(&basis, &opts.sky, uploaded.depth),
             near,
-            up: basis.up().to_array(),
             far,
-            sun_dir: sky.sun_dir.normalize_or(glam::Vec3::Z).to_array(),
             steps_scale: steps_scale(uploaded.depth),
-            sun: sky.sun.to_array(),
-            width: w,
-            zenith: sky.zenith.to_array(),
-            height: h,
-            horizon: sky.horizon.to_array(),
-            depth: uploaded.depth,
             mode: opts.mode.index(),
-            pad: [0; 3],
         };
         let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("params"),

@@ -61,7 +61,7 @@ impl WindowTarget {
         let device = &gpu.device;
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("blit"),
-            source: wgpu::ShaderSource::Wgsl(BLIT_WGSL.into()),
+            source: wgpu::ShaderSource::Wgsl(format!("{}\n{BLIT_WGSL}", crate::CONTRACT_WGSL).into()),
         });
         let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
             binding,

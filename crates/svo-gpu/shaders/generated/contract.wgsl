@@ -14,3 +14,28 @@ const SKY_AMBIENT: f32 = 0.55;
 fn luminance(c: vec3<f32>) -> f32 {
     return dot(c, vec3<f32>(0.2126, 0.7152, 0.0722));
 }
+fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        return c / 12.92;
+    }
+    return pow((c + 0.055) / 1.055, 2.4);
+}
+// The frame block every pass binds first (svo_core::contract::FrameConstants).
+struct FrameConstants {
+    eye: vec3<f32>,
+    tan_half: f32,
+    forward: vec3<f32>,
+    aspect: f32,
+    right: vec3<f32>,
+    width: u32,
+    up: vec3<f32>,
+    height: u32,
+    sun_dir: vec3<f32>,
+    depth: u32,
+    sun: vec3<f32>,
+    pad0: u32,
+    zenith: vec3<f32>,
+    pad1: u32,
+    horizon: vec3<f32>,
+    pad2: u32,
+}
