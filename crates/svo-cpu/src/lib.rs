@@ -70,7 +70,7 @@ pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Fr
                 // a voxel exactly when `occluded` does).
                 if opts.mode == Mode::Shaded {
                     let mut hits = vec![None; rays.len()];
-                    if start != Some(None) {
+                    if start != shade::TileStart::Empty {
                         scene.octree.trace_batch(&rays, shade::Context::span(start), &mut hits);
                     }
                     let mut shadow_of = vec![u32::MAX; rays.len()];
@@ -97,7 +97,7 @@ pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Fr
                         put(i, ctx.shade(ray, None, &mut stats));
                     }
                     let span = shade::Context::span(start);
-                    if start == Some(None) {
+                    if start == shade::TileStart::Empty {
                         // No voxel in the tile's frustum: every pixel is a miss.
                     } else if opts.mode == Mode::Primary && !opts.linear {
                         // The benchmark mode on its own: a hit closure that reads only the

@@ -6,6 +6,17 @@ use svo_core::color::{aces, linear_to_rgb, rgb_to_linear, turbo};
 use svo_core::{FrameStats, Mode, RenderOptions, Sky, depth_range, steps_scale};
 use svo_scene::{CameraBasis, Scene};
 
+/// Where a tile's primary rays start, from the beam pre-pass.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum TileStart {
+    /// No pre-pass (the `steps` mode): at the eye.
+    Eye,
+    /// At this distance along every ray of the tile.
+    At(f32),
+    /// Nowhere: no ray of the tile can hit anything.
+    Empty,
+}
+
 /// Whether a hit's shadow ray is still to be traced.
 #[derive(Clone, Copy, Debug)]
 pub(crate) enum Shadow {
@@ -71,14 +82,16 @@ impl<'a> Context<'a> {
         }
     }
 
-    /// Where the primary rays of the tile `[x0, x1) x [y0, y1)` may start (the beam pre-pass):
-    /// `Some(t)`, or `None` when none of them can hit anything. The `steps` mode does not use it,
-    /// so that its heat map shows the plain walk.
-    pub(crate) fn tile_start(&self, x0: u32, y0: u32, x1: u32, y1: u32) -> Option<Option<f32>> {
+    /// Where the primary rays of the tile `[x0, x1) x [y0, y1)` start (the beam pre-pass). The
+    /// `steps` mode does not use it, so that its heat map shows the plain walk.
+    pub(crate) fn tile_start(&self, x0: u32, y0: u32, x1: u32, y1: u32) -> TileStart {
         if self.mode == Mode::Steps {
-            return None;
+            return TileStart::Eye;
         }
-        Some(crate::beam::tile_bound(self.octree, self.basis, x0, y0, x1, y1))
+        match crate::beam::tile_bound(self.octree, self.basis, x0, y0, x1, y1) {
+            Some(t) => TileStart::At(t),
+            None => TileStart::Empty,
+        }
     }
 
     /// The primary ray of pixel `(x, y)`, through its centre.
@@ -99,7 +112,7 @@ impl<'a> Context<'a> {
 
     /// Shades pixel `(x, y)` by tracing its ray (`start` is the tile's beam bound,
     /// [`Context::tile_start`]); see [`Context::shade`].
-    pub(crate) fn pixel(&self, x: u32, y: u32, start: Option<Option<f32>>, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
+    pub(crate) fn pixel(&self, x: u32, y: u32, start: TileStart, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
         let ray = self.ray(x, y);
         if self.mode == Mode::Steps {
             stats.rays += 1;
@@ -109,7 +122,7 @@ impl<'a> Context<'a> {
             let rgb = if steps == 0 { [0, 0, 0] } else { turbo(steps as f32 / self.steps_scale) };
             return (rgb, Vec3::splat(steps as f32));
         }
-        let hit = if start == Some(None) {
+        let hit = if start == TileStart::Empty {
             None
         } else if self.float_traversal {
             self.octree.trace_float(&ray, Self::span(start))
@@ -120,8 +133,9 @@ impl<'a> Context<'a> {
     }
 
     /// The span of a tile's primary rays: from the beam bound on.
-    pub(crate) fn span(start: Option<Option<f32>>) -> Span {
-        Span { t_min: start.flatten().unwrap_or(0.0), t_max: f32::INFINITY }
+    pub(crate) fn span(start: TileStart) -> Span {
+        let t_min = if let TileStart::At(t) = start { t } else { 0.0 };
+        Span { t_min, t_max: f32::INFINITY }
     }
 
     /// What the pixel of primary ray `ray` shows, given its first hit: its 8-bit sRGB colour and
