@@ -42,6 +42,8 @@ pub const MAX_MATERIALS: u32 = 256 - TYPE_VOXEL_BASE;
 pub const MAX_NEAR_OFFSET: u32 = PAYLOAD_MASK;
 /// Deepest octree supported: voxels keep 2^(32-20) = 4096 fixed-point steps of sub-voxel position.
 pub const MAX_DEPTH: u32 = 20;
+/// Most grids a packed octree may hold: every cell index must fit in a `u32`.
+pub const MAX_GRIDS: u64 = (u32::MAX as u64) / CELLS_PER_GRID as u64;
 
 /// The octant (0..8) holding position `(x, y, z)` in a grid whose octant bit is bit `b` of the
 /// coordinates: bit 0 from x, bit 1 from y, bit 2 from z. Voxel coordinates, fixed-point

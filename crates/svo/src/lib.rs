@@ -35,6 +35,7 @@ mod voxel;
 mod writer;
 
 pub use error::SvoError;
+pub use format::MAX_GRIDS;
 pub use format::{MAX_DEPTH, MAX_MATERIALS, Mip};
 pub use glam;
 pub use material::{Material, MaterialTable, Surface};
@@ -43,4 +44,4 @@ pub use octree::Octree;
 pub use packed::{PackStats, PackedOctree};
 pub use ray::{Exit, Hit, Ray, Span};
 pub use voxel::Voxel;
-pub use writer::{MAX_GRIDS, PackOptions};
+pub use writer::PackOptions;

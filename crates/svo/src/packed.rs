@@ -222,7 +222,7 @@ fn validate(depth: u32, cells: &[u32]) -> Result<(u64, u64), SvoError> {
         return bad(0, 0, "the buffer is not a whole number of 9-cell grids");
     }
     let grids = (cells.len() / CELLS_PER_GRID) as u64;
-    if grids > crate::writer::MAX_GRIDS {
+    if grids > crate::format::MAX_GRIDS {
         return bad(0, 0, "more grids than 32-bit cell indices can address");
     }
     let (mut voxels, mut far) = (0u64, 0u64);

@@ -8,12 +8,9 @@
 //! 7 down to 0: a parent, its far block if it needs one, then its children's subtrees.
 
 use crate::error::SvoError;
-use crate::format::{CELLS_PER_GRID, MAX_NEAR_OFFSET, PAYLOAD_MASK, encode_branch, encode_far, octant_cell};
+use crate::format::{CELLS_PER_GRID, MAX_GRIDS, MAX_NEAR_OFFSET, PAYLOAD_MASK, encode_branch, encode_far, octant_cell};
 use crate::mip::ColorSum;
 use crate::packed::PackedOctree;
-
-/// Most grids a packed octree may hold: every cell index must fit in a `u32`.
-pub const MAX_GRIDS: u64 = (u32::MAX as u64) / CELLS_PER_GRID as u64;
 
 /// Marks an unused far-block slot until the final layout is known.
 const UNUSED_SLOT: u32 = u32::MAX;
