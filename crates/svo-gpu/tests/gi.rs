@@ -10,15 +10,10 @@ use svo_cpu::gi::PathTracer;
 use svo_gpu::{GpuDevice, GpuPathTracer, GpuScene};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 
+mod common;
+
 fn gpu() -> Option<GpuDevice> {
-    match GpuDevice::open(None) {
-        Ok(d) => Some(d),
-        Err(e) if std::env::var_os("CI").is_some() => panic!("CI needs a GPU adapter (lavapipe): {e}"),
-        Err(e) => {
-            eprintln!("skipping GPU test: {e}");
-            None
-        }
-    }
+    common::gpu_device()
 }
 
 /// A room open at the front with a glass block, a fuzzy metal block and a lamp panel.

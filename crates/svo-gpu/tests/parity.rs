@@ -4,21 +4,13 @@
 
 use svo::PackOptions;
 use svo_core::{Mode, RenderOptions};
-use svo_gpu::{GpuDevice, GpuRenderer};
+use svo_gpu::GpuRenderer;
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 
+mod common;
+
 fn gpu() -> Option<GpuRenderer> {
-    match GpuDevice::open(None) {
-        Ok(d) => {
-            eprintln!("GPU tests on {}", d.summary.label());
-            Some(GpuRenderer::new(d).expect("the render pipeline builds"))
-        }
-        Err(e) if std::env::var_os("CI").is_some() => panic!("CI needs a GPU adapter (lavapipe): {e}"),
-        Err(e) => {
-            eprintln!("skipping GPU test: {e}");
-            None
-        }
-    }
+    common::gpu_device().map(|d| GpuRenderer::new(d).expect("the render pipeline builds"))
 }
 
 /// Fraction of pixels whose colours differ by more than `tol` in any channel.
