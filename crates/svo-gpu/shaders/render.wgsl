@@ -16,24 +16,8 @@ struct Params {
 @group(0) @binding(4) var<storage, read_write> linear_out: array<f32>;
 
 
-fn linear_to_srgb_byte(l: f32) -> u32 {
-    let x = clamp(l, 0.0, 1.0);
-    var c: f32;
-    if x <= 0.0031308 {
-        c = x * 12.92;
-    } else {
-        c = 1.055 * pow(x, 1.0 / 2.4) - 0.055;
-    }
-    return u32(c * 255.0 + 0.5);
-}
-
 fn voxel_rgb(cell: u32) -> vec3<u32> {
     return vec3<u32>((cell >> 16u) & 255u, (cell >> 8u) & 255u, cell & 255u);
-}
-
-fn aces(x0: vec3<f32>) -> vec3<f32> {
-    let x = x0 * 0.8;
-    return clamp((x * (x * 2.51 + 0.03)) / (x * (x * 2.43 + 0.59) + 0.14), vec3<f32>(0.0), vec3<f32>(1.0));
 }
 
 fn turbo(t0: f32) -> vec3<u32> {
@@ -47,10 +31,6 @@ fn turbo(t0: f32) -> vec3<u32> {
 fn background(dir: vec3<f32>) -> vec3<f32> {
     let t = sqrt(clamp(normalize(dir).z, 0.0, 1.0));
     return params.frame.horizon + (params.frame.zenith - params.frame.horizon) * t;
-}
-
-fn pack(c: vec3<u32>) -> u32 {
-    return (min(c.x, 255u)) | (min(c.y, 255u) << 8u) | (min(c.z, 255u) << 16u);
 }
 
 @compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)

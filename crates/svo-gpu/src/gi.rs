@@ -4,8 +4,10 @@
 
 use crate::device::{GpuDevice, GpuError};
 use crate::scene::GpuScene;
+use crate::window::WindowTarget;
 use crate::{
-    ATROUS_WGSL, COMMON_WGSL, GI_WGSL, TRAVERSE_WGSL, WORKGROUP, buffer_entry, compute_pipeline, shader, source,
+    ATROUS_WGSL, COMMON_WGSL, GI_WGSL, TONEMAP_WGSL, TRAVERSE_WGSL, WORKGROUP, buffer_entry, compute_pipeline, shader,
+    source,
 };
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
@@ -76,6 +78,8 @@ pub struct GpuPathTracer<'a> {
     /// The denoiser's pipelines and buffers, made on the first [`GpuPathTracer::denoised`] and
     /// kept (they once were compiled again on every call).
     atrous: std::cell::OnceCell<AtrousKit>,
+    /// The tone-mapping pass, made on the first [`GpuPathTracer::present_into`].
+    tonemap: std::cell::OnceCell<TonemapKit>,
 }
 
 /// What the à-trous passes need besides their uniforms: made once per tracer.
@@ -213,6 +217,7 @@ impl<'a> GpuPathTracer<'a> {
             pipeline,
             spp: 0,
             atrous: std::cell::OnceCell::new(),
+            tonemap: std::cell::OnceCell::new(),
         })
     }
 
@@ -313,6 +318,58 @@ impl<'a> GpuPathTracer<'a> {
 
     /// The mean radiance denoised by the à-trous filter, run on the GPU.
     pub fn denoised(&self, p: &AtrousParams) -> Result<Vec<Vec3>, GpuError> {
+        let out = self.run_atrous(p)?;
+        Ok(self.read(out)?.iter().map(|c| Vec3::new(c[0], c[1], c[2])).collect())
+    }
+
+    /// Shows the image in a window: the mean radiance (or, with `denoise`, its à-trous
+    /// filtering) tone mapped on the GPU as `Frame::from_radiance` does on the CPU, into the
+    /// window's pixel buffer, with no readback. With `screenshot`, returns the presented pixels.
+    pub fn present_into(
+        &self,
+        target: &mut WindowTarget,
+        denoise: Option<&AtrousParams>,
+        screenshot: bool,
+    ) -> Result<Option<Vec<u8>>, GpuError> {
+        let device = &self.gpu.device;
+        let (w, h) = (self.params.frame.width, self.params.frame.height);
+        let (src, scale) = match denoise {
+            Some(p) => (self.run_atrous(p)?, 1.0),
+            None => (&self.accum, 1.0 / self.spp.max(1) as f32),
+        };
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let kit = self.tonemap.get_or_init(|| TonemapKit::new(device, u64::from(w) * u64::from(h)));
+        let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("tonemap"),
+            contents: bytemuck::cast_slice(&[w, h, scale.to_bits(), 0]),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("tonemap"),
+            layout: &kit.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: src.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: kit.pixels.as_entire_binding() },
+            ],
+        });
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("tonemap") });
+        {
+            let mut pass =
+                enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("tonemap"), timestamp_writes: None });
+            pass.set_pipeline(&kit.pipeline);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.dispatch_workgroups(w.div_ceil(WORKGROUP.0), h.div_ceil(WORKGROUP.1), 1);
+        }
+        let shot = target.present_pixels(self.gpu, &kit.pixels, enc, screenshot);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e.to_string() });
+        }
+        shot
+    }
+
+    /// Runs the à-trous passes on the GPU; returns the buffer holding the result.
+    fn run_atrous(&self, p: &AtrousParams) -> Result<&wgpu::Buffer, GpuError> {
         let device = &self.gpu.device;
         let err = |reason: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason };
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -380,7 +437,46 @@ impl<'a> GpuPathTracer<'a> {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(err(e.to_string()));
         }
-        let out = if current_is_a { a } else { b };
-        Ok(self.read(out)?.iter().map(|c| Vec3::new(c[0], c[1], c[2])).collect())
+        Ok(if current_is_a { a } else { b })
     }
+}
+
+/// The tone-mapping pass of [`GpuPathTracer::present_into`]: made once per tracer.
+struct TonemapKit {
+    layout: wgpu::BindGroupLayout,
+    pipeline: wgpu::ComputePipeline,
+    /// Packed RGBA8 pixels, as the window blit reads them.
+    pixels: wgpu::Buffer,
+}
+
+impl TonemapKit {
+    fn new(device: &wgpu::Device, pixels: u64) -> Self {
+        use wgpu::BufferBindingType as B;
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("tonemap"),
+            entries: &[
+                buffer_entry(0, B::Uniform),
+                buffer_entry(1, B::Storage { read_only: true }),
+                buffer_entry(2, B::Storage { read_only: false }),
+            ],
+        });
+        let module = shader(device, "tonemap", &tonemap_body());
+        let pipeline = compute_pipeline(device, "tonemap", &module, &layout, "tonemap");
+        let pixels = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("tonemapped pixels"),
+            size: pixels * 4,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
+        TonemapKit { layout, pipeline, pixels }
+    }
+}
+
+fn tonemap_body() -> String {
+    format!("{COMMON_WGSL}\n{TONEMAP_WGSL}")
+}
+
+/// The WGSL source of the tone-mapping pass.
+pub fn tonemap_shader_source() -> String {
+    source(&tonemap_body())
 }

@@ -24,7 +24,7 @@ mod scene;
 mod window;
 
 pub use device::{AdapterSummary, GpuDevice, GpuError, list_adapters};
-pub use gi::{GpuPathTracer, atrous_shader_source, gi_shader_source};
+pub use gi::{GpuPathTracer, atrous_shader_source, gi_shader_source, tonemap_shader_source};
 pub use render::{GpuFrame, GpuRenderer, GpuTimings};
 pub use scene::GpuScene;
 pub use window::{BLIT_WGSL, WindowTarget};
@@ -43,6 +43,8 @@ pub const RENDER_WGSL: &str = include_str!("../shaders/render.wgsl");
 pub const GI_WGSL: &str = include_str!("../shaders/gi.wgsl");
 /// The à-trous denoiser passes.
 pub const ATROUS_WGSL: &str = include_str!("../shaders/atrous.wgsl");
+/// The path tracer's tone-mapping pass (for the viewer).
+pub const TONEMAP_WGSL: &str = include_str!("../shaders/tonemap.wgsl");
 
 /// Workgroup size of the per-pixel passes: the one place it is set (the shader gets it as
 /// constants).
@@ -137,6 +139,7 @@ mod tests {
         validate(&render_shader_source());
         validate(&gi_shader_source());
         validate(&atrous_shader_source());
+        validate(&tonemap_shader_source());
         validate(&format!("{CONTRACT_WGSL}\n{BLIT_WGSL}"));
     }
 

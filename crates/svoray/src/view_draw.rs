@@ -1,5 +1,5 @@
 //! How the viewer's frames reach its window: on the GPU (single-hit frames rendered into the
-//! window's pixel buffer and blitted, never read back), or on the CPU into a `softbuffer`
+//! window's pixel buffer, path-traced ones tone mapped into it, and blitted: never read back), or on the CPU into a `softbuffer`
 //! surface where no GPU adapter exists (or `--cpu`). The device rule is `render`'s
 //! (`backend.rs`): `auto` takes a hardware GPU adapter, else the CPU.
 
@@ -174,9 +174,9 @@ impl Drawer {
                         }
                         let t = tracer.as_mut().expect("made above");
                         t.add_sample();
-                        let radiance = if denoise { t.denoised(&AtrousParams::default())? } else { t.radiance()? };
-                        let rgb = Frame::from_radiance(w, h, &radiance, false).rgb;
-                        Ok(target.present(renderer.device(), &rgb, screenshot)?)
+                        // Tone mapped on the GPU into the window's pixels: no readback.
+                        let atrous = AtrousParams::default();
+                        Ok(t.present_into(target, denoise.then_some(&atrous), screenshot)?)
                     }
                 }
             }
