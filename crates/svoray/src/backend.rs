@@ -44,24 +44,30 @@ pub fn note(why: impl std::fmt::Display) {
     eprintln!("note: {why}; rendering on the CPU instead");
 }
 
-/// The backend the flags ask for, the CPU one on `threads` workers.
-pub fn choose(args: &DeviceArgs, threads: Option<usize>) -> Result<Box<dyn Backend>> {
+/// The GPU device the flags ask for, or `None` for the CPU (with a note where `auto` fell back).
+pub fn gpu_device(args: &DeviceArgs) -> Result<Option<GpuDevice>, GpuError> {
     let device = args.device();
-    let cpu =
-        || -> Result<Box<dyn Backend>> { Ok(Box::new(CpuBackend::new(threads).map_err(anyhow::Error::from_boxed)?)) };
     if device == Device::Cpu {
-        return cpu();
+        return Ok(None);
     }
     match GpuDevice::open(args.adapter.as_deref()) {
-        Ok(d) if device == Device::Gpu || !d.summary.is_software() => Ok(Box::new(GpuRenderer::new(d)?)),
+        Ok(d) if device == Device::Gpu || !d.summary.is_software() => Ok(Some(d)),
         Ok(d) => {
             note(GpuError::OnlySoftware(d.summary.label()));
-            cpu()
+            Ok(None)
         }
-        Err(e) if device == Device::Gpu => Err(e.into()),
+        Err(e) if device == Device::Gpu => Err(e),
         Err(e) => {
             note(e);
-            cpu()
+            Ok(None)
         }
     }
+}
+
+/// The backend the flags ask for, the CPU one on `threads` workers.
+pub fn choose(args: &DeviceArgs, threads: Option<usize>) -> Result<Box<dyn Backend>> {
+    Ok(match gpu_device(args)? {
+        Some(d) => Box::new(GpuRenderer::new(d)?),
+        None => Box::new(CpuBackend::new(threads).map_err(anyhow::Error::from_boxed)?),
+    })
 }

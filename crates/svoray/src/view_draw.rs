@@ -3,13 +3,13 @@
 //! surface where no GPU adapter exists (or `--cpu`). The device rule is `render`'s
 //! (`backend.rs`): `auto` takes a hardware GPU adapter, else the CPU.
 
-use crate::backend::{Device, note};
+use crate::backend::gpu_device;
 use crate::cli::DeviceArgs;
 use anyhow::{Context, Result, anyhow};
 use std::sync::Arc;
 use svo_core::{AtrousParams, Frame, GiSettings, RenderOptions, Technique};
 use svo_cpu::{CpuBackend, PathTracer};
-use svo_gpu::{GpuDevice, GpuError, GpuPathTracer, GpuRenderer, GpuScene, WindowTarget};
+use svo_gpu::{GpuPathTracer, GpuRenderer, GpuScene, WindowTarget};
 use svo_scene::{Camera, Scene};
 use winit::dpi::PhysicalSize;
 use winit::window::Window;
@@ -65,22 +65,7 @@ impl CpuGi {
 impl Drawer {
     /// Opens what the device flags ask for on `window`, with `scene` uploaded.
     pub fn open(args: &DeviceArgs, window: Arc<Window>, scene: &Arc<Scene>) -> Result<Drawer> {
-        let device = args.device();
-        let gpu = match device {
-            Device::Cpu => None,
-            _ => match GpuDevice::open(args.adapter.as_deref()) {
-                Ok(d) if device == Device::Gpu || !d.summary.is_software() => Some(d),
-                Ok(d) => {
-                    note(GpuError::OnlySoftware(d.summary.label()));
-                    None
-                }
-                Err(e) if device == Device::Gpu => return Err(e).context("svoray view --gpu needs a GPU adapter"),
-                Err(e) => {
-                    note(e);
-                    None
-                }
-            },
-        };
+        let gpu = gpu_device(args).context("svoray view --gpu needs a GPU adapter")?;
         let size = window.inner_size();
         match gpu {
             Some(d) => {
