@@ -64,7 +64,7 @@ impl FrameConstants {
             width: basis.width(),
             up: basis.up().to_array(),
             height: basis.height(),
-            sun_dir: sky.sun_dir.normalize_or(glam::Vec3::Z).to_array(),
+            sun_dir: sky.sun_direction().to_array(),
             depth,
             sun: sky.sun.to_array(),
             zenith: sky.zenith.to_array(),

@@ -31,6 +31,19 @@ impl Default for Sky {
 }
 
 impl Sky {
+    /// The unit direction towards the sun (straight up for a zero vector).
+    #[inline]
+    pub fn sun_direction(&self) -> Vec3 {
+        self.sun_dir.normalize_or(Vec3::Z)
+    }
+
+    /// The radiance of the sun's disc as specular paths see it: the irradiance over the disc's
+    /// solid angle (half-angle `acos(SUN_COS)`).
+    #[inline]
+    pub fn sun_radiance(&self) -> Vec3 {
+        self.sun / (2.0 * std::f32::consts::PI * (1.0 - SUN_COS))
+    }
+
     /// The background seen along a direction.
     #[inline]
     pub fn background(&self, dir: Vec3) -> Vec3 {

@@ -91,7 +91,6 @@ impl<'a> PathTracer<'a> {
         check_size(width, height)?;
         let basis = camera.basis(width, height)?;
         let n = width as usize * height as usize;
-        let solid_angle = 2.0 * PI * (1.0 - SUN_COS);
         let mut tile_starts = Vec::new();
         for ty in (0..height).step_by(TILE as usize) {
             for tx in (0..width).step_by(TILE as usize) {
@@ -104,8 +103,8 @@ impl<'a> PathTracer<'a> {
             materials: &scene.materials,
             basis,
             settings,
-            sun_dir: settings.sky.sun_dir.normalize_or(Vec3::Z),
-            sun_radiance: settings.sky.sun / solid_angle,
+            sun_dir: settings.sky.sun_direction(),
+            sun_radiance: settings.sky.sun_radiance(),
             tile_starts,
             sums: vec![PixelSums::default(); n],
             spp: 0,

@@ -66,7 +66,7 @@ impl<'a> Context<'a> {
             linear: opts.linear,
             float_traversal: opts.float_traversal,
             sky: opts.sky,
-            sun_dir: opts.sky.sun_dir.normalize_or(Vec3::Z),
+            sun_dir: opts.sky.sun_direction(),
             near,
             far,
             steps_scale: steps_scale(scene.octree.depth()),

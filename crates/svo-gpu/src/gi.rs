@@ -156,7 +156,7 @@ impl<'a> GpuPathTracer<'a> {
         let sky = settings.sky;
         let params = GiParams {
             frame: FrameConstants::new(&basis, &sky, scene.depth),
-            sun_radiance: (sky.sun / (2.0 * std::f32::consts::PI * (1.0 - SUN_COS))).to_array(),
+            sun_radiance: sky.sun_radiance().to_array(),
             sun_cos: SUN_COS,
             absorption_length: ABSORPTION_LENGTH,
             seed: fold_seed(settings.seed),
@@ -224,9 +224,8 @@ impl<'a> GpuPathTracer<'a> {
     /// Starts over from a new camera (or the same one) and seed, at 0 samples, keeping the
     /// pipeline and buffers: what a viewer does when the view changes.
     pub fn restart(&mut self, camera: &Camera, seed: u64) -> Result<(), GpuError> {
-        let basis = camera
-            .basis(self.params.frame.width, self.params.frame.height)
-            .map_err(|e| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e.to_string() })?;
+        let basis =
+            camera.basis(self.params.frame.width, self.params.frame.height).map_err(svo_core::RenderError::from)?;
         self.params.frame.set_camera(&basis);
         self.params.seed = fold_seed(seed);
         let mut enc =
