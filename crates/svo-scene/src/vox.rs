@@ -371,6 +371,16 @@ fn hidden(attrs: &dot_vox::Dict) -> bool {
     attrs.get("_hidden").is_some_and(|v| v == "1")
 }
 
+/// Whether a transform node is skipped: it or its layer is hidden.
+fn transform_hidden(data: &dot_vox::DotVoxData, attributes: &dot_vox::Dict, layer_id: u32) -> bool {
+    hidden(attributes) || data.layers.get(layer_id as usize).is_some_and(|l| l.hidden())
+}
+
+/// The model a shape node shows: the one of frame 0, else its first.
+fn shape_model(models: &[dot_vox::ShapeModel]) -> Option<&dot_vox::ShapeModel> {
+    models.iter().find(|m| m.frame_index().unwrap_or(0) == 0).or(models.first())
+}
+
 /// What the scene graph expands to, before it is expanded.
 #[derive(Clone, Copy, Debug, Default)]
 struct Expansion {
@@ -426,8 +436,7 @@ fn count_graph(data: &dot_vox::DotVoxData, raw: &Raw) -> Result<Expansion, Strin
         let mut e = Expansion { visits: 1, ..Default::default() };
         match n {
             dot_vox::SceneNode::Transform { attributes, child, layer_id, .. } => {
-                let layer_hidden = data.layers.get(*layer_id as usize).is_some_and(|l| l.hidden());
-                if !(hidden(attributes) || layer_hidden) {
+                if !transform_hidden(data, attributes, *layer_id) {
                     e = e.add(count(data, raw, *child, depth + 1, memo)?);
                 }
             }
@@ -439,8 +448,7 @@ fn count_graph(data: &dot_vox::DotVoxData, raw: &Raw) -> Result<Expansion, Strin
                 }
             }
             dot_vox::SceneNode::Shape { attributes, models } => {
-                let m = models.iter().find(|m| m.frame_index().unwrap_or(0) == 0).or(models.first());
-                if let Some(m) = m.filter(|_| !hidden(attributes)) {
+                if let Some(m) = shape_model(models).filter(|_| !hidden(attributes)) {
                     e.instances = 1;
                     e.voxels = raw.models.get(m.model_id as usize).map_or(0, |model| model.voxel_count);
                 }
@@ -470,8 +478,7 @@ fn walk_graph(
         .ok_or_else(|| format!("the scene graph names node {node}, which the file does not have"))?;
     match n {
         dot_vox::SceneNode::Transform { attributes, frames, child, layer_id } => {
-            let layer_hidden = data.layers.get(*layer_id as usize).is_some_and(|l| l.hidden());
-            if hidden(attributes) || layer_hidden {
+            if transform_hidden(data, attributes, *layer_id) {
                 return Ok(());
             }
             let frame = frames.iter().find(|f| f.frame_index().unwrap_or(0) == 0).or(frames.first());
@@ -502,8 +509,7 @@ fn walk_graph(
             if hidden(attributes) {
                 return Ok(());
             }
-            let m = models.iter().find(|m| m.frame_index().unwrap_or(0) == 0).or(models.first());
-            if let Some(m) = m {
+            if let Some(m) = shape_model(models) {
                 let id = m.model_id as usize;
                 if id >= raw.models.len() {
                     return Err(format!(
