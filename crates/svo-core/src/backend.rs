@@ -1,15 +1,23 @@
 //! The backend trait: what the command line, the bench and the viewer drive, whichever renderer
 //! runs. `svo-cpu` (`CpuBackend`) and `svo-gpu` (`GpuRenderer`) implement it.
 //!
-//! A [`Backend`] takes a scene once ([`Backend::upload`]: the CPU borrows it, the GPU copies its
+//! A [`Backend`] takes a scene once ([`Backend::upload`]: the CPU shares it, the GPU copies its
 //! cells and materials into buffers); the [`Uploaded`] scene renders single-hit frames and
 //! starts [`Progressive`] path tracers, which add samples, restart for a new camera, hand back
 //! their radiance and guide buffers, and filter them with the à-trous denoiser where they run.
 //! Denoisers that run elsewhere (Open Image Denoise, on the CPU) take the radiance and
 //! [`Features`] from any backend.
+//!
+//! A [`Screen`] is a window's pixels. [`Uploaded::draw`] and [`Progressive::present`] show a
+//! frame on one: by default as 8-bit pixels ([`Screen::show`]); a backend whose own kind of
+//! screen it is (the GPU renderer and its wgpu surface) draws into it without the pixels
+//! leaving the device. Uploaded scenes and path tracers borrow only the backend (`'b`), never
+//! each other, so a viewer can hold a scene and its tracer side by side.
 
 use crate::{AtrousParams, Features, Frame, GiSettings, RenderOptions};
 use glam::Vec3;
+use std::any::Any;
+use std::sync::Arc;
 use svo_scene::{Camera, Scene};
 
 /// Any backend's error, with its own message.
@@ -33,21 +41,46 @@ pub trait Backend {
     /// Whether this backend is the CPU renderer.
     fn is_cpu(&self) -> bool;
     /// Takes a scene for rendering.
-    fn upload<'a>(&'a self, scene: &'a Scene) -> Result<Box<dyn Uploaded + 'a>, BackendError>;
+    fn upload<'b>(&'b self, scene: Arc<Scene>) -> Result<Box<dyn Uploaded<'b> + 'b>, BackendError>;
 }
 
-/// A scene a backend holds.
-pub trait Uploaded {
+/// A scene a backend holds (`'b`: the backend's borrow).
+pub trait Uploaded<'b> {
     /// One single-hit frame.
     fn render(&self, camera: &Camera, opts: &RenderOptions) -> Result<Rendered, BackendError>;
     /// A path tracer for a `width x height` image, with no samples yet.
-    fn path_tracer<'s>(
-        &'s self,
+    fn path_tracer(
+        &self,
         camera: &Camera,
         width: u32,
         height: u32,
         settings: GiSettings,
-    ) -> Result<Box<dyn Progressive + 's>, BackendError>;
+    ) -> Result<Box<dyn Progressive + 'b>, BackendError>;
+    /// Renders a single-hit frame at the screen's size (`opts`' width and height are replaced)
+    /// and shows it; with `screenshot`, returns the pixels shown (RGB8).
+    fn draw(
+        &self,
+        camera: &Camera,
+        opts: &RenderOptions,
+        screen: &mut dyn Screen,
+        screenshot: bool,
+    ) -> Result<Option<Vec<u8>>, BackendError> {
+        draw_as_pixels(self, camera, opts, screen, screenshot)
+    }
+}
+
+/// [`Uploaded::draw`] through 8-bit pixels: what a backend does with a screen it cannot draw
+/// into directly.
+pub fn draw_as_pixels<'b, U: Uploaded<'b> + ?Sized>(
+    uploaded: &U,
+    camera: &Camera,
+    opts: &RenderOptions,
+    screen: &mut dyn Screen,
+    screenshot: bool,
+) -> Result<Option<Vec<u8>>, BackendError> {
+    let (width, height) = screen.size();
+    let frame = uploaded.render(camera, &RenderOptions { width, height, ..*opts })?.frame;
+    screen.show(&frame.rgb, screenshot)
 }
 
 /// A progressive path-traced image.
@@ -56,6 +89,8 @@ pub trait Progressive {
     fn add_sample(&mut self) -> Result<(), BackendError>;
     /// Samples per pixel so far.
     fn spp(&self) -> u32;
+    /// The image's width and height.
+    fn size(&self) -> (u32, u32);
     /// Rays traced so far, where the backend counts them (the CPU does, the GPU does not).
     fn rays(&self) -> Option<u64>;
     /// Starts again from no samples, for a new camera and seed.
@@ -66,4 +101,44 @@ pub trait Progressive {
     fn features(&self) -> Result<Features, BackendError>;
     /// The mean radiance filtered by the à-trous denoiser, on this backend.
     fn atrous(&self, params: &AtrousParams) -> Result<Vec<Vec3>, BackendError>;
+    /// Shows the mean radiance, filtered with `denoise` where given, tone mapped, on a screen
+    /// of the image's size; with `screenshot`, returns the pixels shown (RGB8).
+    fn present(
+        &self,
+        screen: &mut dyn Screen,
+        denoise: Option<&AtrousParams>,
+        screenshot: bool,
+    ) -> Result<Option<Vec<u8>>, BackendError> {
+        present_as_pixels(self, screen, denoise, screenshot)
+    }
+}
+
+/// [`Progressive::present`] through 8-bit pixels, tone mapped on the CPU.
+pub fn present_as_pixels<P: Progressive + ?Sized>(
+    tracer: &P,
+    screen: &mut dyn Screen,
+    denoise: Option<&AtrousParams>,
+    screenshot: bool,
+) -> Result<Option<Vec<u8>>, BackendError> {
+    let (w, h) = tracer.size();
+    if screen.size() != (w, h) {
+        return Err(format!("a {w}x{h} image for a {}x{} screen", screen.size().0, screen.size().1).into());
+    }
+    let radiance = match denoise {
+        Some(params) => tracer.atrous(params)?,
+        None => tracer.radiance()?,
+    };
+    screen.show(&Frame::from_radiance(w, h, &radiance, false).rgb, screenshot)
+}
+
+/// A window's pixels that frames are shown on.
+pub trait Screen: Any {
+    /// The size frames are drawn at.
+    fn size(&self) -> (u32, u32);
+    /// Follows a window resize (sizes of 0 are ignored).
+    fn resize(&mut self, width: u32, height: u32);
+    /// Shows an RGB8 frame of the screen's size; with `screenshot`, returns the pixels shown.
+    fn show(&mut self, rgb: &[u8], screenshot: bool) -> Result<Option<Vec<u8>>, BackendError>;
+    /// The screen as `Any`, for a backend to recognise its own kind of screen.
+    fn as_any_mut(&mut self) -> &mut dyn Any;
 }

@@ -28,7 +28,7 @@ mod light;
 mod options;
 mod technique;
 
-pub use backend::{Backend, BackendError, Progressive, Rendered, Uploaded};
+pub use backend::{Backend, BackendError, Progressive, Rendered, Screen, Uploaded, draw_as_pixels, present_as_pixels};
 pub use frame::{Frame, FrameStats};
 pub use light::{SUN_COS, Sky, depth_range, steps_scale};
 pub use options::{

@@ -2,6 +2,7 @@
 
 use crate::{PathTracer, denoise::atrous, render};
 use glam::Vec3;
+use std::sync::Arc;
 use svo_core::{
     AtrousParams, Backend, BackendError, Features, GiSettings, Progressive, RenderOptions, Rendered, Uploaded,
 };
@@ -45,40 +46,40 @@ impl Backend for CpuBackend {
         true
     }
 
-    fn upload<'a>(&'a self, scene: &'a Scene) -> Result<Box<dyn Uploaded + 'a>, BackendError> {
+    fn upload<'b>(&'b self, scene: Arc<Scene>) -> Result<Box<dyn Uploaded<'b> + 'b>, BackendError> {
         Ok(Box::new(CpuScene { backend: self, scene }))
     }
 }
 
-/// A scene on the CPU: borrowed as it is.
-struct CpuScene<'a> {
-    backend: &'a CpuBackend,
-    scene: &'a Scene,
+/// A scene on the CPU: shared as it is, not copied.
+struct CpuScene<'b> {
+    backend: &'b CpuBackend,
+    scene: Arc<Scene>,
 }
 
-impl Uploaded for CpuScene<'_> {
+impl<'b> Uploaded<'b> for CpuScene<'b> {
     fn render(&self, camera: &Camera, opts: &RenderOptions) -> Result<Rendered, BackendError> {
-        let frame = self.backend.install(|| render(self.scene, camera, opts))?;
+        let frame = self.backend.install(|| render(&self.scene, camera, opts))?;
         Ok(Rendered { frame, pass_ms: None, detail: String::new() })
     }
 
-    fn path_tracer<'s>(
-        &'s self,
+    fn path_tracer(
+        &self,
         camera: &Camera,
         width: u32,
         height: u32,
         settings: GiSettings,
-    ) -> Result<Box<dyn Progressive + 's>, BackendError> {
-        let tracer = PathTracer::new(self.scene, camera, width, height, settings)?;
-        Ok(Box::new(CpuTracer { backend: self.backend, scene: self.scene, tracer, settings }))
+    ) -> Result<Box<dyn Progressive + 'b>, BackendError> {
+        let tracer = PathTracer::shared(self.scene.clone(), camera, width, height, settings)?;
+        Ok(Box::new(CpuTracer { backend: self.backend, scene: self.scene.clone(), tracer, settings }))
     }
 }
 
 /// A path tracer on the CPU.
-struct CpuTracer<'a> {
-    backend: &'a CpuBackend,
-    scene: &'a Scene,
-    tracer: PathTracer<'a>,
+struct CpuTracer<'b> {
+    backend: &'b CpuBackend,
+    scene: Arc<Scene>,
+    tracer: PathTracer<'static>,
     settings: GiSettings,
 }
 
@@ -93,6 +94,10 @@ impl Progressive for CpuTracer<'_> {
         self.tracer.spp()
     }
 
+    fn size(&self) -> (u32, u32) {
+        (self.tracer.width(), self.tracer.height())
+    }
+
     fn rays(&self) -> Option<u64> {
         Some(self.tracer.rays())
     }
@@ -100,7 +105,7 @@ impl Progressive for CpuTracer<'_> {
     fn restart(&mut self, camera: &Camera, seed: u64) -> Result<(), BackendError> {
         let settings = GiSettings { seed, ..self.settings };
         let (w, h) = (self.tracer.width(), self.tracer.height());
-        self.tracer = PathTracer::new(self.scene, camera, w, h, settings)?;
+        self.tracer = PathTracer::shared(self.scene.clone(), camera, w, h, settings)?;
         Ok(())
     }
 

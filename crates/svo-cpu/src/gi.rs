@@ -33,7 +33,8 @@ use crate::sampling::{cosine_hemisphere, fresnel, in_unit_ball, reflect, refract
 use glam::Vec3;
 use rayon::prelude::*;
 use std::f32::consts::PI;
-use svo::{Hit, MaterialTable, PackedOctree, Ray, Span, Surface};
+use std::sync::Arc;
+use svo::{Hit, Ray, Span, Surface};
 use svo_core::color::{luminance, rgb_to_linear};
 use svo_core::{ABSORPTION_LENGTH, Features, GiSettings, RenderError, SKY_DEPTH, SUN_COS, check_size};
 use svo_scene::{Camera, CameraBasis, Scene};
@@ -42,10 +43,26 @@ use svo_core::contract::RAY_EPS as EPS;
 /// Most reflections inside one glass body before the path is dropped.
 const MAX_INTERNAL: u32 = 32;
 
+/// The scene a tracer reads: borrowed, or shared (a tracer that outlives any borrow, as a
+/// backend's).
+enum SceneRef<'a> {
+    Borrowed(&'a Scene),
+    Shared(Arc<Scene>),
+}
+
+impl std::ops::Deref for SceneRef<'_> {
+    type Target = Scene;
+    fn deref(&self) -> &Scene {
+        match self {
+            SceneRef::Borrowed(s) => s,
+            SceneRef::Shared(s) => s,
+        }
+    }
+}
+
 /// A progressive path-traced image.
 pub struct PathTracer<'a> {
-    octree: &'a PackedOctree,
-    materials: &'a MaterialTable,
+    scene: SceneRef<'a>,
     basis: CameraBasis,
     settings: GiSettings,
     sun_dir: Vec3,
@@ -79,10 +96,33 @@ struct Sample {
     rays: u32,
 }
 
+impl PathTracer<'static> {
+    /// A tracer that holds its scene by a shared handle, so that it borrows nothing.
+    pub fn shared(
+        scene: Arc<Scene>,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        settings: GiSettings,
+    ) -> Result<Self, RenderError> {
+        Self::with(SceneRef::Shared(scene), camera, width, height, settings)
+    }
+}
+
 impl<'a> PathTracer<'a> {
     /// A tracer for a `width x height` image, with no samples yet.
     pub fn new(
         scene: &'a Scene,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        settings: GiSettings,
+    ) -> Result<Self, RenderError> {
+        Self::with(SceneRef::Borrowed(scene), camera, width, height, settings)
+    }
+
+    fn with(
+        scene: SceneRef<'a>,
         camera: &Camera,
         width: u32,
         height: u32,
@@ -99,8 +139,7 @@ impl<'a> PathTracer<'a> {
             }
         }
         Ok(PathTracer {
-            octree: &scene.octree,
-            materials: &scene.materials,
+            scene,
             basis,
             settings,
             sun_dir: settings.sky.sun_direction(),
@@ -213,11 +252,11 @@ impl<'a> PathTracer<'a> {
                 Some(h) => Some(h),
                 None if bounce == 0 => start.and_then(|t_min| {
                     out.rays += 1;
-                    self.octree.trace(&ray, Span { t_min, t_max: f32::INFINITY })
+                    self.scene.octree.trace(&ray, Span { t_min, t_max: f32::INFINITY })
                 }),
                 None => {
                     out.rays += 1;
-                    self.octree.trace(&ray, Span::default())
+                    self.scene.octree.trace(&ray, Span::default())
                 }
             };
             let Some(h) = hit else {
@@ -231,7 +270,7 @@ impl<'a> PathTracer<'a> {
                 out.normal = n;
                 out.depth = h.t * ray.dir.length();
             }
-            let material = self.materials.get(h.voxel.material);
+            let material = self.scene.materials.get(h.voxel.material);
             out.radiance += throughput * albedo * material.emission;
             if bounce == self.settings.max_bounces {
                 break;
@@ -276,7 +315,7 @@ impl<'a> PathTracer<'a> {
                     let cos = n.dot(self.sun_dir);
                     if cos > 0.0 {
                         out.rays += 1;
-                        if !self.octree.occluded(&Ray::new(origin, self.sun_dir), Span::default()) {
+                        if !self.scene.octree.occluded(&Ray::new(origin, self.sun_dir), Span::default()) {
                             out.radiance += throughput * albedo * (self.settings.sky.sun * (cos / PI));
                         }
                     }
@@ -313,7 +352,7 @@ impl<'a> PathTracer<'a> {
         for _ in 0..MAX_INTERNAL {
             out.rays += 1;
             let ray = Ray::new(origin, dir);
-            let exit = self.octree.trace_exit(&ray, Span::default(), |v| v.material == id)?;
+            let exit = self.scene.octree.trace_exit(&ray, Span::default(), |v| v.material == id)?;
             let q = ray.at(exit.t);
             tint *= albedo.powf(exit.t / ABSORPTION_LENGTH);
             let n_out = exit.normal.as_vec3();

@@ -1,10 +1,12 @@
 //! [`GpuRenderer`] behind `svo_core::Backend`: the scene's cells and materials uploaded once,
 //! frames and path tracers on the device.
 
-use crate::{GpuPathTracer, GpuRenderer, GpuScene};
+use crate::{GpuPathTracer, GpuRenderer, GpuScene, WindowTarget};
 use glam::Vec3;
+use std::sync::Arc;
 use svo_core::{
-    AtrousParams, Backend, BackendError, Features, GiSettings, Progressive, RenderOptions, Rendered, Uploaded,
+    AtrousParams, Backend, BackendError, Features, GiSettings, Progressive, RenderOptions, Rendered, Screen, Uploaded,
+    draw_as_pixels, present_as_pixels,
 };
 use svo_scene::{Camera, Scene};
 
@@ -17,21 +19,21 @@ impl Backend for GpuRenderer {
         false
     }
 
-    fn upload<'a>(&'a self, scene: &'a Scene) -> Result<Box<dyn Uploaded + 'a>, BackendError> {
+    fn upload<'b>(&'b self, scene: Arc<Scene>) -> Result<Box<dyn Uploaded<'b> + 'b>, BackendError> {
         let t0 = std::time::Instant::now();
-        let uploaded = GpuRenderer::upload(self, scene)?;
+        let uploaded = GpuRenderer::upload(self, &scene)?;
         Ok(Box::new(OnGpu { renderer: self, scene: uploaded, upload_ms: t0.elapsed().as_secs_f64() * 1e3 }))
     }
 }
 
 /// A scene in GPU buffers.
-struct OnGpu<'a> {
-    renderer: &'a GpuRenderer,
+struct OnGpu<'b> {
+    renderer: &'b GpuRenderer,
     scene: GpuScene,
     upload_ms: f64,
 }
 
-impl Uploaded for OnGpu<'_> {
+impl<'b> Uploaded<'b> for OnGpu<'b> {
     fn render(&self, camera: &Camera, opts: &RenderOptions) -> Result<Rendered, BackendError> {
         let out = self.renderer.render_uploaded(&self.scene, camera, opts)?;
         let t = out.timings;
@@ -45,14 +47,33 @@ impl Uploaded for OnGpu<'_> {
         })
     }
 
-    fn path_tracer<'s>(
-        &'s self,
+    fn path_tracer(
+        &self,
         camera: &Camera,
         width: u32,
         height: u32,
         settings: GiSettings,
-    ) -> Result<Box<dyn Progressive + 's>, BackendError> {
+    ) -> Result<Box<dyn Progressive + 'b>, BackendError> {
         Ok(Box::new(GpuPathTracer::new(self.renderer.device(), &self.scene, camera, width, height, settings)?))
+    }
+
+    /// Into a window surface of this device: rendered into its pixel buffer and blitted, never
+    /// read back (only with `screenshot`).
+    fn draw(
+        &self,
+        camera: &Camera,
+        opts: &RenderOptions,
+        screen: &mut dyn Screen,
+        screenshot: bool,
+    ) -> Result<Option<Vec<u8>>, BackendError> {
+        match screen.as_any_mut().downcast_mut::<WindowTarget>() {
+            Some(target) => {
+                let (width, height) = target.size();
+                let opts = RenderOptions { width, height, ..*opts };
+                Ok(self.renderer.render_into(&self.scene, camera, &opts, target, screenshot)?)
+            }
+            None => draw_as_pixels(self, camera, opts, screen, screenshot),
+        }
     }
 }
 
@@ -64,6 +85,10 @@ impl Progressive for GpuPathTracer<'_> {
 
     fn spp(&self) -> u32 {
         GpuPathTracer::spp(self)
+    }
+
+    fn size(&self) -> (u32, u32) {
+        (self.width(), self.height())
     }
 
     fn rays(&self) -> Option<u64> {
@@ -84,5 +109,19 @@ impl Progressive for GpuPathTracer<'_> {
 
     fn atrous(&self, params: &AtrousParams) -> Result<Vec<Vec3>, BackendError> {
         Ok(self.denoised(params)?)
+    }
+
+    /// Into a window surface of this device: filtered and tone mapped on the GPU into its
+    /// pixels, never read back (only with `screenshot`).
+    fn present(
+        &self,
+        screen: &mut dyn Screen,
+        denoise: Option<&AtrousParams>,
+        screenshot: bool,
+    ) -> Result<Option<Vec<u8>>, BackendError> {
+        match screen.as_any_mut().downcast_mut::<WindowTarget>() {
+            Some(target) => Ok(self.present_into(target, denoise, screenshot)?),
+            None => present_as_pixels(self, screen, denoise, screenshot),
+        }
     }
 }

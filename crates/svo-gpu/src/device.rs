@@ -103,7 +103,8 @@ pub fn list_adapters() -> Vec<AdapterSummary> {
     pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all())).iter().map(AdapterSummary::of).collect()
 }
 
-/// An opened GPU.
+/// An opened GPU (cloning shares the same device).
+#[derive(Clone)]
 pub struct GpuDevice {
     /// The instance the adapter came from (window surfaces are made from it).
     pub instance: wgpu::Instance,

@@ -360,7 +360,7 @@ impl<'a> GpuPathTracer<'a> {
             pass.set_bind_group(0, &bind, &[]);
             pass.dispatch_workgroups(w.div_ceil(WORKGROUP.0), h.div_ceil(WORKGROUP.1), 1);
         }
-        let shot = target.present_pixels(self.gpu, &kit.pixels, enc, screenshot);
+        let shot = target.present_pixels(&kit.pixels, enc, screenshot);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e.to_string() });
         }

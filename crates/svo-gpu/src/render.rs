@@ -166,7 +166,7 @@ impl GpuRenderer {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let recorded = self.record(uploaded, camera, &RenderOptions { linear: false, ..*opts })?;
-        let shot = target.present_pixels(&self.gpu, &recorded.pixel_buf, recorded.enc, screenshot);
+        let shot = target.present_pixels(&recorded.pixel_buf, recorded.enc, screenshot);
         self.check(scope, oom)?;
         shot
     }

@@ -18,6 +18,8 @@ struct Blit {
 
 /// A window's surface, configured for a device.
 pub struct WindowTarget {
+    /// The device it was configured for (frames drawn into it must come from it).
+    gpu: GpuDevice,
     surface: wgpu::Surface<'static>,
     config: wgpu::SurfaceConfiguration,
     layout: wgpu::BindGroupLayout,
@@ -102,7 +104,7 @@ impl WindowTarget {
             multiview_mask: None,
             cache: None,
         });
-        Ok(WindowTarget { surface, config, layout, pipeline, copy_src })
+        Ok(WindowTarget { gpu: gpu.clone(), surface, config, layout, pipeline, copy_src })
     }
 
     /// The surface's size.
@@ -111,18 +113,19 @@ impl WindowTarget {
     }
 
     /// Follows a window resize.
-    pub fn resize(&mut self, gpu: &GpuDevice, width: u32, height: u32) {
+    pub fn resize(&mut self, width: u32, height: u32) {
         if width > 0 && height > 0 {
             self.config.width = width;
             self.config.height = height;
-            self.surface.configure(&gpu.device, &self.config);
+            self.surface.configure(&self.gpu.device, &self.config);
         }
     }
 
     /// Shows an RGB8 frame of the surface's size (packed and uploaded first: frames made on
     /// the CPU). With `screenshot`, returns the RGB8 pixels read back from the surface texture
     /// that was presented.
-    pub fn present(&mut self, gpu: &GpuDevice, rgb: &[u8], screenshot: bool) -> Result<Option<Vec<u8>>, GpuError> {
+    pub fn present(&mut self, rgb: &[u8], screenshot: bool) -> Result<Option<Vec<u8>>, GpuError> {
+        let gpu = &self.gpu;
         let err = |reason: String| GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason };
         let (w, h) = self.size();
         if rgb.len() != (w * h * 3) as usize {
@@ -136,7 +139,7 @@ impl WindowTarget {
             usage: wgpu::BufferUsages::STORAGE,
         });
         let enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("present") });
-        self.present_pixels(gpu, &pixels, enc, screenshot)
+        self.present_pixels(&pixels, enc, screenshot)
     }
 
     /// Shows a GPU buffer of packed RGBA8 pixels of the surface's size (as the render pass
@@ -145,11 +148,11 @@ impl WindowTarget {
     /// presented pixels.
     pub fn present_pixels(
         &mut self,
-        gpu: &GpuDevice,
         pixels: &wgpu::Buffer,
         mut enc: wgpu::CommandEncoder,
         screenshot: bool,
     ) -> Result<Option<Vec<u8>>, GpuError> {
+        let gpu = &self.gpu;
         let err = |reason: String| GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason };
         let (w, h) = self.size();
         if pixels.size() < u64::from(w) * u64::from(h) * 4 {
@@ -250,5 +253,23 @@ impl WindowTarget {
         };
         gpu.queue.present(frame);
         Ok(shot)
+    }
+}
+
+impl svo_core::Screen for WindowTarget {
+    fn size(&self) -> (u32, u32) {
+        WindowTarget::size(self)
+    }
+
+    fn resize(&mut self, width: u32, height: u32) {
+        WindowTarget::resize(self, width, height);
+    }
+
+    fn show(&mut self, rgb: &[u8], screenshot: bool) -> Result<Option<Vec<u8>>, svo_core::BackendError> {
+        Ok(self.present(rgb, screenshot)?)
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
     }
 }

@@ -64,10 +64,29 @@ pub fn gpu_device(args: &DeviceArgs) -> Result<Option<GpuDevice>, GpuError> {
     }
 }
 
+/// The backend the flags chose: used as a [`Backend`] (it derefs to one); only the viewer looks
+/// inside, to open the window surface that backend draws into (`view_draw.rs`).
+pub enum Chosen {
+    /// The GPU renderer.
+    Gpu(GpuRenderer),
+    /// The CPU renderer.
+    Cpu(CpuBackend),
+}
+
+impl std::ops::Deref for Chosen {
+    type Target = dyn Backend;
+    fn deref(&self) -> &(dyn Backend + 'static) {
+        match self {
+            Chosen::Gpu(r) => r,
+            Chosen::Cpu(c) => c,
+        }
+    }
+}
+
 /// The backend the flags ask for, the CPU one on `threads` workers.
-pub fn choose(args: &DeviceArgs, threads: Option<usize>) -> Result<Box<dyn Backend>> {
+pub fn choose(args: &DeviceArgs, threads: Option<usize>) -> Result<Chosen> {
     Ok(match gpu_device(args)? {
-        Some(d) => Box::new(GpuRenderer::new(d)?),
-        None => Box::new(CpuBackend::new(threads).map_err(anyhow::Error::from_boxed)?),
+        Some(d) => Chosen::Gpu(GpuRenderer::new(d)?),
+        None => Chosen::Cpu(CpuBackend::new(threads).map_err(anyhow::Error::from_boxed)?),
     })
 }

@@ -4,6 +4,7 @@
 use crate::cli::BenchArgs;
 use crate::render::camera;
 use anyhow::{Result, bail};
+use std::sync::Arc;
 use std::time::Instant;
 use svo_core::{AtrousParams, Backend, Denoiser, GiSettings, Mode, Progressive, RenderOptions, Technique, Uploaded};
 use svo_cpu::CpuBackend;
@@ -63,7 +64,7 @@ impl Config {
 /// backend. Path tracing builds its tracer in the warm-up frame and restarts it (new seed) for
 /// each timed one; a frame is one sample per pixel, read back (or denoised).
 fn time_frames(
-    uploaded: &dyn Uploaded,
+    uploaded: &dyn Uploaded<'_>,
     cam: &Camera,
     config: Config,
     (w, h): (u32, u32),
@@ -125,7 +126,7 @@ fn time_frames(
 pub fn run(args: BenchArgs, budget: &svo_scene::Budget) -> Result<()> {
     let spec = SceneSpec::parse_or_default(args.scene.as_deref())?;
     let start = Instant::now();
-    let scene = svo_scene::load_with(&spec, budget)?;
+    let scene = Arc::new(svo_scene::load_with(&spec, budget)?);
     let build_ms = start.elapsed().as_secs_f64() * 1e3;
     // The camera of ../shared/peers by default, so rows compare with Embree's; the table's
     // sizes share it.
@@ -139,7 +140,7 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget) -> Result<()> {
         "--denoise times a denoiser after each path-traced frame: it needs --mode gi"
     );
     let backend = crate::backend::choose(&args.device, args.threads)?;
-    let uploaded = backend.upload(&scene).map_err(anyhow::Error::from_boxed)?;
+    let uploaded = backend.upload(scene.clone()).map_err(anyhow::Error::from_boxed)?;
     let config = Config { technique: args.mode, denoiser: args.denoise, float: args.float };
     let t = time_frames(uploaded.as_ref(), &cam, config, args.size, args.frames)?;
     let device_label = backend.label();
@@ -197,7 +198,7 @@ type Column<'a> = Box<dyn Fn((u32, u32)) -> Result<Timing> + 'a>;
 
 /// The design's Table 1: frames per second per configuration and resolution, plus the
 /// fixed-point against float traversal on the same primary frames, and figure 4.
-fn table(args: &BenchArgs, scene: &Scene, cam: &Camera, build_ms: f64) -> Result<()> {
+fn table(args: &BenchArgs, scene: &Arc<Scene>, cam: &Camera, build_ms: f64) -> Result<()> {
     let sizes: Vec<(u32, u32)> = args.sizes.clone().unwrap_or(TABLE_SIZES.to_vec());
     if sizes.is_empty() {
         bail!("--sizes is empty");
@@ -205,10 +206,10 @@ fn table(args: &BenchArgs, scene: &Scene, cam: &Camera, build_ms: f64) -> Result
     let boxed = anyhow::Error::from_boxed;
     let cpu_backend = CpuBackend::new(args.threads).map_err(boxed)?;
     let threads = cpu_backend.threads();
-    let cpu = cpu_backend.upload(scene).map_err(boxed)?;
+    let cpu = cpu_backend.upload(scene.clone()).map_err(boxed)?;
     // The GPU column: any adapter (software too: the table says which).
     let gpu_backend = GpuDevice::open(args.device.adapter.as_deref()).ok().map(GpuRenderer::new).transpose()?;
-    let gpu = gpu_backend.as_ref().map(|r| Backend::upload(r, scene)).transpose().map_err(boxed)?;
+    let gpu = gpu_backend.as_ref().map(|r| Backend::upload(r, scene.clone())).transpose().map_err(boxed)?;
     let gpu_label = gpu_backend.as_ref().map_or("no adapter".to_string(), |r| r.device().summary.label());
     let n = args.frames;
     let cpu = cpu.as_ref();

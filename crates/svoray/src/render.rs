@@ -6,6 +6,7 @@ use crate::output::{check_output, write_frame};
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 use svo_core::{Backend, Denoiser, Frame, GiSettings, RenderOptions, Sky, Technique};
 use svo_cpu::CpuBackend;
@@ -36,7 +37,7 @@ pub fn run(args: RenderArgs, budget: &svo_scene::Budget) -> Result<()> {
     let protect = spec.file();
     let ext = check_output(&args.output, &["png", "exr"], protect)?;
     let start = Instant::now();
-    let scene = svo_scene::load_with(&spec, budget)?;
+    let scene = Arc::new(svo_scene::load_with(&spec, budget)?);
     let build = start.elapsed();
     let stats = scene.octree.stats();
     println!(
@@ -66,7 +67,7 @@ pub fn run(args: RenderArgs, budget: &svo_scene::Budget) -> Result<()> {
     let frame = match args.mode {
         Technique::Direct(mode) => {
             let opts = RenderOptions { width: w, height: h, mode, sky, linear: ext == "exr", float_traversal: false };
-            match single(backend.as_ref(), &scene, &cam, &opts, setup_ms) {
+            match single(&*backend, &scene, &cam, &opts, setup_ms) {
                 Ok(frame) => frame,
                 // `auto` only took a hardware GPU; if it fails, the CPU still can.
                 Err(e) if !backend.is_cpu() && args.device.device() == Device::Auto => {
@@ -77,7 +78,7 @@ pub fn run(args: RenderArgs, budget: &svo_scene::Budget) -> Result<()> {
                 Err(e) => return Err(e),
             }
         }
-        Technique::PathTrace => gi(backend.as_ref(), &scene, &cam, &args.gi, sky, (w, h), ext == "exr")?,
+        Technique::PathTrace => gi(&*backend, &scene, &cam, &args.gi, sky, (w, h), ext == "exr")?,
     };
     write_frame(&args.output, &frame, protect)?;
     println!("wrote {}", display(&args.output));
@@ -85,8 +86,14 @@ pub fn run(args: RenderArgs, budget: &svo_scene::Budget) -> Result<()> {
 }
 
 /// One single-hit frame on `backend`, with what it cost printed.
-fn single(backend: &dyn Backend, scene: &Scene, cam: &Camera, opts: &RenderOptions, setup_ms: f64) -> Result<Frame> {
-    let uploaded = backend.upload(scene).map_err(anyhow::Error::from_boxed)?;
+fn single(
+    backend: &dyn Backend,
+    scene: &Arc<Scene>,
+    cam: &Camera,
+    opts: &RenderOptions,
+    setup_ms: f64,
+) -> Result<Frame> {
+    let uploaded = backend.upload(scene.clone()).map_err(anyhow::Error::from_boxed)?;
     let start = Instant::now();
     let out = uploaded.render(cam, opts).map_err(anyhow::Error::from_boxed)?;
     let took = start.elapsed();
@@ -119,7 +126,7 @@ fn single(backend: &dyn Backend, scene: &Scene, cam: &Camera, opts: &RenderOptio
 /// then applies the exposure.
 fn gi(
     backend: &dyn Backend,
-    scene: &Scene,
+    scene: &Arc<Scene>,
     cam: &Camera,
     g: &GiArgs,
     sky: Sky,
@@ -132,7 +139,7 @@ fn gi(
         return Err(svo_cpu::DenoiseError::OidnMissing.into());
     }
     let boxed = anyhow::Error::from_boxed;
-    let uploaded = backend.upload(scene).map_err(boxed)?;
+    let uploaded = backend.upload(scene.clone()).map_err(boxed)?;
     let mut tracer = uploaded.path_tracer(cam, w, h, settings).map_err(boxed)?;
     let bar = match g.time {
         Some(_) => ProgressBar::new_spinner(),

@@ -4,14 +4,14 @@
 //! the camera as `svoray render` flags. `--frames N --screenshot out.png` renders N frames and
 //! exits, for tests.
 
+use crate::backend::Chosen;
 use crate::cli::ViewArgs;
-use crate::view_draw::Drawer;
 use anyhow::{Context, Result, bail};
 use glam::Vec3;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
-use svo_core::{Frame, Mode, Technique};
+use svo_core::{AtrousParams, Backend, Frame, GiSettings, Progressive, RenderOptions, Screen, Technique, Uploaded};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 use winit::application::ApplicationHandler;
 use winit::dpi::PhysicalSize;
@@ -76,13 +76,20 @@ impl CameraState {
     }
 }
 
-/// Everything that lives while the window is open.
-struct Viewer {
+/// Everything that lives while the window is open (`'b`: the backend's borrow).
+struct Viewer<'b> {
     /// The scene as named on the command line (or dropped), for printed camera flags.
     spec: String,
     window: Arc<Window>,
-    /// How frames reach the window: the GPU renderer, or the CPU one.
-    draw: Drawer,
+    /// The renderer the device flags chose.
+    backend: &'b dyn Backend,
+    /// The window's pixels, of the kind the backend draws into.
+    screen: Box<dyn Screen>,
+    /// The scene, as the backend holds it.
+    uploaded: Box<dyn Uploaded<'b> + 'b>,
+    /// The path tracer of `gi`: restarted when the view changes, made again for a new size or
+    /// scene.
+    tracer: Option<Box<dyn Progressive + 'b>>,
     scene: Arc<Scene>,
     cam: CameraState,
     mode: Technique,
@@ -102,18 +109,21 @@ struct Viewer {
     budget: svo_scene::Budget,
 }
 
-impl Viewer {
+impl Viewer<'_> {
     /// Something changed the view: gi starts accumulating again (same pipeline and buffers).
     fn invalidate(&mut self) {
         self.restart = true;
     }
 
     fn load(&mut self, path: PathBuf) {
-        match svo_scene::load_with(&SceneSpec::File(path.clone()), &self.budget)
+        let loaded = svo_scene::load_with(&SceneSpec::File(path.clone()), &self.budget)
             .map_err(anyhow::Error::from)
-            .and_then(|s| self.draw.take(Arc::new(s)))
-        {
-            Ok(s) => {
+            .map(Arc::new)
+            .and_then(|s| Ok((self.backend.upload(s.clone()).map_err(anyhow::Error::from_boxed)?, s)));
+        match loaded {
+            Ok((uploaded, s)) => {
+                self.tracer = None;
+                self.uploaded = uploaded;
                 self.spec = path.display().to_string();
                 let size = self.window.inner_size();
                 let (yaw, pitch) = (Orbit::default().yaw_deg, Orbit::default().pitch_deg);
@@ -140,12 +150,36 @@ impl Viewer {
         let cam = self.cam.camera();
         let start = Instant::now();
         let restart = std::mem::take(&mut self.restart);
-        let size = self.window.inner_size();
-        let shot = self.draw.frame(&self.scene, &cam, self.mode, self.denoise, restart, screenshot, size)?;
+        let boxed = anyhow::Error::from_boxed;
+        let shot = match self.mode {
+            Technique::Direct(mode) => {
+                let opts = RenderOptions { mode, ..Default::default() };
+                self.uploaded.draw(&cam, &opts, self.screen.as_mut(), screenshot).map_err(boxed)?
+            }
+            Technique::PathTrace => {
+                let size = self.screen.size();
+                match &mut self.tracer {
+                    Some(t) if t.size() == size => {
+                        if restart {
+                            t.restart(&cam, GiSettings::default().seed).map_err(boxed)?;
+                        }
+                    }
+                    stale => {
+                        *stale = Some(
+                            self.uploaded.path_tracer(&cam, size.0, size.1, GiSettings::default()).map_err(boxed)?,
+                        )
+                    }
+                }
+                let t = self.tracer.as_mut().expect("made above");
+                t.add_sample().map_err(boxed)?;
+                let atrous = AtrousParams::default();
+                t.present(self.screen.as_mut(), self.denoise.then_some(&atrous), screenshot).map_err(boxed)?
+            }
+        };
         self.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         self.times.push(self.frame_ms);
         self.frames += 1;
-        let spp = match (self.draw.spp(), self.mode) {
+        let spp = match (self.tracer.as_ref().map(|t| t.spp()), self.mode) {
             (Some(n), Technique::PathTrace) => format!(" — {n} spp"),
             _ => String::new(),
         };
@@ -157,21 +191,13 @@ impl Viewer {
             self.mode.name(),
             self.frame_ms,
             1e3 / self.frame_ms.max(1e-3),
-            self.draw.label()
+            self.backend.label()
         ));
         Ok(shot)
     }
 
     fn key(&mut self, code: KeyCode) {
-        let modes = [
-            (KeyCode::Digit1, Technique::Direct(Mode::Shaded)),
-            (KeyCode::Digit2, Technique::Direct(Mode::Steps)),
-            (KeyCode::Digit3, Technique::Direct(Mode::Normals)),
-            (KeyCode::Digit4, Technique::PathTrace),
-            (KeyCode::Digit5, Technique::Direct(Mode::Depth)),
-            (KeyCode::Digit6, Technique::Direct(Mode::Primary)),
-        ];
-        if let Some(&(_, m)) = modes.iter().find(|(k, _)| *k == code) {
+        if let Some(&(_, m)) = DIGITS.iter().position(|k| *k == code).and_then(|i| Technique::ALL.get(i)) {
             self.mode = m;
             self.invalidate();
             return;
@@ -189,7 +215,7 @@ impl Viewer {
             KeyCode::KeyP => println!("svoray render {} {}", self.spec, self.cam.flags()),
             KeyCode::F12 => match self.frame(true) {
                 Ok(Some(rgb)) => {
-                    let (w, h) = self.draw.size();
+                    let (w, h) = self.screen.size();
                     let name = format!("svoray-{}.png", std::process::id() as u64 * 1000 + u64::from(self.frames));
                     match image::save_buffer(&name, &rgb, w, h, image::ColorType::Rgb8) {
                         Ok(()) => println!("saved {name}"),
@@ -232,16 +258,31 @@ impl Viewer {
     }
 }
 
+/// The keys that choose a technique: `1` the first of `Technique::ALL`, and so on.
+const DIGITS: [KeyCode; 9] = [
+    KeyCode::Digit1,
+    KeyCode::Digit2,
+    KeyCode::Digit3,
+    KeyCode::Digit4,
+    KeyCode::Digit5,
+    KeyCode::Digit6,
+    KeyCode::Digit7,
+    KeyCode::Digit8,
+    KeyCode::Digit9,
+];
+
 /// The winit application: opens the window on `resumed`.
-struct App {
+struct App<'b> {
     args: ViewArgs,
     budget: svo_scene::Budget,
+    /// The backend, chosen before the event loop starts.
+    chosen: &'b Chosen,
     scene: Option<Scene>,
-    viewer: Option<Viewer>,
+    viewer: Option<Viewer<'b>>,
     error: Option<anyhow::Error>,
 }
 
-impl App {
+impl App<'_> {
     fn open(&mut self, el: &ActiveEventLoop) -> Result<()> {
         let scene = self.scene.take().context("the scene is loaded once")?;
         let (w, h) = self.args.size;
@@ -251,13 +292,18 @@ impl App {
         let window = Arc::new(el.create_window(attrs).context("cannot open a window")?);
         let size = window.inner_size();
         let scene = Arc::new(scene);
-        let draw = Drawer::open(&self.args.device, window.clone(), &scene)?;
+        let screen = crate::view_draw::open_screen(self.chosen, window.clone())?;
+        let backend: &dyn Backend = &**self.chosen;
+        let uploaded = backend.upload(scene.clone()).map_err(anyhow::Error::from_boxed)?;
         let orbit = self.args.orbit.orbit(scene.extent, 45.0, size.width as f32 / size.height.max(1) as f32);
         let mode = self.args.mode;
         self.viewer = Some(Viewer {
             spec: self.args.scene.clone().unwrap_or_else(|| SceneSpec::default_scene().to_string()),
             window,
-            draw,
+            backend,
+            screen,
+            uploaded,
+            tracer: None,
             cam: CameraState::new(&scene, orbit, 45.0),
             scene,
             mode,
@@ -282,7 +328,7 @@ impl App {
     }
 }
 
-impl ApplicationHandler for App {
+impl ApplicationHandler for App<'_> {
     fn resumed(&mut self, el: &ActiveEventLoop) {
         if self.viewer.is_none()
             && let Err(e) = self.open(el)
@@ -296,7 +342,7 @@ impl ApplicationHandler for App {
         match event {
             WindowEvent::CloseRequested => el.exit(),
             WindowEvent::Resized(size) => {
-                v.draw.resize(size.width, size.height);
+                v.screen.resize(size.width, size.height);
                 v.invalidate();
             }
             WindowEvent::DroppedFile(path) => v.load(path),
@@ -352,7 +398,7 @@ impl ApplicationHandler for App {
                 let shot = last && self.args.screenshot.is_some();
                 match v.frame(shot) {
                     Ok(Some(rgb)) => {
-                        let (w, h) = v.draw.size();
+                        let (w, h) = v.screen.size();
                         let path = self.args.screenshot.clone().expect("asked for");
                         let mut shot = Frame::new(w, h);
                         shot.rgb = rgb;
@@ -372,10 +418,10 @@ impl ApplicationHandler for App {
                             "{} frames of {} at {}x{}: median {median:.2} ms, min {:.2} ms (frame and present, {})",
                             ms.len(),
                             v.mode.name(),
-                            v.draw.size().0,
-                            v.draw.size().1,
+                            v.screen.size().0,
+                            v.screen.size().1,
                             ms[0],
-                            v.draw.label()
+                            v.backend.label()
                         );
                     }
                     el.exit();
@@ -402,10 +448,11 @@ pub fn run(args: ViewArgs, budget: &svo_scene::Budget) -> Result<()> {
         bail!("--frames must be at least 1");
     }
     let scene = svo_scene::load_with(&spec, budget)?;
+    let chosen = crate::backend::choose(&args.device, None).context("svoray view --gpu needs a GPU adapter")?;
     let event_loop =
         EventLoop::new().context("cannot open a window: no display (set DISPLAY, or run under xvfb-run)")?;
     event_loop.set_control_flow(ControlFlow::Poll);
-    let mut app = App { args, budget: *budget, scene: Some(scene), viewer: None, error: None };
+    let mut app = App { args, budget: *budget, chosen: &chosen, scene: Some(scene), viewer: None, error: None };
     event_loop.run_app(&mut app).context("the window's event loop failed")?;
     match app.error {
         Some(e) => Err(e),
