@@ -55,17 +55,16 @@ pub enum Technique {
 }
 
 impl Technique {
-    /// Every technique with its name: the modes, then `gi`.
-    pub const ALL: [(&'static str, Technique); 8] = [
-        ("shaded", Technique::Direct(Mode::Shaded)),
-        ("primary", Technique::Direct(Mode::Primary)),
-        ("normals", Technique::Direct(Mode::Normals)),
-        ("depth", Technique::Direct(Mode::Depth)),
-        ("albedo", Technique::Direct(Mode::Albedo)),
-        ("mask", Technique::Direct(Mode::Mask)),
-        ("steps", Technique::Direct(Mode::Steps)),
-        ("gi", Technique::PathTrace),
-    ];
+    /// Every technique with its name: the modes (from [`Mode::ALL`]), then `gi`.
+    pub const ALL: [(&'static str, Technique); Mode::ALL.len() + 1] = {
+        let mut all = [("gi", Technique::PathTrace); Mode::ALL.len() + 1];
+        let mut i = 0;
+        while i < Mode::ALL.len() {
+            all[i] = (Mode::ALL[i].0, Technique::Direct(Mode::ALL[i].1));
+            i += 1;
+        }
+        all
+    };
 
     /// The technique of a name.
     pub fn from_name(name: &str) -> Option<Technique> {
