@@ -121,32 +121,6 @@ pub const SRGB_OFFSET: f32 = 0.055;
 /// The curve's exponent.
 pub const SRGB_GAMMA: f32 = 2.4;
 
-/// A material's kind as the GPU's material table stores it (the first float of its record).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum MaterialKind {
-    /// Lambertian.
-    Diffuse = 0,
-    /// Fuzzy metal.
-    Metal = 1,
-    /// Refracting glass.
-    Glass = 2,
-}
-
-impl MaterialKind {
-    /// Every kind with its WGSL name.
-    pub const ALL: [(&'static str, MaterialKind); 3] =
-        [("DIFFUSE", MaterialKind::Diffuse), ("METAL", MaterialKind::Metal), ("GLASS", MaterialKind::Glass)];
-
-    /// The kind of a surface.
-    pub fn of(surface: &svo::Surface) -> MaterialKind {
-        match surface {
-            svo::Surface::Diffuse => MaterialKind::Diffuse,
-            svo::Surface::Metal { .. } => MaterialKind::Metal,
-            svo::Surface::Glass { .. } => MaterialKind::Glass,
-        }
-    }
-}
-
 impl Mode {
     /// The mode's id in the shaders (`MODE_*`).
     pub const fn index(self) -> u32 {
@@ -162,8 +136,9 @@ pub fn wgsl() -> String {
     for (name, m) in Mode::ALL {
         out += &format!("const MODE_{}: u32 = {}u;\n", name.to_ascii_uppercase(), m.index());
     }
-    for (name, k) in MaterialKind::ALL {
-        out += &format!("const MATERIAL_{name}: u32 = {}u;\n", k as u32);
+    // A material's kind is the first float of its record (`svo_scene::Surface::record`).
+    for (id, name) in svo_scene::Surface::KINDS.iter().enumerate() {
+        out += &format!("const MATERIAL_{name}: u32 = {id}u;\n");
     }
     out += &format!("const RAY_EPS: f32 = {:?};\n", RAY_EPS);
     out += &format!("const SKY_AMBIENT: f32 = {:?};\n", SKY_AMBIENT);

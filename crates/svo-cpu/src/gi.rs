@@ -34,10 +34,10 @@ use glam::Vec3;
 use rayon::prelude::*;
 use std::f32::consts::PI;
 use std::sync::Arc;
-use svo::{Hit, Ray, Span, Surface};
+use svo::{Hit, Ray, Span};
 use svo_core::color::{luminance, rgb_to_linear};
 use svo_core::{ABSORPTION_LENGTH, Features, GiSettings, RenderError, SKY_DEPTH, SUN_COS, check_size};
-use svo_scene::{Camera, CameraBasis, Scene};
+use svo_scene::{Camera, CameraBasis, Scene, Surface};
 
 use svo_core::contract::RAY_EPS as EPS;
 /// Most reflections inside one glass body before the path is dropped.

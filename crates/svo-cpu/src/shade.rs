@@ -1,10 +1,10 @@
 //! What a pixel shows: one function per [`Mode`], all from the first hit of the pixel's ray.
 
 use glam::Vec3;
-use svo::{Hit, MaterialTable, PackedOctree, Ray, Span};
+use svo::{Hit, PackedOctree, Ray, Span};
 use svo_core::color::{aces, linear_to_rgb, rgb_to_linear, turbo};
 use svo_core::{FrameStats, Mode, RenderOptions, Sky, depth_range, steps_scale};
-use svo_scene::{CameraBasis, Scene};
+use svo_scene::{CameraBasis, MaterialTable, Scene};
 
 /// Where a tile's primary rays start, from the beam pre-pass.
 #[derive(Clone, Copy, Debug, PartialEq)]

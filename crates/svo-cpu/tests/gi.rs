@@ -3,11 +3,12 @@
 //! bring a noisy image closer to the converged one, and thread-count independence.
 
 use svo::glam::{UVec3, Vec3};
-use svo::{Material, MaterialTable, PackOptions, PackedOctree, Surface, Voxel};
+use svo::{PackOptions, PackedOctree, Voxel};
 use svo_core::{Denoiser, GiSettings, Sky};
 use svo_cpu::denoise;
 use svo_cpu::gi::PathTracer;
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
+use svo_scene::{Material, MaterialTable, Surface};
 
 fn srgb_to_linear(c: u8) -> f32 {
     let c = c as f32 / 255.0;

@@ -3,8 +3,7 @@
 
 use crate::device::{GpuDevice, GpuError};
 use glam::UVec3;
-use svo::{MAX_MATERIALS, Surface};
-use svo_core::contract::MaterialKind;
+use svo::MAX_MATERIALS;
 use svo_scene::Scene;
 use wgpu::util::DeviceExt;
 
@@ -37,15 +36,7 @@ impl GpuScene {
         let mut materials: Vec<[f32; 4]> = Vec::with_capacity(2 * MAX_MATERIALS as usize);
         for id in 0..MAX_MATERIALS {
             let m = scene.materials.get(id as u8);
-            materials.push(match m.surface {
-                Surface::Diffuse => [MaterialKind::Diffuse as u32 as f32, 0.0, 0.0, 0.0],
-                Surface::Metal { roughness, metalness } => {
-                    [MaterialKind::Metal as u32 as f32, roughness, metalness, 0.0]
-                }
-                Surface::Glass { ior, roughness, transparency } => {
-                    [MaterialKind::Glass as u32 as f32, ior, roughness, transparency]
-                }
-            });
+            materials.push(m.surface.record());
             materials.push([m.emission, 0.0, 0.0, 0.0]);
         }
         let init = |label, contents: &[u8]| {

@@ -2,13 +2,14 @@
 //! error, and the GPU à-trous passes against the CPU filter on the same input.
 
 use svo::glam::{UVec3, Vec3};
-use svo::{Material, MaterialTable, PackOptions, PackedOctree, Surface, Voxel};
+use svo::{PackOptions, PackedOctree, Voxel};
 use svo_core::color::luminance;
 use svo_core::{AtrousParams, GiSettings};
 use svo_cpu::denoise::atrous;
 use svo_cpu::gi::PathTracer;
 use svo_gpu::{GpuDevice, GpuPathTracer, GpuScene};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
+use svo_scene::{Material, MaterialTable, Surface};
 
 mod common;
 

@@ -14,6 +14,7 @@
 
 mod budget;
 mod camera;
+pub mod material;
 pub mod procedural;
 mod spec;
 pub mod vox;
@@ -21,6 +22,7 @@ mod vox_write;
 
 pub use budget::{BUILD_BYTES_PER_VOXEL, Budget, Bytes, MAX_INSTANCES};
 pub use camera::{Camera, CameraBasis, CameraError, Orbit};
+pub use material::{Material, MaterialTable, Surface};
 pub use spec::{SceneSpec, load, load_with};
 pub use vox_write::write_vox;
 
@@ -94,7 +96,7 @@ pub struct Scene {
     /// The declared extent in voxels (at most the octree's side on each axis); cameras frame it.
     pub extent: UVec3,
     /// What the voxels' material ids mean.
-    pub materials: svo::MaterialTable,
+    pub materials: MaterialTable,
 }
 
 /// What can go wrong making a scene.

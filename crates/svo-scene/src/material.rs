@@ -2,8 +2,13 @@
 //!
 //! The packed format stores only an id per voxel (0..=252); a [`MaterialTable`] beside the
 //! octree gives each id its surface. Id 0 is always plain diffuse.
+//!
+//! A new kind of surface is a [`Surface`] variant with its name in [`Surface::KINDS`] and its
+//! [`Surface::record`] (the generated shader contract and the GPU's material table follow
+//! from them), then its scattering in the two path tracers (`svo-cpu/src/gi.rs`,
+//! `svo-gpu/shaders/gi.wgsl`); and its `.vox` mapping (`vox.rs`) if `.vox` files can name it.
 
-use crate::format::MAX_MATERIALS;
+use svo::MAX_MATERIALS;
 
 /// How a surface scatters light.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -27,6 +32,31 @@ pub enum Surface {
         /// Share of light transmitted against reflected diffusely, 0..1.
         transparency: f32,
     },
+}
+
+impl Surface {
+    /// Every kind's name in the shader contract (`MATERIAL_<NAME>`), in the order of its id.
+    pub const KINDS: [&'static str; 3] = ["DIFFUSE", "METAL", "GLASS"];
+
+    /// The kind's id: its index in [`Surface::KINDS`].
+    pub fn kind(&self) -> u32 {
+        match self {
+            Surface::Diffuse => 0,
+            Surface::Metal { .. } => 1,
+            Surface::Glass { .. } => 2,
+        }
+    }
+
+    /// The surface as the renderers' material tables store it: the kind's id, then up to three
+    /// parameters (metal: roughness, metalness; glass: ior, roughness, transparency).
+    pub fn record(&self) -> [f32; 4] {
+        let k = self.kind() as f32;
+        match *self {
+            Surface::Diffuse => [k, 0.0, 0.0, 0.0],
+            Surface::Metal { roughness, metalness } => [k, roughness, metalness, 0.0],
+            Surface::Glass { ior, roughness, transparency } => [k, ior, roughness, transparency],
+        }
+    }
 }
 
 /// A voxel material: a surface and an optional emission.
@@ -92,6 +122,22 @@ impl MaterialTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn kinds_are_named_in_id_order_and_records_lead_with_them() {
+        let surfaces = [
+            Surface::Diffuse,
+            Surface::Metal { roughness: 0.25, metalness: 0.75 },
+            Surface::Glass { ior: 1.5, roughness: 0.125, transparency: 0.5 },
+        ];
+        assert_eq!(surfaces.len(), Surface::KINDS.len());
+        for (i, s) in surfaces.iter().enumerate() {
+            assert_eq!(s.kind() as usize, i, "{s:?}");
+            assert_eq!(s.record()[0], i as f32);
+        }
+        assert_eq!(surfaces[1].record(), [1.0, 0.25, 0.75, 0.0]);
+        assert_eq!(surfaces[2].record(), [2.0, 1.5, 0.125, 0.5]);
+    }
 
     #[test]
     fn interning_dedupes_and_fills_up() {

@@ -64,7 +64,7 @@ where
         )),
         e => e.into(),
     })?;
-    Ok(Scene { name, octree, extent, materials: svo::MaterialTable::default() })
+    Ok(Scene { name, octree, extent, materials: crate::MaterialTable::default() })
 }
 
 /// Samples `f` on the brick at `origin` with a one-voxel apron: index `(x+1, y+1, z+1)` holds

@@ -30,12 +30,13 @@
 //! glass (its scattering medium is not modelled). Files without materials are diffuse.
 
 use crate::budget::{BUILD_BYTES_PER_VOXEL, Budget, MAX_INSTANCES};
+use crate::{Material, MaterialTable, Surface};
 use crate::{Scene, SceneError};
 use glam::{I64Vec3, UVec3};
 use std::collections::HashMap;
 use std::io::Read;
 use std::path::Path;
-use svo::{MAX_DEPTH, Material, MaterialTable, PackedOctree, Surface, Voxel};
+use svo::{MAX_DEPTH, PackedOctree, Voxel};
 
 /// Largest side a model may declare (MagicaVoxel's own limit is 256; other tools go further).
 const MAX_MODEL_SIDE: u32 = 2048;

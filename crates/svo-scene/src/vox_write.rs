@@ -9,10 +9,11 @@
 //! colours is quantized: channels lose low bits until the entries fit. Non-diffuse materials are
 //! written as `MATL` chunks (`_metal`, `_glass`, `_emit`), the inverse of the loader's mapping.
 
+use crate::{Material, Surface};
 use crate::{Scene, SceneError};
 use dot_vox::{Color, DotVoxData, Frame, Model, SceneNode, ShapeModel, Size};
 use std::collections::HashMap;
-use svo::{Material, Surface, Voxel};
+use svo::Voxel;
 
 /// Side of the models a wide scene is cut into.
 const TILE: u32 = 256;

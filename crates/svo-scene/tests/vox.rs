@@ -238,14 +238,14 @@ fn sorted(s: &svo_scene::Scene) -> Vec<([u32; 3], svo::Voxel)> {
 #[test]
 fn written_files_load_back_the_same_scene() {
     // A scene with materials and fewer than 255 colours: an exact round trip.
-    let mut table = svo::MaterialTable::default();
+    let mut table = svo_scene::MaterialTable::default();
     let glass = table
-        .intern(svo::Material {
-            surface: svo::Surface::Glass { ior: 1.45, roughness: 0.0, transparency: 0.9 },
+        .intern(svo_scene::Material {
+            surface: svo_scene::Surface::Glass { ior: 1.45, roughness: 0.0, transparency: 0.9 },
             emission: 0.0,
         })
         .unwrap();
-    let lamp = table.intern(svo::Material { surface: svo::Surface::Diffuse, emission: 12.0 }).unwrap();
+    let lamp = table.intern(svo_scene::Material { surface: svo_scene::Surface::Diffuse, emission: 12.0 }).unwrap();
     let voxels: Vec<_> = (0..40u32)
         .map(|i| {
             (

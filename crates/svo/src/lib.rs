@@ -12,7 +12,6 @@
 //!   [`PackedOctree::trace_batch`], the same first hits for many rays, walked 16 (AVX-512) or 8
 //!   (AVX2) at a time in SIMD lanes; and
 //!   [`PackedOctree::trace_float`], the float-coordinate variant kept for comparison.
-//! - [`MaterialTable`]: what each voxel material id means (diffuse, metal, glass, emission).
 //! - [`reference`](mod@reference): a dense grid and an Amanatides–Woo DDA, the oracle for the tests.
 //!
 //! Coordinates: voxel `(i, j, k)` fills `[i, i+1] x [j, j+1] x [k, k+1]` of a cube of side
@@ -21,7 +20,6 @@
 mod build;
 mod error;
 pub mod format;
-pub mod material;
 mod mip;
 pub mod morton;
 mod octree;
@@ -38,7 +36,6 @@ pub use error::SvoError;
 pub use format::MAX_GRIDS;
 pub use format::{MAX_DEPTH, MAX_MATERIALS, Mip};
 pub use glam;
-pub use material::{Material, MaterialTable, Surface};
 pub use mip::ColorSum;
 pub use octree::Octree;
 pub use packed::{PackStats, PackedOctree};
