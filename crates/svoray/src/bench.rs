@@ -2,14 +2,14 @@
 //! its figure 4 (frame time per pixel against pixel count, log-log, as SVG).
 
 use crate::cli::BenchArgs;
-use crate::render::camera;
+use crate::config::Config;
 use anyhow::{Result, bail};
 use std::sync::Arc;
 use std::time::Instant;
 use svo_core::{AtrousParams, Backend, Denoiser, GiSettings, Mode, Progressive, RenderOptions, Technique, Uploaded};
 use svo_cpu::CpuBackend;
 use svo_gpu::{GpuDevice, GpuRenderer};
-use svo_scene::{Camera, Scene, SceneSpec};
+use svo_scene::{Camera, Scene};
 
 /// The resolutions of the design's Table 1.
 const TABLE_SIZES: [(u32, u32); 4] = [(1280, 720), (1920, 1080), (2560, 1440), (3840, 2160)];
@@ -44,19 +44,19 @@ fn summarize(mut ms: Vec<f64>, rays: f64, gpu: Vec<f64>) -> Timing {
 /// What one configuration times: a technique, the denoiser after each path-traced frame, and
 /// the walk of primary rays.
 #[derive(Clone, Copy)]
-struct Config {
+struct Timed {
     technique: Technique,
     denoiser: Denoiser,
     float: bool,
 }
 
-impl Config {
+impl Timed {
     fn direct(mode: Mode) -> Self {
-        Config { technique: Technique::Direct(mode), denoiser: Denoiser::None, float: false }
+        Timed { technique: Technique::Direct(mode), denoiser: Denoiser::None, float: false }
     }
 
     fn gi(denoiser: Denoiser) -> Self {
-        Config { technique: Technique::PathTrace, denoiser, float: false }
+        Timed { technique: Technique::PathTrace, denoiser, float: false }
     }
 }
 
@@ -66,7 +66,7 @@ impl Config {
 fn time_frames(
     uploaded: &dyn Uploaded<'_>,
     cam: &Camera,
-    config: Config,
+    config: Timed,
     (w, h): (u32, u32),
     frames: u32,
 ) -> Result<Timing> {
@@ -124,25 +124,17 @@ fn time_frames(
 
 /// Runs `svoray bench`.
 pub fn run(args: BenchArgs, budget: &svo_scene::Budget) -> Result<()> {
-    let spec = SceneSpec::parse_or_default(args.scene.as_deref())?;
-    let start = Instant::now();
-    let scene = Arc::new(svo_scene::load_with(&spec, budget)?);
-    let build_ms = start.elapsed().as_secs_f64() * 1e3;
-    // The camera of ../shared/peers by default, so rows compare with Embree's; the table's
-    // sizes share it.
-    let cam = camera(&args.camera, &scene, args.size, Some(svo_scene::Orbit::default().dist));
+    let config = Config::for_bench(&args, crate::config::spec(args.scene.as_deref())?, budget)?;
+    let (scene, cam, build_ms) = (&config.scene, &config.camera, config.build_ms);
     let stats = scene.octree.stats();
     if args.table {
-        return table(&args, &scene, &cam, build_ms);
+        // The table's sizes share the camera.
+        return table(&args, scene, cam, build_ms);
     }
-    anyhow::ensure!(
-        args.denoise == Denoiser::None || args.mode == Technique::PathTrace,
-        "--denoise times a denoiser after each path-traced frame: it needs --mode gi"
-    );
-    let backend = crate::backend::choose(&args.device, args.threads)?;
+    let backend = config.backend()?;
     let uploaded = backend.upload(scene.clone()).map_err(anyhow::Error::from_boxed)?;
-    let config = Config { technique: args.mode, denoiser: args.denoise, float: args.float };
-    let t = time_frames(uploaded.as_ref(), &cam, config, args.size, args.frames)?;
+    let timed = Timed { technique: config.technique, denoiser: config.denoiser, float: config.render.float_traversal };
+    let t = time_frames(uploaded.as_ref(), cam, timed, config.size, args.frames)?;
     let device_label = backend.label();
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let mode_name = match args.denoise {
@@ -214,19 +206,19 @@ fn table(args: &BenchArgs, scene: &Arc<Scene>, cam: &Camera, build_ms: f64) -> R
     let n = args.frames;
     let cpu = cpu.as_ref();
     let mut columns: Vec<(String, Column)> = vec![
-        ("CPU shaded".into(), Box::new(move |s| time_frames(cpu, cam, Config::direct(Mode::Shaded), s, n))),
-        ("CPU GI 1 spp".into(), Box::new(move |s| time_frames(cpu, cam, Config::gi(Denoiser::None), s, n))),
-        ("CPU GI + à-trous".into(), Box::new(move |s| time_frames(cpu, cam, Config::gi(Denoiser::Atrous), s, n))),
+        ("CPU shaded".into(), Box::new(move |s| time_frames(cpu, cam, Timed::direct(Mode::Shaded), s, n))),
+        ("CPU GI 1 spp".into(), Box::new(move |s| time_frames(cpu, cam, Timed::gi(Denoiser::None), s, n))),
+        ("CPU GI + à-trous".into(), Box::new(move |s| time_frames(cpu, cam, Timed::gi(Denoiser::Atrous), s, n))),
     ];
     if cfg!(feature = "oidn") {
         columns
-            .push(("CPU GI + OIDN".into(), Box::new(move |s| time_frames(cpu, cam, Config::gi(Denoiser::Oidn), s, n))));
+            .push(("CPU GI + OIDN".into(), Box::new(move |s| time_frames(cpu, cam, Timed::gi(Denoiser::Oidn), s, n))));
     }
     if let Some(g) = &gpu {
         let g = g.as_ref();
         columns.push((
             "GPU shaded".to_string(),
-            Box::new(move |s| time_frames(g, cam, Config::direct(Mode::Shaded), s, n)),
+            Box::new(move |s| time_frames(g, cam, Timed::direct(Mode::Shaded), s, n)),
         ));
     }
     let mut rows: Vec<Vec<Timing>> = Vec::new();
@@ -237,8 +229,8 @@ fn table(args: &BenchArgs, scene: &Arc<Scene>, cam: &Camera, build_ms: f64) -> R
             row.push(f(s)?);
         }
         rows.push(row);
-        let fixed = time_frames(cpu, cam, Config::direct(Mode::Primary), s, n)?;
-        let float = time_frames(cpu, cam, Config { float: true, ..Config::direct(Mode::Primary) }, s, n)?;
+        let fixed = time_frames(cpu, cam, Timed::direct(Mode::Primary), s, n)?;
+        let float = time_frames(cpu, cam, Timed { float: true, ..Timed::direct(Mode::Primary) }, s, n)?;
         int_float.push((fixed.median_ms, float.median_ms));
     }
     println!(

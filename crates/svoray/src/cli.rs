@@ -70,7 +70,7 @@ pub struct RenderArgs {
 }
 
 /// Where frames run: the same flags and rule for `render` and `bench` (see `backend.rs`).
-#[derive(Debug, Args)]
+#[derive(Clone, Debug, Args)]
 pub struct DeviceArgs {
     /// Where to render: auto (a hardware GPU adapter if there is one, else the CPU), gpu (any
     /// adapter, software Vulkan included) or cpu.
@@ -135,7 +135,7 @@ pub struct BenchArgs {
 pub struct ViewArgs {
     /// The scene (default: the built-in terrain). A .vox file dropped on the window replaces it.
     pub scene: Option<String>,
-    /// The first mode: shaded, steps, normals, gi, depth, primary (keys 1 to 6 switch).
+    /// The first mode: as render's --mode (the digit keys switch, in the same order).
     #[arg(long, default_value = "shaded", value_parser = parse_mode)]
     pub mode: svo_core::Technique,
     /// Window size, WIDTHxHEIGHT.

@@ -4,6 +4,7 @@
 mod backend;
 mod bench;
 mod cli;
+mod config;
 mod convert;
 mod info;
 mod output;

@@ -1,44 +1,23 @@
 //! `svoray render`: scene, camera, a GPU or CPU render (single-hit modes or path tracing), image.
 
 use crate::backend::Device;
-use crate::cli::{CameraArgs, GiArgs, RenderArgs};
+use crate::cli::{GiArgs, RenderArgs};
+use crate::config::Config;
 use crate::output::{check_output, write_frame};
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
-use std::sync::Arc;
 use std::time::Instant;
-use svo_core::{Backend, Denoiser, Frame, GiSettings, RenderOptions, Sky, Technique};
+use svo_core::{Backend, Denoiser, Frame, Technique};
 use svo_cpu::CpuBackend;
-use svo_scene::{Camera, Scene, SceneSpec};
-
-/// The camera the flags describe for a scene and an image of `size`; without `--dist` the orbit
-/// stands at `default_dist`, or where it frames the whole scene when that is `None`.
-pub fn camera(args: &CameraArgs, scene: &Scene, size: (u32, u32), default_dist: Option<f32>) -> Camera {
-    let mut orbit = args.orbit.orbit(scene.extent, args.fov, size.0 as f32 / size.1 as f32);
-    if let (None, Some(d)) = (args.orbit.dist, default_dist) {
-        orbit.dist = d;
-    }
-    let mut cam = Camera::orbit(scene.extent, orbit);
-    if let Some(eye) = args.eye {
-        cam.eye = eye;
-    }
-    if let Some(target) = args.target {
-        cam.target = target;
-    }
-    cam.up = args.up;
-    cam.fov_deg = args.fov;
-    cam
-}
 
 /// Runs `svoray render`.
 pub fn run(args: RenderArgs, budget: &svo_scene::Budget) -> Result<()> {
-    let spec = SceneSpec::parse_or_default(args.scene.as_deref())?;
-    let protect = spec.file();
-    let ext = check_output(&args.output, &["png", "exr"], protect)?;
-    let start = Instant::now();
-    let scene = Arc::new(svo_scene::load_with(&spec, budget)?);
-    let build = start.elapsed();
+    let spec = crate::config::spec(args.scene.as_deref())?;
+    let ext = check_output(&args.output, &["png", "exr"], spec.file())?;
+    let protect = spec.file().map(Path::to_path_buf);
+    let config = Config::for_render(&args, spec, budget, ext == "exr")?;
+    let scene = &config.scene;
     let stats = scene.octree.stats();
     println!(
         "scene {}: {} voxels, {} grids, {:.1} MiB ({:.2} bytes/voxel), built in {:.1} ms",
@@ -47,55 +26,35 @@ pub fn run(args: RenderArgs, budget: &svo_scene::Budget) -> Result<()> {
         stats.grids,
         stats.bytes as f64 / (1024.0 * 1024.0),
         stats.bytes_per_voxel,
-        build.as_secs_f64() * 1e3
+        config.build_ms
     );
-    let cam = camera(&args.camera, &scene, args.size, None);
-    let mut sky = Sky::default();
-    if let Some(sun) = args.sun {
-        anyhow::ensure!(sun.length() > 0.0, "--sun must be a non-zero direction");
-        sky.sun_dir = sun;
-    }
-    if let Some(zenith) = args.sky {
-        anyhow::ensure!(zenith.min_element() >= 0.0, "--sky must be a non-negative colour");
-        sky.zenith = zenith;
-        sky.horizon = zenith * 0.4 + 0.6 * glam::Vec3::splat(zenith.max_element());
-    }
-    let (w, h) = args.size;
     let start = Instant::now();
-    let backend = crate::backend::choose(&args.device, args.threads)?;
+    let backend = config.backend()?;
     let setup_ms = start.elapsed().as_secs_f64() * 1e3;
-    let frame = match args.mode {
-        Technique::Direct(mode) => {
-            let opts = RenderOptions { width: w, height: h, mode, sky, linear: ext == "exr", float_traversal: false };
-            match single(&*backend, &scene, &cam, &opts, setup_ms) {
-                Ok(frame) => frame,
-                // `auto` only took a hardware GPU; if it fails, the CPU still can.
-                Err(e) if !backend.is_cpu() && args.device.device() == Device::Auto => {
-                    crate::backend::note(&e);
-                    let cpu = CpuBackend::new(args.threads).map_err(anyhow::Error::from_boxed)?;
-                    single(&cpu, &scene, &cam, &opts, 0.0)?
-                }
-                Err(e) => return Err(e),
+    let frame = match config.technique {
+        Technique::Direct(_) => match single(&*backend, &config, setup_ms) {
+            Ok(frame) => frame,
+            // `auto` only took a hardware GPU; if it fails, the CPU still can.
+            Err(e) if !backend.is_cpu() && config.device.device() == Device::Auto => {
+                crate::backend::note(&e);
+                let cpu = CpuBackend::new(config.threads).map_err(anyhow::Error::from_boxed)?;
+                single(&cpu, &config, 0.0)?
             }
-        }
-        Technique::PathTrace => gi(&*backend, &scene, &cam, &args.gi, sky, (w, h), ext == "exr")?,
+            Err(e) => return Err(e),
+        },
+        Technique::PathTrace => gi(&*backend, &config, &args.gi)?,
     };
-    write_frame(&args.output, &frame, protect)?;
+    write_frame(&args.output, &frame, protect.as_deref())?;
     println!("wrote {}", display(&args.output));
     Ok(())
 }
 
 /// One single-hit frame on `backend`, with what it cost printed.
-fn single(
-    backend: &dyn Backend,
-    scene: &Arc<Scene>,
-    cam: &Camera,
-    opts: &RenderOptions,
-    setup_ms: f64,
-) -> Result<Frame> {
-    let uploaded = backend.upload(scene.clone()).map_err(anyhow::Error::from_boxed)?;
+fn single(backend: &dyn Backend, config: &Config, setup_ms: f64) -> Result<Frame> {
+    let opts = &config.render;
+    let uploaded = backend.upload(config.scene.clone()).map_err(anyhow::Error::from_boxed)?;
     let start = Instant::now();
-    let out = uploaded.render(cam, opts).map_err(anyhow::Error::from_boxed)?;
+    let out = uploaded.render(&config.camera, opts).map_err(anyhow::Error::from_boxed)?;
     let took = start.elapsed();
     let (w, h) = (opts.width, opts.height);
     let s = out.frame.stats;
@@ -124,22 +83,15 @@ fn single(
 
 /// Path traces progressively on `backend` (with a progress bar on a terminal), then denoises,
 /// then applies the exposure.
-fn gi(
-    backend: &dyn Backend,
-    scene: &Arc<Scene>,
-    cam: &Camera,
-    g: &GiArgs,
-    sky: Sky,
-    (w, h): (u32, u32),
-    linear: bool,
-) -> Result<Frame> {
-    let settings = GiSettings { max_bounces: g.bounces, seed: g.seed, sky, ..GiSettings::default() };
-    if g.denoise == Denoiser::Oidn && !cfg!(feature = "oidn") {
+/// `g` gives the sample budget (`--spp`, `--time`) and the exposure.
+fn gi(backend: &dyn Backend, config: &Config, g: &GiArgs) -> Result<Frame> {
+    let ((w, h), settings, cam, linear) = (config.size, config.gi, &config.camera, config.render.linear);
+    if config.denoiser == Denoiser::Oidn && !cfg!(feature = "oidn") {
         // Fail before spending the render time.
         return Err(svo_cpu::DenoiseError::OidnMissing.into());
     }
     let boxed = anyhow::Error::from_boxed;
-    let uploaded = backend.upload(scene.clone()).map_err(boxed)?;
+    let uploaded = backend.upload(config.scene.clone()).map_err(boxed)?;
     let mut tracer = uploaded.path_tracer(cam, w, h, settings).map_err(boxed)?;
     let bar = match g.time {
         Some(_) => ProgressBar::new_spinner(),
@@ -176,7 +128,7 @@ fn gi(
             "path traced {w}x{h} at {spp} spp on {} in {took:.2} s: {:.2} Mrays/s ({rays} rays, {} bounces max)",
             backend.label(),
             rays as f64 / took / 1e6,
-            g.bounces
+            settings.max_bounces
         ),
         None => println!(
             "path traced {w}x{h} at {spp} spp on {} in {took:.2} s: {:.2} M samples/s",
@@ -185,7 +137,7 @@ fn gi(
         ),
     }
     let t_denoise = Instant::now();
-    let radiance = match g.denoise {
+    let radiance = match config.denoiser {
         Denoiser::None => tracer.radiance().map_err(boxed)?,
         Denoiser::Atrous => tracer.atrous(&svo_core::AtrousParams::default()).map_err(boxed)?,
         Denoiser::Oidn => {
@@ -193,8 +145,8 @@ fn gi(
             svo_cpu::denoise(Denoiser::Oidn, &r, &f, w, h)?
         }
     };
-    if g.denoise != Denoiser::None {
-        println!("denoised ({:?}) in {:.1} ms", g.denoise, t_denoise.elapsed().as_secs_f64() * 1e3);
+    if config.denoiser != Denoiser::None {
+        println!("denoised ({:?}) in {:.1} ms", config.denoiser, t_denoise.elapsed().as_secs_f64() * 1e3);
     }
     let scale = g.exposure.exp2();
     let radiance: Vec<_> = radiance.into_iter().map(|l| l * scale).collect();

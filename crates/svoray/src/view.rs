@@ -6,12 +6,15 @@
 
 use crate::backend::Chosen;
 use crate::cli::ViewArgs;
-use anyhow::{Context, Result, bail};
+use crate::config::Config;
+use anyhow::{Context, Result};
 use glam::Vec3;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
-use svo_core::{AtrousParams, Backend, Frame, GiSettings, Progressive, RenderOptions, Screen, Technique, Uploaded};
+use svo_core::{
+    AtrousParams, Backend, Denoiser, Frame, GiSettings, Progressive, RenderOptions, Screen, Technique, Uploaded,
+};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 use winit::application::ApplicationHandler;
 use winit::dpi::PhysicalSize;
@@ -273,41 +276,42 @@ const DIGITS: [KeyCode; 9] = [
 
 /// The winit application: opens the window on `resumed`.
 struct App<'b> {
-    args: ViewArgs,
+    /// What the flags resolved to: the scene, its orbit, the technique, the denoiser.
+    config: Config,
+    /// `--frames`.
+    frames: Option<u32>,
+    /// `--screenshot`.
+    screenshot: Option<PathBuf>,
     budget: svo_scene::Budget,
     /// The backend, chosen before the event loop starts.
     chosen: &'b Chosen,
-    scene: Option<Scene>,
     viewer: Option<Viewer<'b>>,
     error: Option<anyhow::Error>,
 }
 
 impl App<'_> {
     fn open(&mut self, el: &ActiveEventLoop) -> Result<()> {
-        let scene = self.scene.take().context("the scene is loaded once")?;
-        let (w, h) = self.args.size;
+        let scene = self.config.scene.clone();
+        let (w, h) = self.config.size;
         let attrs = Window::default_attributes()
             .with_title(format!("svoray — {}", scene.name))
             .with_inner_size(PhysicalSize::new(w, h));
         let window = Arc::new(el.create_window(attrs).context("cannot open a window")?);
-        let size = window.inner_size();
-        let scene = Arc::new(scene);
         let screen = crate::view_draw::open_screen(self.chosen, window.clone())?;
         let backend: &dyn Backend = &**self.chosen;
         let uploaded = backend.upload(scene.clone()).map_err(anyhow::Error::from_boxed)?;
-        let orbit = self.args.orbit.orbit(scene.extent, 45.0, size.width as f32 / size.height.max(1) as f32);
-        let mode = self.args.mode;
+        let mode = self.config.technique;
         self.viewer = Some(Viewer {
-            spec: self.args.scene.clone().unwrap_or_else(|| SceneSpec::default_scene().to_string()),
+            spec: self.config.spec.to_string(),
             window,
             backend,
             screen,
             uploaded,
             tracer: None,
-            cam: CameraState::new(&scene, orbit, 45.0),
+            cam: CameraState::new(&scene, self.config.orbit, self.config.camera.fov_deg),
             scene,
             mode,
-            denoise: self.args.denoise,
+            denoise: self.config.denoiser != Denoiser::None,
             restart: false,
             keys: Default::default(),
             drag: None,
@@ -394,12 +398,12 @@ impl ApplicationHandler for App<'_> {
             }
             WindowEvent::RedrawRequested => {
                 v.fly();
-                let last = self.args.frames.is_some_and(|n| v.frames + 1 >= n);
-                let shot = last && self.args.screenshot.is_some();
+                let last = self.frames.is_some_and(|n| v.frames + 1 >= n);
+                let shot = last && self.screenshot.is_some();
                 match v.frame(shot) {
                     Ok(Some(rgb)) => {
                         let (w, h) = v.screen.size();
-                        let path = self.args.screenshot.clone().expect("asked for");
+                        let path = self.screenshot.clone().expect("asked for");
                         let mut shot = Frame::new(w, h);
                         shot.rgb = rgb;
                         if let Err(e) = crate::output::write_frame(&path, &shot, None) {
@@ -440,19 +444,17 @@ impl ApplicationHandler for App<'_> {
 
 /// Runs `svoray view`.
 pub fn run(args: ViewArgs, budget: &svo_scene::Budget) -> Result<()> {
-    let spec = SceneSpec::parse_or_default(args.scene.as_deref())?;
+    let spec = crate::config::spec(args.scene.as_deref())?;
     if let Some(p) = &args.screenshot {
-        crate::output::check_output(p, &["png"], None)?;
+        crate::output::check_output(p, &["png"], spec.file())?;
     }
-    if args.frames == Some(0) {
-        bail!("--frames must be at least 1");
-    }
-    let scene = svo_scene::load_with(&spec, budget)?;
-    let chosen = crate::backend::choose(&args.device, None).context("svoray view --gpu needs a GPU adapter")?;
+    let config = Config::for_view(&args, spec, budget)?;
+    let chosen = config.backend().context("svoray view --gpu needs a GPU adapter")?;
     let event_loop =
         EventLoop::new().context("cannot open a window: no display (set DISPLAY, or run under xvfb-run)")?;
     event_loop.set_control_flow(ControlFlow::Poll);
-    let mut app = App { args, budget: *budget, chosen: &chosen, scene: Some(scene), viewer: None, error: None };
+    let (frames, screenshot) = (args.frames, args.screenshot);
+    let mut app = App { config, frames, screenshot, budget: *budget, chosen: &chosen, viewer: None, error: None };
     event_loop.run_app(&mut app).context("the window's event loop failed")?;
     match app.error {
         Some(e) => Err(e),
