@@ -137,36 +137,11 @@ fn error_falls_like_one_over_sqrt_spp() {
     assert!((2.8..=5.7).contains(&ratio), "rmse ratio {ratio}");
 }
 
-/// A 32^3 room open at the front, red and green side walls, two blocks, lit by an emissive
-/// panel in the ceiling: mostly indirect light, the case denoisers are for.
+/// The 32^3 room of glass, metal and a ceiling lamp (`room:32`): mostly indirect light, the
+/// case denoisers are for.
 fn room() -> (Scene, Camera) {
-    let mut table = MaterialTable::default();
-    let lamp = table.intern(Material { surface: Surface::Diffuse, emission: 6.0 }).unwrap();
-    let mut v = Vec::new();
-    for z in 0..32u32 {
-        for y in 0..32u32 {
-            for x in 0..32u32 {
-                let wall = x == 0 || x == 31 || y == 31 || z == 0 || z == 31;
-                let panel = z == 31 && (12..20).contains(&x) && (12..20).contains(&y);
-                let block = (6..13).contains(&x) && (14..22).contains(&y) && z < 12;
-                let low_block = (18..26).contains(&x) && (8..14).contains(&y) && z < 7;
-                if panel {
-                    v.push(([x, y, z], Voxel { color: [255, 240, 220], material: lamp }));
-                } else if wall || block || low_block {
-                    let c = match x {
-                        0 => [200, 40, 40],
-                        31 => [40, 200, 60],
-                        _ => [210, 210, 205],
-                    };
-                    v.push(([x, y, z], Voxel { color: c, material: 0 }));
-                }
-            }
-        }
-    }
-    let scene = scene_of(5, v, table, UVec3::splat(32));
-    let cam =
-        Camera { eye: Vec3::new(16.0, -20.0, 16.0), target: Vec3::new(16.0, 16.0, 14.0), up: Vec3::Z, fov_deg: 50.0 };
-    (scene, cam)
+    let scene = svo_scene::procedural::room(32, &svo_scene::Budget::machine_default()).unwrap();
+    (scene, svo_scene::procedural::room_camera(32))
 }
 
 /// Denoised 4-spp images are closer to a 256-spp reference than the noisy one.

@@ -1,15 +1,13 @@
 //! The GPU path tracer against the CPU one: mean radiance per image region within statistical
 //! error, and the GPU à-trous passes against the CPU filter on the same input.
 
-use svo::glam::{UVec3, Vec3};
-use svo::{PackOptions, PackedOctree, Voxel};
+use svo::glam::Vec3;
 use svo_core::color::luminance;
 use svo_core::{AtrousParams, GiSettings};
 use svo_cpu::denoise::atrous;
 use svo_cpu::gi::PathTracer;
 use svo_gpu::{GpuDevice, GpuPathTracer, GpuScene};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
-use svo_scene::{Material, MaterialTable, Surface};
 
 mod common;
 
@@ -17,40 +15,10 @@ fn gpu() -> Option<GpuDevice> {
     common::gpu_device()
 }
 
-/// A room open at the front with a glass block, a fuzzy metal block and a lamp panel.
+/// The 32^3 room of glass, metal and a ceiling lamp (`room:32`).
 fn materials_room() -> (Scene, Camera) {
-    let mut t = MaterialTable::default();
-    let lamp = t.intern(Material { surface: Surface::Diffuse, emission: 5.0 }).unwrap();
-    let glass = t
-        .intern(Material { surface: Surface::Glass { ior: 1.5, roughness: 0.05, transparency: 0.9 }, emission: 0.0 })
-        .unwrap();
-    let metal =
-        t.intern(Material { surface: Surface::Metal { roughness: 0.3, metalness: 1.0 }, emission: 0.0 }).unwrap();
-    let mut v = Vec::new();
-    for z in 0..32u32 {
-        for y in 0..32u32 {
-            for x in 0..32u32 {
-                let wall = x == 0 || x == 31 || y == 31 || z == 0 || z == 31;
-                let (c, m) = if z == 31 && (10..22).contains(&x) && (10..22).contains(&y) {
-                    ([255, 245, 230], lamp)
-                } else if (5..13).contains(&x) && (12..20).contains(&y) && (1..9).contains(&z) {
-                    ([170, 230, 255], glass)
-                } else if (18..27).contains(&x) && (10..18).contains(&y) && (1..7).contains(&z) {
-                    ([230, 190, 120], metal)
-                } else if wall {
-                    ([200, 200, 195], 0)
-                } else {
-                    continue;
-                };
-                v.push(([x, y, z], Voxel { color: c, material: m }));
-            }
-        }
-    }
-    let octree = PackedOctree::from_voxels(5, v, PackOptions::default()).unwrap();
-    let scene = Scene { name: "room".into(), octree, extent: UVec3::splat(32), materials: t };
-    let cam =
-        Camera { eye: Vec3::new(16.0, -18.0, 14.0), target: Vec3::new(16.0, 16.0, 8.0), up: Vec3::Z, fov_deg: 55.0 };
-    (scene, cam)
+    let scene = svo_scene::procedural::room(32, &svo_scene::Budget::machine_default()).unwrap();
+    (scene, svo_scene::procedural::room_camera(32))
 }
 
 /// Region means of luminance and their variances, from pixel means and pixel variances.

@@ -1,6 +1,7 @@
-//! Procedural scenes: the design's 3D Perlin-noise test scene, and a terrain with caves.
+//! Procedural scenes: the design's 3D Perlin-noise test scene, a terrain with caves, and a
+//! room of materials for global illumination.
 //!
-//! Both are generated brick by brick (16^3 voxels), bricks in Morton order and voxels within a
+//! The first two are generated brick by brick (16^3 voxels), bricks in Morton order and voxels within a
 //! brick in Morton order, so the stream is globally Morton-sorted and goes straight into the
 //! streaming packer: no pointer tree, no dense grid, memory bounded by the output. Bricks of a
 //! batch are evaluated in parallel (rayon). Each brick samples its field with a one-voxel apron
@@ -158,6 +159,69 @@ pub fn perlin_within(size: u32, seed: u32, budget: &Budget) -> Result<Scene, Sce
         let n = (-field.gradient(local)).normalize_or(Vec3::Z);
         landscape_color(p.z as f32 / size as f32, 1.0 - n.z.abs(), jitter(p))
     })
+}
+
+/// Largest side of [`room`].
+pub const MAX_ROOM_SIZE: u32 = 256;
+
+/// A room of side `size` (8 to [`MAX_ROOM_SIZE`]) for global illumination: open at the front
+/// (-y), a red wall at x = 0 and a green one at x = size - 1, white floor, ceiling and back; an
+/// emissive panel in the ceiling, a glass block on the left and a fuzzy metal block on the
+/// right. The camera that looks into it is [`room_camera`]. Its proportions are fixed: at
+/// every size the same room, sampled finer.
+pub fn room(size: u32, budget: &Budget) -> Result<Scene, SceneError> {
+    if !(8..=MAX_ROOM_SIZE).contains(&size) {
+        return Err(SceneError::BadSpec(format!("room:N expects a size N from 8 to {MAX_ROOM_SIZE}, got {size}")));
+    }
+    use crate::{Material, MaterialTable, Surface};
+    let mut table = MaterialTable::default();
+    let mut intern = |m| table.intern(m).expect("three materials fit");
+    let lamp = intern(Material { surface: Surface::Diffuse, emission: 6.0 });
+    let glass =
+        intern(Material { surface: Surface::Glass { ior: 1.5, roughness: 0.05, transparency: 0.9 }, emission: 0.0 });
+    let metal = intern(Material { surface: Surface::Metal { roughness: 0.3, metalness: 1.0 }, emission: 0.0 });
+    let n = size;
+    let last = n - 1;
+    // A range given on the 32-voxel room, at this size.
+    let span = |a: u32, b: u32, c: u32| (a * n / 32..b * n / 32).contains(&c);
+    let mut voxels = Vec::new();
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let wall = x == 0 || x == last || y == last || z == 0 || z == last;
+                let (color, material) = if z == last && span(12, 20, x) && span(12, 20, y) {
+                    ([255, 240, 220], lamp)
+                } else if span(5, 13, x) && span(13, 21, y) && z > 0 && span(0, 10, z) {
+                    ([170, 230, 255], glass)
+                } else if span(18, 27, x) && span(8, 16, y) && z > 0 && span(0, 7, z) {
+                    ([230, 190, 120], metal)
+                } else if wall {
+                    match x {
+                        0 => ([200, 40, 40], 0),
+                        _ if x == last => ([40, 200, 60], 0),
+                        _ => ([210, 210, 205], 0),
+                    }
+                } else {
+                    continue;
+                };
+                voxels.push(([x, y, z], Voxel { color, material }));
+            }
+        }
+    }
+    let depth = crate::depth_for(UVec3::splat(n)).expect("rooms are small");
+    let octree = PackedOctree::from_voxels(depth, voxels, budget.pack_options())?;
+    Ok(Scene { name: format!("room:{n}"), octree, extent: UVec3::splat(n), materials: table })
+}
+
+/// The camera that looks into [`room`] of side `size` through its open front.
+pub fn room_camera(size: u32) -> crate::Camera {
+    let s = size as f32 / 32.0;
+    crate::Camera {
+        eye: Vec3::new(16.0, -20.0, 15.0) * s,
+        target: Vec3::new(16.0, 16.0, 11.0) * s,
+        up: Vec3::Z,
+        fov_deg: 50.0,
+    }
 }
 
 /// A terrain: a two-octave Perlin height field over `size x size`, at most `size/2` high, with

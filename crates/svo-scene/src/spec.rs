@@ -21,6 +21,11 @@ pub enum SceneSpec {
         /// Noise seed.
         seed: u32,
     },
+    /// `room:N`: a room of glass, metal and a lamp on an N^3 grid ([`procedural::room`]).
+    Room {
+        /// Grid side.
+        size: u32,
+    },
     /// A file.
     File(PathBuf),
 }
@@ -44,7 +49,7 @@ impl SceneSpec {
         }
     }
 
-    /// Parses `perlin:N[:seed]`, `terrain:N[:seed]` or a path.
+    /// Parses `perlin:N[:seed]`, `terrain:N[:seed]`, `room:N` or a path.
     pub fn parse(s: &str) -> Result<Self, SceneError> {
         let generator = |name: &str, rest: &str| -> Result<(u32, u32), SceneError> {
             let usage = || format!("{name}:N[:seed] expects a size N from 2 to {MAX_PROCEDURAL_SIZE}, got '{s}'");
@@ -68,6 +73,14 @@ impl SceneSpec {
         } else if let Some(rest) = s.strip_prefix("terrain:") {
             let (size, seed) = generator("terrain", rest)?;
             Ok(SceneSpec::Terrain { size, seed })
+        } else if let Some(rest) = s.strip_prefix("room:") {
+            let size = rest.parse().map_err(|_| {
+                SceneError::BadSpec(format!(
+                    "room:N expects a size N from 8 to {}, got '{s}'",
+                    procedural::MAX_ROOM_SIZE
+                ))
+            })?;
+            Ok(SceneSpec::Room { size })
         } else if s.is_empty() {
             Err(SceneError::BadSpec("empty scene name".into()))
         } else {
@@ -81,6 +94,7 @@ impl std::fmt::Display for SceneSpec {
         match self {
             SceneSpec::Perlin { size, seed } => write!(f, "perlin:{size}:{seed}"),
             SceneSpec::Terrain { size, seed } => write!(f, "terrain:{size}:{seed}"),
+            SceneSpec::Room { size } => write!(f, "room:{size}"),
             SceneSpec::File(p) => write!(f, "{}", p.display()),
         }
     }
@@ -96,6 +110,7 @@ pub fn load_with(spec: &SceneSpec, budget: &Budget) -> Result<Scene, SceneError>
     match spec {
         SceneSpec::Perlin { size, seed } => procedural::perlin_within(*size, *seed, budget),
         SceneSpec::Terrain { size, seed } => procedural::terrain_within(*size, *seed, budget),
+        SceneSpec::Room { size } => procedural::room(*size, budget),
         SceneSpec::File(p) => crate::vox::load_vox_with(p, budget),
     }
 }
@@ -113,5 +128,11 @@ mod tests {
             assert!(SceneSpec::parse(bad).is_err(), "{bad} should be rejected");
         }
         assert_eq!(SceneSpec::parse("perlin:64:3").unwrap().to_string(), "perlin:64:3");
+        assert_eq!(SceneSpec::parse("room:32").unwrap(), SceneSpec::Room { size: 32 });
+        assert_eq!(SceneSpec::parse("room:32").unwrap().to_string(), "room:32");
+        assert!(SceneSpec::parse("room:x").is_err());
+        for bad in [0, 7, 257] {
+            assert!(load_with(&SceneSpec::Room { size: bad }, &Budget::machine_default()).is_err(), "room:{bad}");
+        }
     }
 }
