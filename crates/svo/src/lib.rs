@@ -12,7 +12,8 @@
 //!   [`PackedOctree::trace_batch`], the same first hits for many rays, walked 16 (AVX-512) or 8
 //!   (AVX2) at a time in SIMD lanes; and
 //!   [`PackedOctree::trace_float`], the float-coordinate variant kept for comparison.
-//! - [`reference`](mod@reference): a dense grid and an Amanatides–Woo DDA, the oracle for the tests.
+//! - `reference` (feature `reference`, on in this crate's tests): a dense grid and an
+//!   Amanatides–Woo DDA, the oracle the traversal tests check against.
 //!
 //! Coordinates: voxel `(i, j, k)` fills `[i, i+1] x [j, j+1] x [k, k+1]` of a cube of side
 //! `2^depth`, `depth` in `1..=MAX_DEPTH`.
@@ -25,6 +26,7 @@ pub mod morton;
 mod octree;
 mod packed;
 mod ray;
+#[cfg(any(test, feature = "reference"))]
 pub mod reference;
 pub mod traverse;
 mod traverse_batch;
