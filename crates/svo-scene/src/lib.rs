@@ -1,9 +1,11 @@
 //! # svo-scene — where octrees come from, and where they are seen from
 //!
 //! - [`SceneSpec`]: what the user names on the command line (`perlin:N[:seed]`,
-//!   `terrain:N[:seed]`, or a file), parsed with clear errors.
+//!   `terrain:N[:seed]`, `room:N`, or a file), parsed with clear errors.
 //! - [`procedural`]: the design's 3D Perlin-noise test scene and a terrain with caves,
-//!   generated in parallel straight into Morton order and packed without a pointer tree.
+//!   generated in parallel straight into Morton order and packed without a pointer tree; a
+//!   room of materials for global illumination.
+//! - [`material`]: what a voxel's material id means (diffuse, metal, glass, emission).
 //! - [`vox`]: MagicaVoxel `.vox` files: models, palette, materials, scene graph, Teardown chunks.
 //! - [`Camera`]: a pinhole camera, with the orbit default shared with `../shared/peers`.
 //! - [`Budget`]: the memory a scene build may hold; every source estimates its cost against it

@@ -38,7 +38,7 @@ pub enum Command {
 /// `svoray render`.
 #[derive(Debug, Args)]
 pub struct RenderArgs {
-    /// The scene: a .vox file, `perlin:N[:seed]`, `terrain:N[:seed]` (default: the built-in terrain).
+    /// The scene: a .vox file, `perlin:N[:seed]`, `terrain:N[:seed]`, `room:N` (default: the built-in terrain).
     pub scene: Option<String>,
     /// What pixels show: shaded, primary, normals, depth, albedo, mask, steps, or gi (path traced).
     #[arg(long, default_value = "shaded", value_parser = parse_mode)]
@@ -162,7 +162,7 @@ pub struct ViewArgs {
 /// `svoray convert`.
 #[derive(Debug, Args)]
 pub struct ConvertArgs {
-    /// The scene: a .vox file, `perlin:N[:seed]` or `terrain:N[:seed]`.
+    /// The scene: a .vox file, `perlin:N[:seed]`, `terrain:N[:seed]` or `room:N`.
     pub scene: String,
     /// The .vox file to write (never one of the inputs).
     pub output: PathBuf,
@@ -239,7 +239,7 @@ impl OrbitArgs {
 /// `svoray info`.
 #[derive(Debug, Args)]
 pub struct InfoArgs {
-    /// The scene: a .vox file, `perlin:N[:seed]`, `terrain:N[:seed]`.
+    /// The scene: a .vox file, `perlin:N[:seed]`, `terrain:N[:seed]`, `room:N`.
     pub scene: String,
 }
 
