@@ -3,6 +3,7 @@
 use crate::{PathTracer, denoise::atrous, render};
 use glam::Vec3;
 use std::sync::Arc;
+use svo::{Kernel, KernelTime};
 use svo_core::{
     AtrousParams, Backend, BackendError, Features, GiSettings, Progressive, RenderOptions, Rendered, Uploaded,
 };
@@ -47,7 +48,7 @@ impl Backend for CpuBackend {
     }
 
     fn upload<'b>(&'b self, scene: Arc<Scene>) -> Result<Box<dyn Uploaded<'b> + 'b>, BackendError> {
-        Ok(Box::new(CpuScene { backend: self, scene }))
+        Ok(Box::new(CpuScene { backend: self, scene, kernels: std::sync::OnceLock::new() }))
     }
 }
 
@@ -55,12 +56,30 @@ impl Backend for CpuBackend {
 struct CpuScene<'b> {
     backend: &'b CpuBackend,
     scene: Arc<Scene>,
+    /// The batch kernels' times on the first frame that traced batches (`choose_kernel`),
+    /// which chose the kernel for every frame after.
+    kernels: std::sync::OnceLock<Vec<KernelTime>>,
 }
 
 impl<'b> Uploaded<'b> for CpuScene<'b> {
     fn render(&self, camera: &Camera, opts: &RenderOptions) -> Result<Rendered, BackendError> {
+        if self.kernels.get().is_none() {
+            let times = crate::choose_kernel(&self.scene, camera, opts)?;
+            if !times.is_empty() {
+                let _ = self.kernels.set(times);
+            }
+        }
         let frame = self.backend.install(|| render(&self.scene, camera, opts))?;
-        Ok(Rendered { frame, pass_ms: None, detail: String::new() })
+        let detail = match self.kernels.get() {
+            _ if opts.mode == svo_core::Mode::Steps || opts.float_traversal => "rays traced one by one".to_string(),
+            Some(times) => {
+                let list: Vec<String> = times.iter().map(|t| format!("{} {:.2} ms", t.kernel.name(), t.ms)).collect();
+                let forced = if Kernel::forced().is_some() { ", forced by SVORAY_SIMD" } else { "" };
+                format!("batch kernel {}{forced} (timed on this scene: {})", Kernel::current().name(), list.join(", "))
+            }
+            None => format!("batch kernel {}", Kernel::current().name()),
+        };
+        Ok(Rendered { frame, pass_ms: None, detail })
     }
 
     fn path_tracer(

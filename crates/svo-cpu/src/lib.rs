@@ -28,7 +28,7 @@ pub use gi::PathTracer;
 
 use glam::UVec3;
 use rayon::prelude::*;
-use svo::{Ray, Span};
+use svo::{Kernel, KernelTime, Ray, Span};
 use svo_core::{Frame, FrameStats, Mode, RenderError, RenderOptions, check_size};
 use svo_scene::{Camera, Scene};
 
@@ -36,6 +36,55 @@ use svo_scene::{Camera, Scene};
 /// primary rays. 32 measured a few percent faster than 16 with the SIMD batch walk (bigger
 /// batches keep the lanes busier at their end; the looser beam costs less than that).
 pub const TILE: u32 = 32;
+/// Tiles [`choose_kernel`] times the kernels on: a 3x3 spread over the image.
+const CALIBRATION_TILES: u32 = 3;
+
+/// Times each batch kernel this CPU runs ([`svo::Kernel`]) on primary rays of this frame: up to
+/// nine tiles spread over the image, each from its beam start, three rounds in alternation on
+/// the calling thread; then prefers the fastest ([`svo::Kernel::prefer`]; `SVORAY_SIMD` still
+/// forces one). The widest kernel is not the fastest on every CPU (gathers are slow on some).
+/// Returns the times, fastest first (empty when the frame traces no batch: the `steps` mode,
+/// the float walk, or no tile that sees a voxel).
+pub fn choose_kernel(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Vec<KernelTime>, RenderError> {
+    check_size(opts.width, opts.height)?;
+    let basis = camera.basis(opts.width, opts.height)?;
+    let ctx = shade::Context::new(scene, &basis, opts);
+    if !ctx.batched() {
+        return Ok(Vec::new());
+    }
+    let (tiles_x, tiles_y) = (opts.width.div_ceil(TILE), opts.height.div_ceil(TILE));
+    let mut batches = Vec::new();
+    for j in 0..CALIBRATION_TILES {
+        for i in 0..CALIBRATION_TILES {
+            let (tx, ty) =
+                ((2 * i + 1) * tiles_x / (2 * CALIBRATION_TILES), (2 * j + 1) * tiles_y / (2 * CALIBRATION_TILES));
+            let (x0, y0) = (tx * TILE, ty * TILE);
+            let (x1, y1) = ((x0 + TILE).min(opts.width), (y0 + TILE).min(opts.height));
+            let start = ctx.tile_start(x0, y0, x1, y1);
+            if start == shade::TileStart::Empty || batches.iter().any(|&(x, y, _)| (x, y) == (x0, y0)) {
+                continue;
+            }
+            batches.push((x0, y0, (x1, y1, start)));
+        }
+    }
+    let batches: Vec<(Vec<Ray>, Span)> = batches
+        .into_iter()
+        .map(|(x0, y0, (x1, y1, start))| {
+            let mut rays = Vec::new();
+            for y in y0..y1 {
+                ctx.row_rays(x0, x1, y, &mut rays);
+            }
+            (rays, shade::Context::span(start))
+        })
+        .collect();
+    if batches.is_empty() {
+        return Ok(Vec::new());
+    }
+    let times = scene.octree.time_kernels(&batches, 3);
+    Kernel::prefer(times[0].kernel);
+    Ok(times)
+}
+
 /// Renders one frame.
 pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Frame, RenderError> {
     check_size(opts.width, opts.height)?;

@@ -81,3 +81,24 @@ fn shaded_render_matches_its_reference() {
     // The render is not trivially empty: sky and lit voxels both appear.
     assert!(frame.stats.hits > 1000 && frame.stats.hits < u64::from(frame.width * frame.height));
 }
+
+/// The kernel chooser times every kernel this CPU runs on the frame's own tiles and makes the
+/// fastest the current one (unless SVORAY_SIMD forces one); frames that trace no batch time
+/// nothing.
+#[test]
+fn the_fastest_timed_kernel_is_chosen() {
+    let scene = svo_scene::load(&svo_scene::SceneSpec::Terrain { size: 64, seed: 3 }).unwrap();
+    let cam = svo_scene::Camera::orbit(scene.extent, svo_scene::Orbit::default());
+    let opts = svo_core::RenderOptions { width: 320, height: 200, mode: svo_core::Mode::Primary, ..Default::default() };
+    let times = svo_cpu::choose_kernel(&scene, &cam, &opts).unwrap();
+    assert_eq!(times.len(), svo::Kernel::available().len(), "{times:?}");
+    assert!(times.iter().any(|t| t.kernel == svo::Kernel::Scalar));
+    assert!(times.windows(2).all(|w| w[0].ms <= w[1].ms), "{times:?}");
+    if svo::Kernel::forced().is_none() {
+        assert_eq!(svo::Kernel::current(), times[0].kernel);
+    }
+    let steps = svo_core::RenderOptions { mode: svo_core::Mode::Steps, ..opts };
+    assert!(svo_cpu::choose_kernel(&scene, &cam, &steps).unwrap().is_empty());
+    let float = svo_core::RenderOptions { float_traversal: true, ..opts };
+    assert!(svo_cpu::choose_kernel(&scene, &cam, &float).unwrap().is_empty());
+}

@@ -42,5 +42,6 @@ pub use mip::ColorSum;
 pub use octree::Octree;
 pub use packed::{PackStats, PackedOctree};
 pub use ray::{Exit, Hit, Ray, Span};
+pub use traverse_batch::{Kernel, KernelTime};
 pub use voxel::Voxel;
 pub use writer::PackOptions;

@@ -24,6 +24,8 @@ struct Timing {
     rays: f64,
     /// The GPU pass alone (timestamp queries), median, where measured.
     gpu_ms: Option<f64>,
+    /// What the backend said of the last frame (the CPU: which batch kernel ran).
+    detail: String,
 }
 
 fn summarize(mut ms: Vec<f64>, rays: f64, gpu: Vec<f64>) -> Timing {
@@ -38,6 +40,7 @@ fn summarize(mut ms: Vec<f64>, rays: f64, gpu: Vec<f64>) -> Timing {
         max_ms: ms[ms.len() - 1],
         rays,
         gpu_ms: (!gpu.is_empty()).then(|| median(&gpu)),
+        detail: String::new(),
     }
 }
 
@@ -75,6 +78,7 @@ fn time_frames(
     let mut gpu_ms = Vec::new();
     let mut rays = 0.0;
     let mut tracer: Option<Box<dyn Progressive>> = None;
+    let mut detail = String::new();
     for i in 0..=frames {
         let start = Instant::now();
         let frame_rays = match config.technique {
@@ -82,6 +86,7 @@ fn time_frames(
                 let opts =
                     RenderOptions { width: w, height: h, mode, float_traversal: config.float, ..Default::default() };
                 let out = uploaded.render(cam, &opts).map_err(boxed)?;
+                detail = out.detail;
                 if i > 0
                     && let Some(g) = out.pass_ms
                 {
@@ -119,7 +124,7 @@ fn time_frames(
             rays = frame_rays;
         }
     }
-    Ok(summarize(ms, rays, gpu_ms))
+    Ok(Timing { detail, ..summarize(ms, rays, gpu_ms) })
 }
 
 /// Runs `svoray bench`.
@@ -161,6 +166,7 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget) -> Result<()> {
             "build_ms": build_ms,
             "voxels": stats.voxels,
             "bytes_per_voxel": stats.bytes_per_voxel,
+            "detail": t.detail,
         });
         println!("{v}");
     } else {
@@ -175,6 +181,9 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget) -> Result<()> {
             mrays,
             t.gpu_ms.map_or(String::new(), |g| format!("; GPU pass {g:.2} ms"))
         );
+        if !t.detail.is_empty() && backend.is_cpu() {
+            println!("{}", t.detail);
+        }
         println!(
             "octree: {} voxels, {:.2} bytes/voxel, built in {build_ms:.1} ms ({:.1} M voxels/s)",
             stats.voxels,

@@ -60,14 +60,15 @@ fn single(backend: &dyn Backend, config: &Config, setup_ms: f64) -> Result<Frame
     let s = out.frame.stats;
     if backend.is_cpu() {
         println!(
-            "rendered {w}x{h} {} on {} in {:.1} ms: {:.2} Mrays/s, {:.1}% hit, {:.1} steps/ray (max {})",
+            "rendered {w}x{h} {} on {} in {:.1} ms: {:.2} Mrays/s, {:.1}% hit, {:.1} steps/ray (max {}); {}",
             opts.mode.name(),
             backend.label(),
             took.as_secs_f64() * 1e3,
             s.rays as f64 / took.as_secs_f64() / 1e6,
             100.0 * s.hits as f64 / (f64::from(w) * f64::from(h)),
             s.steps as f64 / (f64::from(w) * f64::from(h)),
-            s.max_steps
+            s.max_steps,
+            out.detail
         );
     } else {
         let pass = out.pass_ms.map_or("no timestamp queries".to_string(), |g| format!("GPU pass {g:.2} ms"));

@@ -13,31 +13,12 @@ pub(super) const NO_AXIS: u32 = 3;
 /// Rows of the lane stacks: one more than the deepest grid level.
 pub(super) const STACK_ROWS: usize = MAX_DEPTH as usize + 1;
 
-/// The instruction sets there is a kernel for.
+/// The instruction sets there is a kernel for (the tests run each).
+#[cfg(test)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum Isa {
     Avx512,
     Avx2,
-}
-
-impl Isa {
-    /// The widest kernel this CPU runs (`SVORAY_SIMD=avx2` or `=off` asks for less, to compare).
-    pub(super) fn detect() -> Option<Isa> {
-        static CHOICE: std::sync::OnceLock<Option<Isa>> = std::sync::OnceLock::new();
-        *CHOICE.get_or_init(|| {
-            let wish = std::env::var("SVORAY_SIMD").unwrap_or_default();
-            let avx2 = std::arch::is_x86_feature_detected!("avx2");
-            let avx512 = avx2
-                && std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx512cd");
-            match wish.as_str() {
-                "off" => None,
-                "avx2" => avx2.then_some(Isa::Avx2),
-                _ if avx512 => Some(Isa::Avx512),
-                _ => avx2.then_some(Isa::Avx2),
-            }
-        })
-    }
 }
 
 /// The walk state of `N` rays, one per lane, as arrays that load into vector registers.

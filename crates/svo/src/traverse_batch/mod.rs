@@ -23,12 +23,16 @@
 //! Files: `lanes.rs` (lane state, per-ray records, the driver), `avx2.rs` and `avx512.rs` (the
 //! kernels: setup, step, refill). `docs/PERFORMANCE.md` has what each part bought.
 //!
-//! The kernels are chosen at run time (x86-64 only). Without AVX2, or for a buffer over 2^31
-//! cells (past 32-bit gather indices), the rays are traced one by one with
-//! [`PackedOctree::trace`]: the same hits either way.
+//! The kernel is chosen at run time (x86-64 only): [`Kernel::current`] is the one
+//! `SVORAY_SIMD` forces, else the one a renderer preferred after timing them all on its own rays
+//! ([`PackedOctree::time_kernels`], [`Kernel::prefer`]: the widest is not the fastest on every
+//! CPU), else the widest. Without AVX2, or for a buffer over 2^31 cells (past 32-bit gather
+//! indices), the rays are traced one by one with [`PackedOctree::trace`]: the same hits either
+//! way.
 
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
+use std::sync::atomic::{AtomicU8, Ordering};
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -37,10 +41,106 @@ mod avx512;
 #[cfg(target_arch = "x86_64")]
 mod lanes;
 
+/// A walk for batches of rays: the scalar walk, one ray at a time, or a SIMD kernel. Every
+/// kernel finds the same hits; which is fastest depends on the CPU (gathers are slow on some),
+/// so a renderer times them ([`PackedOctree::time_kernels`]) and [`Kernel::prefer`]s the winner.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kernel {
+    /// [`PackedOctree::trace`], ray by ray.
+    Scalar,
+    /// 8 lanes (AVX2).
+    Avx2,
+    /// 16 lanes (AVX-512 F and CD).
+    Avx512,
+}
+
+/// The preferred kernel: 0 while none was chosen, else the kernel's index + 1.
+static PREFERRED: AtomicU8 = AtomicU8::new(0);
+
+impl Kernel {
+    const ALL: [Kernel; 3] = [Kernel::Avx512, Kernel::Avx2, Kernel::Scalar];
+
+    /// Its name, as `SVORAY_SIMD` takes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Scalar => "scalar",
+            Kernel::Avx2 => "avx2",
+            Kernel::Avx512 => "avx512",
+        }
+    }
+
+    /// Whether this CPU runs it.
+    pub fn runs_here(self) -> bool {
+        match self {
+            Kernel::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512cd")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// The kernels this CPU runs, widest first; the scalar walk always last.
+    pub fn available() -> Vec<Kernel> {
+        Self::ALL.into_iter().filter(|k| k.runs_here()).collect()
+    }
+
+    /// The kernel `SVORAY_SIMD` forces: `off` or `scalar`, `avx2`, `avx512` (where this CPU
+    /// runs it); `None` when it is unset or names nothing this CPU runs.
+    pub fn forced() -> Option<Kernel> {
+        static FORCED: std::sync::OnceLock<Option<Kernel>> = std::sync::OnceLock::new();
+        *FORCED.get_or_init(|| {
+            let wish = std::env::var("SVORAY_SIMD").ok()?;
+            let k = match wish.as_str() {
+                "off" | "scalar" => Kernel::Scalar,
+                "avx2" => Kernel::Avx2,
+                "avx512" => Kernel::Avx512,
+                _ => return None,
+            };
+            k.runs_here().then_some(k)
+        })
+    }
+
+    /// The kernel batches use now: the forced one, else the preferred one, else the widest.
+    pub fn current() -> Kernel {
+        if let Some(k) = Self::forced() {
+            return k;
+        }
+        match PREFERRED.load(Ordering::Relaxed) {
+            0 => Self::available()[0],
+            i => Self::ALL[usize::from(i - 1)],
+        }
+    }
+
+    /// Makes `kernel` the one batches use (unless `SVORAY_SIMD` forces another; ignored where
+    /// this CPU does not run it).
+    pub fn prefer(kernel: Kernel) {
+        if kernel.runs_here() {
+            let i = Self::ALL.iter().position(|&k| k == kernel).expect("every kernel is listed");
+            PREFERRED.store(i as u8 + 1, Ordering::Relaxed);
+        }
+    }
+}
+
+/// One kernel's time on a set of rays.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KernelTime {
+    /// The kernel.
+    pub kernel: Kernel,
+    /// Its best time over the rounds, in ms.
+    pub ms: f64,
+}
+
 impl PackedOctree {
     /// The first voxel along each ray within `span`, into `hits` (one per ray): the same hits as
-    /// [`PackedOctree::trace`] of each ray, found many rays at a time (see the module doc).
-    /// Coherent rays (a tile of primary rays) gain the most.
+    /// [`PackedOctree::trace`] of each ray, found many rays at a time (see the module doc) with
+    /// the [`Kernel::current`] kernel. Coherent rays (a tile of primary rays) gain the most.
     ///
     /// # Panics
     /// If `hits` is not as long as `rays`.
@@ -53,15 +153,21 @@ impl PackedOctree {
     /// [`PackedOctree::trace_batch`] handing each hit to `found_hit(i, hit)` (ray `i` of
     /// `rays` hits, as [`PackedOctree::trace`] would find) as soon as the batch has it, in no
     /// particular order; rays that miss are not reported. Saves a renderer the array of hits.
-    pub fn trace_batch_with(&self, rays: &[Ray], span: Span, mut found_hit: impl FnMut(usize, Hit)) {
+    pub fn trace_batch_with(&self, rays: &[Ray], span: Span, found_hit: impl FnMut(usize, Hit)) {
+        self.trace_batch_using(Kernel::current(), rays, span, found_hit);
+    }
+
+    /// [`PackedOctree::trace_batch_with`] with a given kernel (the scalar walk where this CPU
+    /// does not run it, or for a buffer over 2^31 cells, past 32-bit gather indices).
+    pub fn trace_batch_using(&self, kernel: Kernel, rays: &[Ray], span: Span, mut found_hit: impl FnMut(usize, Hit)) {
         #[cfg(target_arch = "x86_64")]
-        if self.cells().len() <= i32::MAX as usize {
-            match lanes::Isa::detect() {
-                // SAFETY: the kernel's features were detected.
-                Some(lanes::Isa::Avx512) => return unsafe { avx512::trace_all(self, rays, span, found_hit) },
+        if self.cells().len() <= i32::MAX as usize && kernel.runs_here() {
+            match kernel {
+                // SAFETY: the kernel's features were detected (`runs_here`).
+                Kernel::Avx512 => return unsafe { avx512::trace_all(self, rays, span, found_hit) },
                 // SAFETY: as above.
-                Some(lanes::Isa::Avx2) => return unsafe { avx2::trace_all(self, rays, span, found_hit) },
-                None => {}
+                Kernel::Avx2 => return unsafe { avx2::trace_all(self, rays, span, found_hit) },
+                Kernel::Scalar => {}
             }
         }
         for (i, ray) in rays.iter().enumerate() {
@@ -69,6 +175,27 @@ impl PackedOctree {
                 found_hit(i, hit);
             }
         }
+    }
+
+    /// Times every kernel this CPU runs on the same batches of rays (each traced within its
+    /// span, as a renderer's tiles are), `rounds` times in alternation (so that a slow moment
+    /// hurts all alike), and returns each one's best time, fastest first.
+    pub fn time_kernels(&self, batches: &[(Vec<Ray>, Span)], rounds: u32) -> Vec<KernelTime> {
+        let mut best: Vec<KernelTime> =
+            Kernel::available().into_iter().map(|kernel| KernelTime { kernel, ms: f64::INFINITY }).collect();
+        for _ in 0..rounds.max(1) {
+            for t in &mut best {
+                let mut hits = 0u32;
+                let start = std::time::Instant::now();
+                for (rays, span) in batches {
+                    self.trace_batch_using(t.kernel, rays, *span, |_, _| hits += 1);
+                }
+                std::hint::black_box(hits);
+                t.ms = t.ms.min(start.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        best.sort_by(|a, b| a.ms.total_cmp(&b.ms));
+        best
     }
 }
 
@@ -205,5 +332,27 @@ mod tests {
         }
         assert!(hits > 5000, "only {hits} hits to compare");
         assert!(isas.is_empty() || checked > 0);
+    }
+
+    /// Every kernel this CPU runs is timed, fastest first; a preferred kernel becomes the
+    /// current one unless `SVORAY_SIMD` forces another.
+    #[test]
+    fn kernels_are_timed_and_the_preferred_one_is_used() {
+        let mut t = Octree::new(5).unwrap();
+        for i in 0..32u32 {
+            t.insert(i, (i * 7) % 32, (i * 3) % 32, Voxel { color: [1, 2, 3], material: 0 }).unwrap();
+        }
+        let oct = PackedOctree::from_octree(&t).unwrap();
+        let rays = rays(&mut Rng(9), 32.0, 300);
+        let times = oct.time_kernels(&[(rays, Span::default())], 2);
+        assert_eq!(times.len(), super::Kernel::available().len());
+        assert_eq!(*super::Kernel::available().last().unwrap(), super::Kernel::Scalar);
+        assert!(times.windows(2).all(|w| w[0].ms <= w[1].ms) && times.iter().all(|t| t.ms.is_finite()), "{times:?}");
+        if super::Kernel::forced().is_none() {
+            super::Kernel::prefer(super::Kernel::Scalar);
+            assert_eq!(super::Kernel::current(), super::Kernel::Scalar);
+            super::Kernel::prefer(times[0].kernel);
+            assert_eq!(super::Kernel::current(), times[0].kernel);
+        }
     }
 }
