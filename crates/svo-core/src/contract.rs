@@ -134,7 +134,7 @@ pub fn wgsl() -> String {
         "// Generated from svo-core's contract.rs: do not edit (SVORAY_BLESS=1 cargo test -p svo-gpu rewrites it).\n",
     );
     for (name, m) in Mode::ALL {
-        out += &format!("const MODE_{}: u32 = {}u;\n", name.to_ascii_uppercase(), m.index());
+        out += &format!("const MODE_{}: u32 = {}u;\n", name.to_ascii_uppercase().replace('-', "_"), m.index());
     }
     // A material's kind is the first float of its record (`svo_scene::Surface::record`).
     for (id, name) in svo_scene::Surface::KINDS.iter().enumerate() {
@@ -165,7 +165,7 @@ mod tests {
         let w = wgsl();
         for (i, (name, m)) in Mode::ALL.iter().enumerate() {
             assert_eq!(m.index() as usize, i);
-            assert!(w.contains(&format!("const MODE_{}: u32 = {i}u;", name.to_ascii_uppercase())), "{w}");
+            assert!(w.contains(&format!("const MODE_{}: u32 = {i}u;", name.to_ascii_uppercase().replace('-', "_"))), "{w}");
         }
         assert!(w.contains("const MATERIAL_GLASS: u32 = 2u;") && w.contains("const RAY_EPS: f32 = 0.001;"), "{w}");
         // Every float prints back to the same f32.

@@ -19,11 +19,16 @@ pub enum Mode {
     Mask,
     /// Traversal steps per pixel as a heat map (blue few, red many).
     Steps,
+    /// Voxel cone tracing: emission, the sun with a shadow ray, and indirect light gathered by
+    /// cones through the octree's pre-filtered radiance (CPU only so far).
+    Vct,
+    /// The cone-traced indirect light alone (times the albedo).
+    VctIndirect,
 }
 
 impl Mode {
     /// Every mode with its command-line name.
-    pub const ALL: [(&'static str, Mode); 7] = [
+    pub const ALL: [(&'static str, Mode); 9] = [
         ("shaded", Mode::Shaded),
         ("primary", Mode::Primary),
         ("normals", Mode::Normals),
@@ -31,6 +36,8 @@ impl Mode {
         ("albedo", Mode::Albedo),
         ("mask", Mode::Mask),
         ("steps", Mode::Steps),
+        ("vct", Mode::Vct),
+        ("vct-indirect", Mode::VctIndirect),
     ];
 
     /// The mode of a name.
@@ -41,6 +48,11 @@ impl Mode {
     /// The mode's name.
     pub fn name(self) -> &'static str {
         Self::ALL.iter().find(|(_, m)| *m == self).map(|&(n, _)| n).unwrap_or("?")
+    }
+
+    /// Whether the mode gathers light by cone tracing (and needs the injected radiance).
+    pub fn cone_traced(self) -> bool {
+        matches!(self, Mode::Vct | Mode::VctIndirect)
     }
 }
 

@@ -1,6 +1,7 @@
 //! [`CpuBackend`]: the CPU renderer behind `svo_core::Backend`, on a rayon pool of its own.
 
-use crate::{PathTracer, denoise::atrous, render};
+use crate::cone::Radiance;
+use crate::{PathTracer, denoise::atrous, render_with};
 use glam::Vec3;
 use std::sync::Arc;
 use svo::{Kernel, KernelTime};
@@ -48,7 +49,12 @@ impl Backend for CpuBackend {
     }
 
     fn upload<'b>(&'b self, scene: Arc<Scene>) -> Result<Box<dyn Uploaded<'b> + 'b>, BackendError> {
-        Ok(Box::new(CpuScene { backend: self, scene, kernels: std::sync::OnceLock::new() }))
+        Ok(Box::new(CpuScene {
+            backend: self,
+            scene,
+            kernels: std::sync::OnceLock::new(),
+            radiance: std::sync::Mutex::new(None),
+        }))
     }
 }
 
@@ -59,6 +65,9 @@ struct CpuScene<'b> {
     /// The batch kernels' times on the first frame that traced batches (`choose_kernel`),
     /// which chose the kernel for every frame after.
     kernels: std::sync::OnceLock<Vec<KernelTime>>,
+    /// The pre-filtered radiance of the cone-traced modes, for the sky it was injected under:
+    /// made again only when the sun or sky changes.
+    radiance: std::sync::Mutex<Option<Arc<Radiance>>>,
 }
 
 impl<'b> Uploaded<'b> for CpuScene<'b> {
@@ -69,7 +78,24 @@ impl<'b> Uploaded<'b> for CpuScene<'b> {
                 let _ = self.kernels.set(times);
             }
         }
-        let frame = self.backend.install(|| render(&self.scene, camera, opts))?;
+        let mut injected = String::new();
+        let radiance = if opts.mode.cone_traced() {
+            let mut held = self.radiance.lock().unwrap_or_else(|e| e.into_inner());
+            if held.as_ref().is_none_or(|r| *r.sky() != opts.sky) {
+                let r = self.backend.install(|| Radiance::inject(&self.scene, &opts.sky));
+                injected = format!(
+                    "; radiance injected in {:.1} ms ({:.1} MiB, {:.2} bytes/voxel)",
+                    r.inject_ms,
+                    r.bytes() as f64 / (1 << 20) as f64,
+                    r.bytes() as f64 / self.scene.octree.voxel_count().max(1) as f64
+                );
+                *held = Some(Arc::new(r));
+            }
+            held.clone()
+        } else {
+            None
+        };
+        let frame = self.backend.install(|| render_with(&self.scene, camera, opts, radiance.as_deref()))?;
         let detail = match self.kernels.get() {
             _ if opts.mode == svo_core::Mode::Steps || opts.float_traversal => "rays traced one by one".to_string(),
             Some(times) => {
@@ -79,7 +105,7 @@ impl<'b> Uploaded<'b> for CpuScene<'b> {
             }
             None => format!("batch kernel {}", Kernel::current().name()),
         };
-        Ok(Rendered { frame, pass_ms: None, detail })
+        Ok(Rendered { frame, pass_ms: None, detail: detail + &injected })
     }
 
     fn path_tracer(

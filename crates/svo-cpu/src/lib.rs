@@ -16,6 +16,7 @@
 
 mod backend;
 mod beam;
+pub mod cone;
 pub mod denoise;
 pub mod gi;
 mod rng;
@@ -85,11 +86,34 @@ pub fn choose_kernel(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Re
     Ok(times)
 }
 
-/// Renders one frame.
+/// Renders one frame. The cone-traced modes inject the sun into the octree first (each call:
+/// [`render_with`] takes a [`cone::Radiance`] made once, as the CPU backend keeps it).
 pub fn render(scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Result<Frame, RenderError> {
+    render_with(scene, camera, opts, None)
+}
+
+/// [`render`] with the pre-filtered radiance of the cone-traced modes given (made for
+/// `opts.sky`); other modes ignore it.
+pub fn render_with(
+    scene: &Scene,
+    camera: &Camera,
+    opts: &RenderOptions,
+    radiance: Option<&cone::Radiance>,
+) -> Result<Frame, RenderError> {
     check_size(opts.width, opts.height)?;
     let basis = camera.basis(opts.width, opts.height)?;
-    let ctx = shade::Context::new(scene, &basis, opts);
+    let mut ctx = shade::Context::new(scene, &basis, opts);
+    let injected;
+    if opts.mode.cone_traced() {
+        let r = match radiance {
+            Some(r) => r,
+            None => {
+                injected = cone::Radiance::inject(scene, &opts.sky);
+                &injected
+            }
+        };
+        ctx = ctx.with_radiance(r);
+    }
     let tiles_x = opts.width.div_ceil(TILE);
     let tiles_y = opts.height.div_ceil(TILE);
     let tiles: Vec<(UVec3, Vec<u8>, Vec<f32>, FrameStats)> = (0..tiles_x * tiles_y)

@@ -1,5 +1,6 @@
 //! What a pixel shows: one function per [`Mode`], all from the first hit of the pixel's ray.
 
+use crate::cone::{self, Radiance};
 use glam::Vec3;
 use svo::{Hit, PackedOctree, Ray, Span};
 use svo_core::color::{aces, linear_to_rgb, rgb_to_linear, turbo};
@@ -28,6 +29,9 @@ pub(crate) enum Shadow {
 
 /// Per-frame constants.
 pub(crate) struct Context<'a> {
+    scene: &'a Scene,
+    /// The pre-filtered radiance of the cone-traced modes.
+    radiance: Option<&'a Radiance>,
     octree: &'a PackedOctree,
     materials: &'a MaterialTable,
     basis: &'a CameraBasis,
@@ -59,6 +63,8 @@ impl<'a> Context<'a> {
     pub(crate) fn new(scene: &'a Scene, basis: &'a CameraBasis, opts: &RenderOptions) -> Self {
         let (near, far) = depth_range(scene.extent, basis.eye());
         Context {
+            scene,
+            radiance: None,
             octree: &scene.octree,
             materials: &scene.materials,
             basis,
@@ -97,6 +103,11 @@ impl<'a> Context<'a> {
     /// The primary ray of pixel `(x, y)`, through its centre.
     pub(crate) fn ray(&self, x: u32, y: u32) -> Ray {
         self.basis.ray_through(self.screen_x[x as usize], self.screen_y[y as usize])
+    }
+
+    /// The context with the pre-filtered radiance the cone-traced modes read.
+    pub(crate) fn with_radiance(self, radiance: &'a Radiance) -> Self {
+        Context { radiance: Some(radiance), ..self }
     }
 
     /// The primary rays of pixels `x0..x1` of row `y` ([`Context::ray`] of each), appended to `out`.
@@ -206,6 +217,16 @@ impl<'a> Context<'a> {
                 let radiance = match h {
                     None => self.sky.background(ray.dir),
                     Some(h) => self.shaded(ray, h, shadow, stats),
+                };
+                (linear_to_rgb(aces(radiance)), radiance)
+            }
+            (Mode::Vct | Mode::VctIndirect, h) => {
+                let radiance = match (h, self.radiance) {
+                    (None, _) => self.sky.background(ray.dir),
+                    (Some(h), Some(r)) => {
+                        cone::shade(r, self.scene, ray, h, self.mode == Mode::VctIndirect, &mut stats.rays)
+                    }
+                    (Some(_), None) => unreachable!("the cone-traced modes are rendered with their radiance"),
                 };
                 (linear_to_rgb(aces(radiance)), radiance)
             }

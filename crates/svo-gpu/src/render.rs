@@ -187,6 +187,9 @@ impl GpuRenderer {
     fn record(&self, uploaded: &GpuScene, camera: &Camera, opts: &RenderOptions) -> Result<Recorded, GpuError> {
         let wgpu_err = |e: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e };
         svo_core::check_size(opts.width, opts.height)?;
+        if opts.mode.cone_traced() {
+            return Err(wgpu_err(format!("--mode {} runs on the CPU only so far (--cpu)", opts.mode.name())));
+        }
         let basis = camera.basis(opts.width, opts.height).map_err(svo_core::RenderError::from)?;
         let device = &self.gpu.device;
         let limit = self.gpu.max_binding().min(device.limits().max_buffer_size);

@@ -261,8 +261,8 @@ impl Viewer<'_> {
     }
 }
 
-/// The keys that choose a technique: `1` the first of `Technique::ALL`, and so on.
-const DIGITS: [KeyCode; 9] = [
+/// The keys that choose a technique: `1` the first of `Technique::ALL`, and so on to `0`.
+const DIGITS: [KeyCode; 10] = [
     KeyCode::Digit1,
     KeyCode::Digit2,
     KeyCode::Digit3,
@@ -272,6 +272,7 @@ const DIGITS: [KeyCode; 9] = [
     KeyCode::Digit7,
     KeyCode::Digit8,
     KeyCode::Digit9,
+    KeyCode::Digit0,
 ];
 
 /// The winit application: opens the window on `resumed`.

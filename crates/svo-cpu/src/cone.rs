@@ -1,0 +1,390 @@
+//! Voxel cone tracing (`vct`, `vct-indirect`): the design's approximate global illumination,
+//! built on the octree's levels as Crassin et al.'s mipmapped bricks are.
+//!
+//! **Light injection** ([`Radiance::inject`]): every voxel gets the radiance it sends out under
+//! the current sun: for each of its exposed faces (no voxel beside it) the Lambertian
+//! reflection of the sun, `albedo * sun * max(0, n.l) / pi`, where a shadow ray from the face's
+//! centre reaches the sky; the voxel's value is the mean over its exposed faces (isotropic),
+//! plus its emission (`albedo * emission`). Glass and metal voxels inject as diffuse ones.
+//!
+//! **Upward filtering**: the values live beside the packed cells, one RGBA half-float entry
+//! per cell (8 bytes; `Radiance::bytes`): an octant cell holds its voxel's radiance with
+//! opacity 1, nothing (0) when empty, or for a branch the filtered entry of its child grid; a
+//! grid's entry is the mean of its eight octants, with the radiance premultiplied by opacity, so
+//! a coarse cell stands for everything below it (an empty octant counts as transparent black).
+//!
+//! **Cones** ([`Radiance::cone`]): marched front to back from just off the surface, each step
+//! half the cone's diameter there; the sample is the entry of the cell containing the point at
+//! the level whose cell size matches the diameter, blended linearly between the two nearest
+//! levels; its opacity is corrected for the step length (`1 - (1 - a)^(step / size)`) and
+//! composited front to back until the cone is opaque or leaves the cube, where the rest sees
+//! the sky.
+//!
+//! **A pixel** ([`shade`]): the primary hit's emission, the sun exact (a shadow ray, as the path
+//! tracer's next-event estimation), and the indirect light of six 60-degree cones over the
+//! hemisphere (one along the normal, five at 60 degrees; weights 1/4 and 3/20, cosine-weighted);
+//! metal blends in a specular cone along the mirror direction whose half-angle's tangent is its
+//! roughness (at least 0.05), in proportion to its metalness. Glass is shaded as diffuse (no
+//! refraction). `vct-indirect` shows the indirect term alone.
+
+use glam::{Vec3, Vec4};
+use half::f16;
+use rayon::prelude::*;
+use std::f32::consts::PI;
+use svo::format::{CELLS_PER_GRID, Cell, decode, octant_cell, octant_of};
+use svo::{Hit, PackedOctree, Ray, Span};
+use svo_core::Sky;
+use svo_core::color::rgb_to_linear;
+use svo_core::contract::RAY_EPS;
+use svo_scene::{Scene, Surface};
+
+/// Cones stop once this opaque.
+const OPAQUE: f32 = 0.97;
+/// Steps as a share of the cone's diameter.
+const STEP: f32 = 0.5;
+/// Where cones start, in voxels along the cone, from their origin (half a voxel off the face).
+const START: f32 = 1.0;
+/// tan(30 degrees): the half-angle of the diffuse cones.
+const DIFFUSE_TAN: f32 = 0.577_350_3;
+/// Weights of the normal cone and of each of the five side cones.
+const W_NORMAL: f32 = 0.25;
+const W_SIDE: f32 = 0.15;
+
+/// Pre-filtered radiance and opacity of every cell of a packed octree, for one sun.
+pub struct Radiance {
+    /// Per packed cell (same index): premultiplied radiance (RGB) and opacity (A).
+    cells: Vec<[f16; 4]>,
+    /// The filtered entry of the root grid (the whole cube).
+    root: Vec4,
+    /// The sky it was injected under.
+    sky: Sky,
+    /// How long injection and filtering took, in ms.
+    pub inject_ms: f64,
+}
+
+impl Radiance {
+    /// Injects the light of `sky`'s sun and of emissive voxels into `scene`'s voxels, then
+    /// filters it upward (see the module doc).
+    pub fn inject(scene: &Scene, sky: &Sky) -> Radiance {
+        let start = std::time::Instant::now();
+        let octree = &scene.octree;
+        let cells = octree.cells();
+        // Every voxel's cell index and coordinates.
+        let mut voxels: Vec<(u32, [u32; 3])> = Vec::with_capacity(octree.voxel_count() as usize);
+        let depth = octree.depth();
+        let mut todo = vec![(0u32, 0u32, [0u32; 3])];
+        while let Some((grid, level, base)) = todo.pop() {
+            let half = 1u32 << (depth - 1 - level);
+            for o in 0..8u32 {
+                let at = [base[0] + (o & 1) * half, base[1] + (o >> 1 & 1) * half, base[2] + (o >> 2 & 1) * half];
+                let index = grid * CELLS_PER_GRID as u32 + octant_cell(o) as u32;
+                match decode(cells[index as usize]) {
+                    Cell::Voxel(_) => voxels.push((index, at)),
+                    Cell::Branch { .. } | Cell::Far { .. } => {
+                        todo.push((octree.child_grid(grid, o, cells[index as usize]), level + 1, at))
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let sun_dir = sky.sun_direction();
+        let lit: Vec<(u32, Vec3)> = voxels
+            .par_iter()
+            .map(|&(index, at)| {
+                let Cell::Voxel(v) = decode(cells[index as usize]) else { unreachable!("listed as a voxel") };
+                (index, voxel_radiance(scene, at, v, sun_dir, sky))
+            })
+            .collect();
+        let mut entries = vec![Vec4::ZERO; cells.len()];
+        for (index, l) in lit {
+            entries[index as usize] = l.extend(1.0);
+        }
+        let root = filter(octree, 0, &mut entries);
+        let cells = entries.iter().map(|e| e.to_array().map(f16::from_f32)).collect();
+        Radiance { cells, root, sky: *sky, inject_ms: start.elapsed().as_secs_f64() * 1e3 }
+    }
+
+    /// The sky it was injected under.
+    pub fn sky(&self) -> &Sky {
+        &self.sky
+    }
+
+    /// Bytes it takes beside the packed cells.
+    pub fn bytes(&self) -> usize {
+        std::mem::size_of_val(self.cells.as_slice())
+    }
+
+    /// The entry (premultiplied radiance, opacity) of the cell of size `2^j` voxels holding
+    /// `p` (inside the cube), or of the coarser empty cell that holds it.
+    fn lookup(&self, octree: &PackedOctree, p: Vec3, j: u32) -> Vec4 {
+        let depth = octree.depth();
+        if j >= depth {
+            return self.root;
+        }
+        let cells = octree.cells();
+        let [x, y, z] = p.to_array().map(|c| c as u32);
+        let mut grid = 0u32;
+        // Grids at levels 0..depth-1-j; the cell of size 2^j is an octant of the last one.
+        for l in 0..depth - 1 - j {
+            let o = octant_of(x, y, z, depth - 1 - l);
+            let c = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
+            match decode(c) {
+                Cell::Branch { .. } | Cell::Far { .. } => grid = octree.child_grid(grid, o, c),
+                _ => return Vec4::ZERO,
+            }
+        }
+        let e = self.cells[grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))];
+        Vec4::from_array(e.map(f16::to_f32))
+    }
+
+    /// The radiance a cone gathers from `origin` along unit `dir`, whose radius grows by
+    /// `tan_half` per unit of distance: composited front to back from [`START`] voxels out, the
+    /// sky's background behind whatever it leaves transparent.
+    pub fn cone(&self, octree: &PackedOctree, origin: Vec3, dir: Vec3, tan_half: f32) -> Vec3 {
+        let side = octree.side() as f32;
+        let depth = octree.depth() as f32;
+        let (mut color, mut alpha) = (Vec3::ZERO, 0.0f32);
+        let mut t = START;
+        while alpha < OPAQUE {
+            let p = origin + dir * t;
+            if p.min_element() < 0.0 || p.max_element() >= side {
+                break;
+            }
+            let diameter = (2.0 * t * tan_half).max(1.0);
+            let k = diameter.log2().min(depth);
+            let j0 = k.floor();
+            let f = k - j0;
+            let mut s = self.lookup(octree, p, j0 as u32);
+            if f > 0.0 {
+                s = s.lerp(self.lookup(octree, p, j0 as u32 + 1), f);
+            }
+            let step = diameter * STEP;
+            if s.w > 0.0 {
+                // Opacity over this step's length, relative to the sample's size.
+                let a = 1.0 - (1.0 - s.w.min(1.0)).powf(step / diameter);
+                color += (1.0 - alpha) * s.truncate() * (a / s.w);
+                alpha += (1.0 - alpha) * a;
+            }
+            t += step;
+        }
+        color + (1.0 - alpha) * self.sky.background(dir)
+    }
+}
+
+/// Fills the entries of `grid`'s octants from their voxels (already there) and child grids, and
+/// returns the grid's own filtered entry.
+fn filter(octree: &PackedOctree, grid: u32, entries: &mut [Vec4]) -> Vec4 {
+    let cells = octree.cells();
+    let mut sum = Vec4::ZERO;
+    for o in 0..8u32 {
+        let index = grid as usize * CELLS_PER_GRID + octant_cell(o);
+        let c = cells[index];
+        match decode(c) {
+            Cell::Voxel(_) => {
+                let e = entries[index];
+                sum += (e.truncate() * e.w).extend(e.w);
+            }
+            Cell::Branch { .. } | Cell::Far { .. } => {
+                let e = filter(octree, octree.child_grid(grid, o, c), entries);
+                entries[index] = e;
+                sum += e;
+            }
+            _ => {}
+        }
+    }
+    // The grid's mip cell gets its own entry too.
+    let e = sum / 8.0;
+    entries[grid as usize * CELLS_PER_GRID] = e;
+    e
+}
+
+/// The radiance voxel `v` at `at` sends out (see the module doc).
+fn voxel_radiance(scene: &Scene, at: [u32; 3], v: svo::Voxel, sun_dir: Vec3, sky: &Sky) -> Vec3 {
+    let octree = &scene.octree;
+    let albedo = rgb_to_linear(v.color);
+    let emission = albedo * scene.materials.get(v.material).emission;
+    let side = octree.side();
+    let (mut sum, mut faces) = (Vec3::ZERO, 0u32);
+    for axis in 0..3 {
+        for sign in [-1i64, 1] {
+            let mut n = [0i64; 3];
+            n[axis] = sign;
+            let q = [at[0] as i64 + n[0], at[1] as i64 + n[1], at[2] as i64 + n[2]];
+            let inside = q.iter().all(|&c| c >= 0 && (c as u64) < side);
+            if inside && octree.get(q[0] as u32, q[1] as u32, q[2] as u32).is_some() {
+                continue;
+            }
+            faces += 1;
+            let normal = Vec3::new(n[0] as f32, n[1] as f32, n[2] as f32);
+            let cos = normal.dot(sun_dir);
+            if cos <= 0.0 {
+                continue;
+            }
+            let centre = Vec3::new(at[0] as f32, at[1] as f32, at[2] as f32) + 0.5 + normal * (0.5 + RAY_EPS);
+            if !octree.occluded(&Ray::new(centre, sun_dir), Span::default()) {
+                sum += albedo * sky.sun * (cos / PI);
+            }
+        }
+    }
+    if faces > 0 { sum / faces as f32 + emission } else { emission }
+}
+
+/// The six diffuse cones around unit normal `n`: directions and weights.
+fn diffuse_cones(n: Vec3) -> [(Vec3, f32); 6] {
+    // Duff et al.'s branchless orthonormal basis.
+    let s = 1.0f32.copysign(n.z);
+    let a = -1.0 / (s + n.z);
+    let b = n.x * n.y * a;
+    let t = Vec3::new(1.0 + s * n.x * n.x * a, s * b, -s * n.x);
+    let u = Vec3::new(b, s + n.y * n.y * a, -n.y);
+    let mut out = [(n, W_NORMAL); 6];
+    let (sin60, cos60) = (0.866_025_4, 0.5);
+    for (i, slot) in out.iter_mut().enumerate().skip(1) {
+        let phi = (i - 1) as f32 * (2.0 * PI / 5.0);
+        let d = n * cos60 + (t * phi.cos() + u * phi.sin()) * sin60;
+        *slot = (d, W_SIDE);
+    }
+    out
+}
+
+/// The indirect light a surface at `p` with normal `n` receives (radiance to multiply by its
+/// albedo): the six diffuse cones.
+pub fn indirect(radiance: &Radiance, octree: &PackedOctree, p: Vec3, n: Vec3) -> Vec3 {
+    let origin = p + n * 0.5;
+    diffuse_cones(n).iter().map(|&(d, w)| w * radiance.cone(octree, origin, d, DIFFUSE_TAN)).sum()
+}
+
+/// The `vct` radiance of primary ray `ray`'s hit `h` (emission, the exact sun, cone-traced
+/// indirect light), or with `indirect_only` the indirect term alone; `rays` counts the shadow
+/// ray.
+pub fn shade(radiance: &Radiance, scene: &Scene, ray: &Ray, h: &Hit, indirect_only: bool, rays: &mut u64) -> Vec3 {
+    let octree = &scene.octree;
+    let n = h.normal.as_vec3();
+    let albedo = rgb_to_linear(h.voxel.color);
+    let material = scene.materials.get(h.voxel.material);
+    if n == Vec3::ZERO {
+        // The eye is inside a voxel.
+        return albedo * material.emission;
+    }
+    let p = h.point(ray);
+    let diffuse = albedo * indirect(radiance, octree, p, n);
+    let (metal, roughness) = match material.surface {
+        Surface::Metal { roughness, metalness } => (metalness, roughness),
+        _ => (0.0, 0.0),
+    };
+    let specular = if metal > 0.0 {
+        let d = ray.dir.normalize();
+        let r = d - 2.0 * d.dot(n) * n;
+        albedo * radiance.cone(octree, p + n * 0.5, r, roughness.max(0.05))
+    } else {
+        Vec3::ZERO
+    };
+    let indirect = diffuse * (1.0 - metal) + specular * metal;
+    if indirect_only {
+        return indirect;
+    }
+    let sky = radiance.sky();
+    let sun_dir = sky.sun_direction();
+    let cos = n.dot(sun_dir);
+    let mut direct = albedo * material.emission;
+    if cos > 0.0 {
+        *rays += 1;
+        if !octree.occluded(&Ray::new(p + n * RAY_EPS, sun_dir), Span::default()) {
+            direct += albedo * sky.sun * (cos / PI) * (1.0 - metal);
+        }
+    }
+    direct + indirect
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use svo::{PackOptions, Voxel};
+    use svo_scene::MaterialTable;
+
+    fn scene_of(depth: u32, voxels: Vec<([u32; 3], Voxel)>) -> Scene {
+        let side = 1u32 << depth;
+        let octree = PackedOctree::from_voxels(depth, voxels, PackOptions::default()).unwrap();
+        Scene { name: "test".into(), octree, extent: glam::UVec3::splat(side), materials: MaterialTable::default() }
+    }
+
+    /// A full 16^3 block of one emissive colour, no sun: every coarser entry of the region
+    /// holds the same radiance as its voxels, at full opacity.
+    #[test]
+    fn filtering_a_uniform_full_region_keeps_its_radiance() {
+        let mut table = MaterialTable::default();
+        let glow = table.intern(svo_scene::Material { surface: Surface::Diffuse, emission: 2.0 }).unwrap();
+        let mut v = Vec::new();
+        for z in 0..16 {
+            for y in 0..16 {
+                for x in 0..16 {
+                    v.push(([x, y, z], Voxel { color: [200, 100, 50], material: glow }));
+                }
+            }
+        }
+        let mut scene = scene_of(4, v);
+        scene.materials = table;
+        let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() });
+        let expect = rgb_to_linear([200, 100, 50]) * 2.0;
+        for j in 0..=4 {
+            let e = r.lookup(&scene.octree, Vec3::new(5.5, 9.5, 3.5), j);
+            assert!((e.truncate() - expect).abs().max_element() < 0.01 * expect.max_element(), "level {j}: {e}");
+            assert!((e.w - 1.0).abs() < 1e-3, "level {j}: {e}");
+        }
+        // Half of a region filled: half the opacity, the same premultiplied-then-averaged colour.
+        let half: Vec<_> = (0..16u32)
+            .flat_map(|z| {
+                (0..16u32).flat_map(move |y| {
+                    (0..8u32).map(move |x| ([x, y, z], Voxel { color: [200, 100, 50], material: glow }))
+                })
+            })
+            .collect();
+        let mut scene = scene_of(4, half);
+        scene.materials = r_table(glow);
+        let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() });
+        let e = r.lookup(&scene.octree, Vec3::new(5.5, 9.5, 3.5), 4);
+        assert!((e.w - 0.5).abs() < 1e-3 && (e.truncate() - expect * 0.5).abs().max_element() < 0.01, "{e}");
+    }
+
+    fn r_table(_glow: u8) -> MaterialTable {
+        let mut table = MaterialTable::default();
+        table.intern(svo_scene::Material { surface: Surface::Diffuse, emission: 2.0 }).unwrap();
+        table
+    }
+
+    /// A cone through empty space sees the sky (narrow enough that no cell it samples holds
+    /// the scene's one voxel, in the far corner).
+    #[test]
+    fn a_cone_through_empty_space_returns_the_sky() {
+        let scene = scene_of(5, vec![([0, 0, 0], Voxel { color: [255, 255, 255], material: 0 })]);
+        let sky = Sky::default();
+        let r = Radiance::inject(&scene, &sky);
+        let dir = Vec3::new(0.2, 0.3, 0.9).normalize();
+        let got = r.cone(&scene.octree, Vec3::new(20.0, 20.0, 4.0), dir, 0.1);
+        assert!((got - sky.background(dir)).abs().max_element() < 1e-6, "{got}");
+    }
+
+    /// A cone of tiny aperture returns the radiance of the first voxel a ray would hit (here a
+    /// lit wall of emissive voxels behind an empty gap).
+    #[test]
+    fn a_thin_cone_returns_the_first_voxel_a_ray_hits() {
+        let mut table = MaterialTable::default();
+        let glow = table.intern(svo_scene::Material { surface: Surface::Diffuse, emission: 3.0 }).unwrap();
+        let mut v = Vec::new();
+        for z in 0..32 {
+            for y in 0..32 {
+                v.push(([20, y, z], Voxel { color: [40, 200, 90], material: glow }));
+                v.push(([26, y, z], Voxel { color: [250, 10, 10], material: glow }));
+            }
+        }
+        let mut scene = scene_of(5, v);
+        scene.materials = table;
+        let sky = Sky { sun: Vec3::ZERO, ..Sky::default() };
+        let r = Radiance::inject(&scene, &sky);
+        let origin = Vec3::new(4.5, 16.5, 16.5);
+        let got = r.cone(&scene.octree, origin, Vec3::X, 1e-4);
+        let hit = scene.octree.trace(&Ray::new(origin, Vec3::X), Span::default()).unwrap();
+        let expect = rgb_to_linear(hit.voxel.color) * 3.0;
+        assert!((got - expect).abs().max_element() < 0.02 * expect.max_element(), "{got} against {expect}");
+    }
+}
