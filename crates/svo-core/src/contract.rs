@@ -165,7 +165,10 @@ mod tests {
         let w = wgsl();
         for (i, (name, m)) in Mode::ALL.iter().enumerate() {
             assert_eq!(m.index() as usize, i);
-            assert!(w.contains(&format!("const MODE_{}: u32 = {i}u;", name.to_ascii_uppercase().replace('-', "_"))), "{w}");
+            assert!(
+                w.contains(&format!("const MODE_{}: u32 = {i}u;", name.to_ascii_uppercase().replace('-', "_"))),
+                "{w}"
+            );
         }
         assert!(w.contains("const MATERIAL_GLASS: u32 = 2u;") && w.contains("const RAY_EPS: f32 = 0.001;"), "{w}");
         // Every float prints back to the same f32.

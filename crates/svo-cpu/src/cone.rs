@@ -137,6 +137,39 @@ impl Radiance {
         Vec4::from_array(e.map(f16::to_f32))
     }
 
+    /// [`Radiance::lookup`] at sizes `2^j` and `2^(j+1)` together, in one descent.
+    fn lookup_pair(&self, octree: &PackedOctree, p: Vec3, j: u32) -> (Vec4, Vec4) {
+        let depth = octree.depth();
+        if j + 1 >= depth {
+            return (self.lookup(octree, p, j), self.root);
+        }
+        let cells = octree.cells();
+        let [x, y, z] = p.to_array().map(|c| c as u32);
+        let mut grid = 0u32;
+        // Down to the grid whose octants are of size 2^(j+1), then one more step.
+        for l in 0..depth - 2 - j {
+            let o = octant_of(x, y, z, depth - 1 - l);
+            let c = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
+            match decode(c) {
+                Cell::Branch { .. } | Cell::Far { .. } => grid = octree.child_grid(grid, o, c),
+                _ => return (Vec4::ZERO, Vec4::ZERO),
+            }
+        }
+        let o = octant_of(x, y, z, j + 1);
+        let index = grid as usize * CELLS_PER_GRID + octant_cell(o);
+        let coarse = Vec4::from_array(self.cells[index].map(f16::to_f32));
+        let c = cells[index];
+        let fine = match decode(c) {
+            Cell::Branch { .. } | Cell::Far { .. } => {
+                let child = octree.child_grid(grid, o, c);
+                let e = self.cells[child as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))];
+                Vec4::from_array(e.map(f16::to_f32))
+            }
+            _ => Vec4::ZERO,
+        };
+        (fine, coarse)
+    }
+
     /// The radiance a cone gathers from `origin` along unit `dir`, whose radius grows by
     /// `tan_half` per unit of distance: composited front to back from [`START`] voxels out, the
     /// sky's background behind whatever it leaves transparent.
@@ -154,10 +187,8 @@ impl Radiance {
             let k = diameter.log2().min(depth);
             let j0 = k.floor();
             let f = k - j0;
-            let mut s = self.lookup(octree, p, j0 as u32);
-            if f > 0.0 {
-                s = s.lerp(self.lookup(octree, p, j0 as u32 + 1), f);
-            }
+            let (fine, coarse) = self.lookup_pair(octree, p, j0 as u32);
+            let s = fine.lerp(coarse, f);
             let step = diameter * STEP;
             if s.w > 0.0 {
                 // Opacity over this step's length, relative to the sample's size.
@@ -350,6 +381,21 @@ mod tests {
         let mut table = MaterialTable::default();
         table.intern(svo_scene::Material { surface: Surface::Diffuse, emission: 2.0 }).unwrap();
         table
+    }
+
+    /// One descent for two levels finds what two descents find.
+    #[test]
+    fn paired_lookups_match_single_ones() {
+        let scene = svo_scene::load(&svo_scene::SceneSpec::Perlin { size: 32, seed: 4 }).unwrap();
+        let r = Radiance::inject(&scene, &Sky::default());
+        for i in 0..200u32 {
+            let p = Vec3::new((i * 7 % 32) as f32 + 0.3, (i * 13 % 32) as f32 + 0.6, (i * 29 % 32) as f32 + 0.1);
+            for j in 0..5 {
+                let (fine, coarse) = r.lookup_pair(&scene.octree, p, j);
+                assert_eq!(fine, r.lookup(&scene.octree, p, j), "{p} {j}");
+                assert_eq!(coarse, r.lookup(&scene.octree, p, j + 1), "{p} {j}");
+            }
+        }
     }
 
     /// A cone through empty space sees the sky (narrow enough that no cell it samples holds

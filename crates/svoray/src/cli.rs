@@ -33,6 +33,18 @@ pub enum Command {
     Bench(Box<BenchArgs>),
     /// Open an interactive window on a scene (GPU).
     View(ViewArgs),
+    /// Compare linear EXR images with a reference: relative MSE, mean of (t - r)^2 / (r^2 + 0.01).
+    Compare(CompareArgs),
+}
+
+/// `svoray compare`.
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// The reference image (.exr, linear).
+    pub reference: PathBuf,
+    /// The images to compare with it (.exr, linear, the same size).
+    #[arg(required = true)]
+    pub images: Vec<PathBuf>,
 }
 
 /// `svoray render`.

@@ -53,6 +53,7 @@ fn main() -> ExitCode {
         cli::Command::Gpus => gpus(),
         cli::Command::Bench(args) => bench::run(*args, &budget),
         cli::Command::View(args) => view::run(args, &budget),
+        cli::Command::Compare(args) => output::compare(&args, &budget),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

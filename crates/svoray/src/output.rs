@@ -62,3 +62,42 @@ pub fn write_bytes(path: &Path, extension: &str, bytes: &[u8], protect: Option<&
         std::fs::write(tmp, bytes).with_context(|| format!("{}: cannot write", path.display()))
     })
 }
+
+/// A linear RGB image read from an EXR file, with its size.
+fn read_linear(path: &Path, budget: &svo_scene::Budget) -> Result<(u32, u32, Vec<f32>)> {
+    let bytes = svo_scene::read_regular_file(path, budget, "an image")?;
+    let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::OpenExr)
+        .with_context(|| format!("{}: not a readable EXR image", path.display()))?
+        .into_rgb32f();
+    Ok((img.width(), img.height(), img.into_raw()))
+}
+
+/// Relative MSE of `test` against `reference`: the mean over pixels and channels of
+/// `(t - r)^2 / (r^2 + 0.01)`.
+pub fn rel_mse(test: &[f32], reference: &[f32]) -> f64 {
+    let sum: f64 = test
+        .iter()
+        .zip(reference)
+        .map(|(&t, &r)| {
+            let (t, r) = (f64::from(t), f64::from(r));
+            (t - r).powi(2) / (r * r + 0.01)
+        })
+        .sum();
+    sum / reference.len().max(1) as f64
+}
+
+/// `svoray compare`: each image's relative MSE against the reference.
+pub fn compare(args: &crate::cli::CompareArgs, budget: &svo_scene::Budget) -> Result<()> {
+    let (w, h, reference) = read_linear(&args.reference, budget)?;
+    for path in &args.images {
+        let (tw, th, test) = read_linear(path, budget)?;
+        anyhow::ensure!(
+            (tw, th) == (w, h),
+            "{}: {tw}x{th}, but the reference {} is {w}x{h}",
+            path.display(),
+            args.reference.display()
+        );
+        println!("{}\trelmse {:.6}", path.display(), rel_mse(&test, &reference));
+    }
+    Ok(())
+}

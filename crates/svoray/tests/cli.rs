@@ -387,3 +387,38 @@ fn bench_prints_json_and_the_table_writes_its_figure() {
     assert!(text.contains("32x24") && text.contains("64x48") && text.contains("CPU GI 1 spp"), "{text}");
     assert!(std::fs::read_to_string(&fig).unwrap().starts_with("<svg"));
 }
+
+/// `vct` renders on the CPU (and is refused clearly on the GPU); `compare` measures a cone-traced
+/// image against a path-traced one, is zero for an image against itself, and refuses a size
+/// mismatch or a file that is not an EXR with exit status 2.
+#[test]
+fn vct_renders_and_compare_measures_it() {
+    let dir = scratch("vct");
+    let out = |name: &str| dir.join(name).display().to_string();
+    let room = ["room:32", "--size", "64x48", "--eye", "16,-20,15", "--target", "16,16,11", "--cpu"];
+    let r = svoray(&[&["render"][..], &room, &["--mode", "vct", "-o", &out("vct.exr")]].concat());
+    assert!(r.status.success(), "{}", stderr(&r));
+    let r = svoray(&[&["render"][..], &room, &["--mode", "gi", "--spp", "8", "-o", &out("gi.exr")]].concat());
+    assert!(r.status.success(), "{}", stderr(&r));
+    let c = svoray(&["compare", &out("gi.exr"), &out("vct.exr"), &out("gi.exr")]);
+    assert!(c.status.success(), "{}", stderr(&c));
+    let text = String::from_utf8_lossy(&c.stdout).into_owned();
+    let values: Vec<f64> = text.lines().map(|l| l.rsplit(' ').next().unwrap().parse().unwrap()).collect();
+    assert_eq!(values.len(), 2, "{text}");
+    assert!(values[0] > 0.0 && values[0].is_finite() && values[1] == 0.0, "{text}");
+    let r = svoray(&["render", "room:32", "--size", "32x24", "--mode", "vct", "-o", &out("small.exr"), "--cpu"]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let bad = svoray(&["compare", &out("gi.exr"), &out("small.exr")]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(stderr(&bad).contains("32x24"), "{}", stderr(&bad));
+    std::fs::write(dir.join("not.exr"), b"not an image").unwrap();
+    let bad = svoray(&["compare", &out("gi.exr"), &out("not.exr")]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(stderr(&bad).contains("not.exr"), "{}", stderr(&bad));
+    // On the GPU: refused with a message (that it runs on the CPU only, or that there is no
+    // adapter), never a wrong image.
+    let gpu = svoray(&["render", "room:32", "--size", "32x24", "--mode", "vct", "--gpu", "-o", &out("g.png")]);
+    assert_eq!(gpu.status.code(), Some(2), "{}", stderr(&gpu));
+    assert!(stderr(&gpu).contains("CPU only") || stderr(&gpu).contains("adapter"), "{}", stderr(&gpu));
+    assert!(!dir.join("g.png").exists());
+}

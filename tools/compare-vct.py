@@ -1,0 +1,101 @@
+#!/usr/bin/env python3
+"""Cone tracing against the path tracer: the comparison issue 12 asks for.
+
+For each scene: a converged path-traced reference, one `vct` frame, and the path tracer given
+the wall-clock time of one `vct` frame (raw and with a-trous; with OIDN where the binary was
+built with `--features oidn`). Prints mean FLIP (NVIDIA's FLIP on the tone-mapped 8-bit PNGs,
+`pip install flip-evaluator`) and relative MSE (on the linear EXRs: mean of (t - r)^2 /
+(r^2 + 0.01), `svoray compare`) per image, and writes the images and FLIP error maps into OUT.
+
+    python3 tools/compare-vct.py OUT [--spp 1024] [--size 320x180] [--bin target/release/svoray]
+
+Needs numpy and flip-evaluator. Scenes come from ../shared/vox (SVORAY_VOX_CORPUS).
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+
+import struct
+import zlib
+
+import numpy as np
+import flip_evaluator as flip
+
+CORPUS = os.environ.get("SVORAY_VOX_CORPUS", "../shared/vox")
+SCENES = [
+    ("room", "room:64", ["--eye", "32,-40,30", "--target", "32,32,22", "--fov", "50"]),
+    ("monu1", f"{CORPUS}/magicavoxel-models/monu1.vox", ["--yaw", "35", "--pitch", "30", "--dist", "1.6"]),
+    ("monu9", f"{CORPUS}/magicavoxel-models/monu9.vox", ["--yaw", "50", "--pitch", "32", "--dist", "1.5"]),
+    ("teardown", f"{CORPUS}/vengi/teardown.vox", ["--yaw", "35", "--pitch", "30", "--dist", "1.2"]),
+    ("terrain", "terrain:128:7", ["--yaw", "35", "--pitch", "30", "--dist", "1.4"]),
+]
+
+
+def run(cmd):
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    if out.returncode != 0:
+        sys.exit(f"failed: {' '.join(cmd)}\n{out.stderr}")
+    return out.stdout
+
+
+def write_png(path, rgb):
+    """An HxWx3 float array in [0, 1] as an 8-bit PNG (standard library only)."""
+    h, w, _ = rgb.shape
+    data = (np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8)
+    raw = b"".join(b"\x00" + data[y].tobytes() for y in range(h))
+
+    def chunk(kind, body):
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
+
+    with open(path, "wb") as f:
+        f.write(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+                + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b""))
+
+
+def rel_mse(binary, test, ref):
+    """`svoray compare` (flip_evaluator.load cannot read these EXRs)."""
+    return float(run([binary, "compare", ref, test]).split()[-1])
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("out")
+    p.add_argument("--spp", type=int, default=1024)
+    p.add_argument("--size", default="320x180")
+    p.add_argument("--bin", default="target/release/svoray")
+    p.add_argument("--scenes", default=",".join(s[0] for s in SCENES))
+    p.add_argument("--oidn", action="store_true", help="also OIDN (a binary built with --features oidn)")
+    a = p.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    oidn = a.oidn
+    wanted = a.scenes.split(",")
+    print(f"| scene | image | time | mean FLIP | relMSE |\n|---|---|---|---|---|")
+    for name, scene, cam in SCENES:
+        if name not in wanted or (scene.endswith(".vox") and not os.path.exists(scene)):
+            continue
+        base = [a.bin, "render", scene, "--size", a.size, "--cpu", *cam]
+        stem = os.path.join(a.out, name)
+        for ext in ("png", "exr"):
+            run(base + ["--mode", "gi", "--spp", str(a.spp), "-o", f"{stem}-reference.{ext}"])
+        bench = json.loads(run([a.bin, "bench", scene, "--size", a.size, "--device", "cpu", "--mode", "vct",
+                                "--frames", "3", "--json", *cam]).strip().splitlines()[-1])
+        ms = bench["median_ms"]
+        for ext in ("png", "exr"):
+            run(base + ["--mode", "vct", "-o", f"{stem}-vct.{ext}"])
+        images = [("vct", f"{stem}-vct", ms)]
+        denoisers = ["none", "atrous"] + (["oidn"] if oidn else [])
+        for d in denoisers:
+            for ext in ("png", "exr"):
+                run(base + ["--mode", "gi", "--time", f"{ms / 1e3:.4f}", "--denoise", d, "-o", f"{stem}-gi-{d}.{ext}"])
+            images.append((f"gi {d}, same time", f"{stem}-gi-{d}", ms))
+        for label, path, t in images:
+            err, mean, _ = flip.evaluate(f"{stem}-reference.png", f"{path}.png", "LDR")
+            write_png(f"{path}-flip.png", err)
+            print(f"| {name} | {label} | {t:.0f} ms | {mean:.4f} | {rel_mse(a.bin, path + '.exr', stem + '-reference.exr'):.4f} |")
+            sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()
