@@ -15,6 +15,7 @@ use std::time::Instant;
 use svo_core::{
     AtrousParams, Backend, Denoiser, Frame, GiSettings, Progressive, RenderOptions, Screen, Technique, Uploaded,
 };
+use svo_core::{Mode, Sky};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 use winit::application::ApplicationHandler;
 use winit::dpi::PhysicalSize;
@@ -97,6 +98,8 @@ struct Viewer<'b> {
     cam: CameraState,
     mode: Technique,
     denoise: bool,
+    /// The sun's azimuth from the default sun's, in degrees (`[` and `]` turn it).
+    sun_turn: f32,
     /// The view changed since gi last accumulated.
     restart: bool,
     keys: std::collections::HashSet<KeyCode>,
@@ -113,6 +116,13 @@ struct Viewer<'b> {
 }
 
 impl Viewer<'_> {
+    /// The sky, with the sun turned by `sun_turn` about the vertical.
+    fn sky(&self) -> Sky {
+        let mut sky = Sky::default();
+        sky.sun_dir = glam::Quat::from_rotation_z(self.sun_turn.to_radians()) * sky.sun_dir;
+        sky
+    }
+
     /// Something changed the view: gi starts accumulating again (same pipeline and buffers).
     fn invalidate(&mut self) {
         self.restart = true;
@@ -154,10 +164,20 @@ impl Viewer<'_> {
         let start = Instant::now();
         let restart = std::mem::take(&mut self.restart);
         let boxed = anyhow::Error::from_boxed;
+        let sky = self.sky();
         let shot = match self.mode {
             Technique::Direct(mode) => {
-                let opts = RenderOptions { mode, ..Default::default() };
-                self.uploaded.draw(&cam, &opts, self.screen.as_mut(), screenshot).map_err(boxed)?
+                let opts = RenderOptions { mode, sky, ..Default::default() };
+                match self.uploaded.draw(&cam, &opts, self.screen.as_mut(), screenshot) {
+                    Ok(shot) => shot,
+                    // A mode this backend lacks (vct on the GPU): say so and go back to shaded.
+                    Err(e) if mode != Mode::Shaded => {
+                        self.message = Some(e.to_string());
+                        self.mode = Technique::Direct(Mode::Shaded);
+                        return self.frame(screenshot);
+                    }
+                    Err(e) => return Err(boxed(e)),
+                }
             }
             Technique::PathTrace => {
                 let size = self.screen.size();
@@ -168,9 +188,8 @@ impl Viewer<'_> {
                         }
                     }
                     stale => {
-                        *stale = Some(
-                            self.uploaded.path_tracer(&cam, size.0, size.1, GiSettings::default()).map_err(boxed)?,
-                        )
+                        let settings = GiSettings { sky, ..GiSettings::default() };
+                        *stale = Some(self.uploaded.path_tracer(&cam, size.0, size.1, settings).map_err(boxed)?)
                     }
                 }
                 let t = self.tracer.as_mut().expect("made above");
@@ -207,6 +226,13 @@ impl Viewer<'_> {
         }
         match code {
             KeyCode::KeyN => self.denoise = !self.denoise,
+            KeyCode::BracketLeft | KeyCode::BracketRight => {
+                // The sun turns about the vertical; gi starts again under the new sun, vct
+                // injects its light again.
+                self.sun_turn += if code == KeyCode::BracketLeft { -10.0 } else { 10.0 };
+                self.tracer = None;
+                self.invalidate();
+            }
             KeyCode::KeyR => self.invalidate(),
             KeyCode::Tab => {
                 if self.cam.orbit {
@@ -313,6 +339,7 @@ impl App<'_> {
             scene,
             mode,
             denoise: self.config.denoiser != Denoiser::None,
+            sun_turn: 0.0,
             restart: false,
             keys: Default::default(),
             drag: None,
