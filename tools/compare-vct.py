@@ -77,18 +77,16 @@ def main():
             continue
         base = [a.bin, "render", scene, "--size", a.size, "--cpu", *cam]
         stem = os.path.join(a.out, name)
-        for ext in ("png", "exr"):
-            run(base + ["--mode", "gi", "--spp", str(a.spp), "-o", f"{stem}-reference.{ext}"])
+        run(base + ["--mode", "gi", "--spp", str(a.spp), "-o", f"{stem}-reference.png", "-o", f"{stem}-reference.exr"])
         bench = json.loads(run([a.bin, "bench", scene, "--size", a.size, "--device", "cpu", "--mode", "vct",
                                 "--frames", "3", "--json", *cam]).strip().splitlines()[-1])
         ms = bench["median_ms"]
-        for ext in ("png", "exr"):
-            run(base + ["--mode", "vct", "-o", f"{stem}-vct.{ext}"])
+        run(base + ["--mode", "vct", "-o", f"{stem}-vct.png", "-o", f"{stem}-vct.exr"])
         images = [("vct", f"{stem}-vct", ms)]
         denoisers = ["none", "atrous"] + (["oidn"] if oidn else [])
         for d in denoisers:
-            for ext in ("png", "exr"):
-                run(base + ["--mode", "gi", "--time", f"{ms / 1e3:.4f}", "--denoise", d, "-o", f"{stem}-gi-{d}.{ext}"])
+            run(base + ["--mode", "gi", "--time", f"{ms / 1e3:.4f}", "--denoise", d,
+                        "-o", f"{stem}-gi-{d}.png", "-o", f"{stem}-gi-{d}.exr"])
             images.append((f"gi {d}, same time", f"{stem}-gi-{d}", ms))
         for label, path, t in images:
             err, mean, _ = flip.evaluate(f"{stem}-reference.png", f"{path}.png", "LDR")

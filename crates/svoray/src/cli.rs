@@ -61,9 +61,10 @@ pub struct RenderArgs {
     /// Image size, WIDTHxHEIGHT.
     #[arg(long, default_value = "1280x720", value_parser = parse_size, allow_hyphen_values = true)]
     pub size: (u32, u32),
-    /// Output image: .png (8-bit sRGB) or .exr (linear float: radiance, distance, normal...).
+    /// Output image: .png (8-bit sRGB) or .exr (linear float: radiance, distance, normal...);
+    /// given twice or more, the same frame goes to each (`-o a.png -o a.exr`).
     #[arg(long, short, default_value = "render.png")]
-    pub output: PathBuf,
+    pub output: Vec<PathBuf>,
     /// Worker threads (default: all cores).
     #[arg(long, allow_hyphen_values = true)]
     pub threads: Option<usize>,

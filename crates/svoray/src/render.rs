@@ -14,9 +14,13 @@ use svo_cpu::CpuBackend;
 /// Runs `svoray render`.
 pub fn run(args: RenderArgs, budget: &svo_scene::Budget) -> Result<()> {
     let spec = crate::config::spec(args.scene.as_deref())?;
-    let ext = check_output(&args.output, &["png", "exr"], spec.file())?;
+    let mut linear = false;
+    for (i, path) in args.output.iter().enumerate() {
+        linear |= check_output(path, &["png", "exr"], spec.file())? == "exr";
+        anyhow::ensure!(!args.output[..i].contains(path), "{}: named twice as an output", path.display());
+    }
     let protect = spec.file().map(Path::to_path_buf);
-    let config = Config::for_render(&args, spec, budget, ext == "exr")?;
+    let config = Config::for_render(&args, spec, budget, linear)?;
     let scene = &config.scene;
     let stats = scene.octree.stats();
     println!(
@@ -44,8 +48,10 @@ pub fn run(args: RenderArgs, budget: &svo_scene::Budget) -> Result<()> {
         },
         Technique::PathTrace => gi(&*backend, &config, &args.gi)?,
     };
-    write_frame(&args.output, &frame, protect.as_deref())?;
-    println!("wrote {}", display(&args.output));
+    for path in &args.output {
+        write_frame(path, &frame, protect.as_deref())?;
+        println!("wrote {}", display(path));
+    }
     Ok(())
 }
 
