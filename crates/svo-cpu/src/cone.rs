@@ -7,11 +7,15 @@
 //! centre reaches the sky; the voxel's value is the mean over its exposed faces (isotropic),
 //! plus its emission (`albedo * emission`). Glass and metal voxels inject as diffuse ones.
 //!
-//! **Upward filtering**: the values live beside the packed cells, one RGBA half-float entry
-//! per cell (8 bytes; `Radiance::bytes`): an octant cell holds its voxel's radiance with
-//! opacity 1, nothing (0) when empty, or for a branch the filtered entry of its child grid; a
-//! grid's entry is the mean of its eight octants, with the radiance premultiplied by opacity, so
-//! a coarse cell stands for everything below it (an empty octant counts as transparent black).
+//! **Upward filtering**: the values live beside the packed cells, one entry of six half floats
+//! per cell (12 bytes; `Radiance::bytes`): radiance (RGB) and the opacity to rays along x, y
+//! and z. An octant cell holds its voxel's radiance, opaque every way, nothing when empty, or
+//! for a branch the filtered entry of its child grid. A grid's entry is the opacity-weighted
+//! mean radiance of its eight octants and, per axis, the mean over the four columns of two
+//! octants along that axis of the pair's combined opacity `1 - (1 - a)(1 - b)`: a wall one voxel
+//! thick stays opaque, at every level, to cones that cross it (isotropic opacity, the mean of
+//! the eight, let the sky leak through thin walls: 0.59 against 0.?? relative MSE on the room,
+//! docs/CONE_TRACING.md). A coarse cell stands for everything below it.
 //!
 //! **Cones** ([`Radiance::cone`]): marched front to back from just off the surface, each step
 //! half the cone's diameter there; the sample is the entry of the cell containing the point at
@@ -27,7 +31,7 @@
 //! roughness (at least 0.05), in proportion to its metalness. Glass is shaded as diffuse (no
 //! refraction). `vct-indirect` shows the indirect term alone.
 
-use glam::{Vec3, Vec4};
+use glam::Vec3;
 use half::f16;
 use rayon::prelude::*;
 use std::f32::consts::PI;
@@ -50,22 +54,78 @@ const DIFFUSE_TAN: f32 = 0.577_350_3;
 const W_NORMAL: f32 = 0.25;
 const W_SIDE: f32 = 0.15;
 
+/// What a cell holds for cones: the mean radiance of what fills it, and its opacity to rays
+/// along each axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Entry {
+    /// Mean outgoing radiance of the voxels below, weighted by their opacity.
+    color: Vec3,
+    /// Opacity to a ray crossing the cell along x, y and z.
+    opacity: Vec3,
+}
+
+impl Entry {
+    const ZERO: Entry = Entry { color: Vec3::ZERO, opacity: Vec3::ZERO };
+
+    fn solid(color: Vec3) -> Entry {
+        Entry { color, opacity: Vec3::ONE }
+    }
+
+    fn lerp(self, other: Entry, f: f32) -> Entry {
+        Entry { color: self.color.lerp(other.color, f), opacity: self.opacity.lerp(other.opacity, f) }
+    }
+
+    /// Opacity to a ray along unit `dir`: the axes' opacities weighted by `dir`'s squared
+    /// components.
+    fn opacity_along(&self, dir: Vec3) -> f32 {
+        self.opacity.dot(dir * dir)
+    }
+
+    fn pack(&self) -> [f16; 6] {
+        let (c, a) = (self.color, self.opacity);
+        [c.x, c.y, c.z, a.x, a.y, a.z].map(f16::from_f32)
+    }
+
+    fn unpack(e: &[f16; 6]) -> Entry {
+        let v = e.map(f16::to_f32);
+        Entry { color: Vec3::new(v[0], v[1], v[2]), opacity: Vec3::new(v[3], v[4], v[5]) }
+    }
+}
+
 /// Pre-filtered radiance and opacity of every cell of a packed octree, for one sun.
 pub struct Radiance {
-    /// Per packed cell (same index): premultiplied radiance (RGB) and opacity (A).
-    cells: Vec<[f16; 4]>,
+    /// Per packed cell (same index): radiance and directional opacity.
+    cells: Vec<[f16; 6]>,
     /// The filtered entry of the root grid (the whole cube).
-    root: Vec4,
+    root: Entry,
     /// The sky it was injected under.
     sky: Sky,
     /// How long injection and filtering took, in ms.
     pub inject_ms: f64,
 }
 
+/// A voxel with at least one exposed face, as injection sees it.
+struct Lit {
+    /// Its cell.
+    index: u32,
+    /// Its minimum corner.
+    at: Vec3,
+    albedo: Vec3,
+    /// Emission plus the sun over its exposed faces (their mean).
+    direct: Vec3,
+    /// The normals of its exposed faces.
+    faces: Vec<Vec3>,
+}
+
+/// Light bounces carried by the injected radiance by default: the direct light, then once more
+/// what the voxels receive from each other and the sky through their own cones.
+pub const INJECTED_BOUNCES: u32 = 2;
+
 impl Radiance {
     /// Injects the light of `sky`'s sun and of emissive voxels into `scene`'s voxels, then
-    /// filters it upward (see the module doc).
-    pub fn inject(scene: &Scene, sky: &Sky) -> Radiance {
+    /// filters it upward (see the module doc); `bounces` above 1 cone-trace each exposed face's
+    /// indirect light from the previous pass and inject again.
+    pub fn inject(scene: &Scene, sky: &Sky, bounces: u32) -> Radiance {
         let start = std::time::Instant::now();
         let octree = &scene.octree;
         let cells = octree.cells();
@@ -88,20 +148,43 @@ impl Radiance {
             }
         }
         let sun_dir = sky.sun_direction();
-        let lit: Vec<(u32, Vec3)> = voxels
+        let lit: Vec<Lit> = voxels
             .par_iter()
-            .map(|&(index, at)| {
+            .filter_map(|&(index, at)| {
                 let Cell::Voxel(v) = decode(cells[index as usize]) else { unreachable!("listed as a voxel") };
-                (index, voxel_radiance(scene, at, v, sun_dir, sky))
+                lit_voxel(scene, index, at, v, sun_dir, sky)
             })
             .collect();
-        let mut entries = vec![Vec4::ZERO; cells.len()];
-        for (index, l) in lit {
-            entries[index as usize] = l.extend(1.0);
+        let mut pass = Self::filtered(octree, &lit, |_| Vec3::ZERO, sky);
+        for _ in 1..bounces {
+            let bounced: Vec<Vec3> = lit
+                .par_iter()
+                .map(|l| {
+                    let gathered: Vec3 =
+                        l.faces.iter().map(|&n| indirect(&pass, octree, l.at + 0.5 + n * 0.5, n)).sum::<Vec3>()
+                            / l.faces.len() as f32;
+                    l.albedo * gathered
+                })
+                .collect();
+            pass = Self::filtered(octree, &lit, |i| bounced[i], sky);
         }
-        let root = filter(octree, 0, &mut entries);
-        let cells = entries.iter().map(|e| e.to_array().map(f16::from_f32)).collect();
-        Radiance { cells, root, sky: *sky, inject_ms: start.elapsed().as_secs_f64() * 1e3 }
+        pass.inject_ms = start.elapsed().as_secs_f64() * 1e3;
+        pass
+    }
+
+    /// The radiance with each exposed voxel's direct light plus `extra(i)` (for `lit[i]`) in
+    /// its cell, filtered upward; voxels without an exposed face are opaque but lend no colour.
+    fn filtered(octree: &PackedOctree, lit: &[Lit], extra: impl Fn(usize) -> Vec3, sky: &Sky) -> Radiance {
+        let n = octree.cells().len();
+        let mut entries = vec![Entry::ZERO; n];
+        let mut weights = vec![0.0f32; n];
+        for (i, l) in lit.iter().enumerate() {
+            entries[l.index as usize] = Entry::solid(l.direct + extra(i));
+            weights[l.index as usize] = 1.0;
+        }
+        let root = filter(octree, 0, &mut entries, &mut weights).0;
+        let cells = entries.iter().map(Entry::pack).collect();
+        Radiance { cells, root, sky: *sky, inject_ms: 0.0 }
     }
 
     /// The sky it was injected under.
@@ -116,7 +199,7 @@ impl Radiance {
 
     /// The entry (premultiplied radiance, opacity) of the cell of size `2^j` voxels holding
     /// `p` (inside the cube), or of the coarser empty cell that holds it.
-    fn lookup(&self, octree: &PackedOctree, p: Vec3, j: u32) -> Vec4 {
+    fn lookup(&self, octree: &PackedOctree, p: Vec3, j: u32) -> Entry {
         let depth = octree.depth();
         if j >= depth {
             return self.root;
@@ -130,15 +213,14 @@ impl Radiance {
             let c = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
             match decode(c) {
                 Cell::Branch { .. } | Cell::Far { .. } => grid = octree.child_grid(grid, o, c),
-                _ => return Vec4::ZERO,
+                _ => return Entry::ZERO,
             }
         }
-        let e = self.cells[grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))];
-        Vec4::from_array(e.map(f16::to_f32))
+        Entry::unpack(&self.cells[grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))])
     }
 
     /// [`Radiance::lookup`] at sizes `2^j` and `2^(j+1)` together, in one descent.
-    fn lookup_pair(&self, octree: &PackedOctree, p: Vec3, j: u32) -> (Vec4, Vec4) {
+    fn lookup_pair(&self, octree: &PackedOctree, p: Vec3, j: u32) -> (Entry, Entry) {
         let depth = octree.depth();
         if j + 1 >= depth {
             return (self.lookup(octree, p, j), self.root);
@@ -152,20 +234,19 @@ impl Radiance {
             let c = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
             match decode(c) {
                 Cell::Branch { .. } | Cell::Far { .. } => grid = octree.child_grid(grid, o, c),
-                _ => return (Vec4::ZERO, Vec4::ZERO),
+                _ => return (Entry::ZERO, Entry::ZERO),
             }
         }
         let o = octant_of(x, y, z, j + 1);
         let index = grid as usize * CELLS_PER_GRID + octant_cell(o);
-        let coarse = Vec4::from_array(self.cells[index].map(f16::to_f32));
+        let coarse = Entry::unpack(&self.cells[index]);
         let c = cells[index];
         let fine = match decode(c) {
             Cell::Branch { .. } | Cell::Far { .. } => {
                 let child = octree.child_grid(grid, o, c);
-                let e = self.cells[child as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))];
-                Vec4::from_array(e.map(f16::to_f32))
+                Entry::unpack(&self.cells[child as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))])
             }
-            _ => Vec4::ZERO,
+            _ => Entry::ZERO,
         };
         (fine, coarse)
     }
@@ -190,10 +271,11 @@ impl Radiance {
             let (fine, coarse) = self.lookup_pair(octree, p, j0 as u32);
             let s = fine.lerp(coarse, f);
             let step = diameter * STEP;
-            if s.w > 0.0 {
+            let opacity = s.opacity_along(dir);
+            if opacity > 0.0 {
                 // Opacity over this step's length, relative to the sample's size.
-                let a = 1.0 - (1.0 - s.w.min(1.0)).powf(step / diameter);
-                color += (1.0 - alpha) * s.truncate() * (a / s.w);
+                let a = 1.0 - (1.0 - opacity.min(1.0)).powf(step / diameter);
+                color += (1.0 - alpha) * s.color * a;
                 alpha += (1.0 - alpha) * a;
             }
             t += step;
@@ -203,39 +285,54 @@ impl Radiance {
 }
 
 /// Fills the entries of `grid`'s octants from their voxels (already there) and child grids, and
-/// returns the grid's own filtered entry.
-fn filter(octree: &PackedOctree, grid: u32, entries: &mut [Vec4]) -> Vec4 {
+/// returns the grid's own filtered entry: the opacity-weighted mean radiance, and per axis the
+/// mean over the four columns of octants along it of the pair's combined opacity (a wall one
+/// voxel thick stays opaque to rays crossing it at every level: no light leaks through).
+fn filter(octree: &PackedOctree, grid: u32, entries: &mut [Entry], weights: &mut [f32]) -> (Entry, f32) {
     let cells = octree.cells();
-    let mut sum = Vec4::ZERO;
-    for o in 0..8u32 {
-        let index = grid as usize * CELLS_PER_GRID + octant_cell(o);
+    let mut children = [(Entry::ZERO, 0.0f32); 8];
+    for (o, child) in children.iter_mut().enumerate() {
+        let index = grid as usize * CELLS_PER_GRID + octant_cell(o as u32);
         let c = cells[index];
         match decode(c) {
-            Cell::Voxel(_) => {
-                let e = entries[index];
-                sum += (e.truncate() * e.w).extend(e.w);
-            }
+            // Solid either way; its colour counts only where it has an exposed face.
+            Cell::Voxel(_) => *child = (Entry { opacity: Vec3::ONE, ..entries[index] }, weights[index]),
             Cell::Branch { .. } | Cell::Far { .. } => {
-                let e = filter(octree, octree.child_grid(grid, o, c), entries);
-                entries[index] = e;
-                sum += e;
+                let e = filter(octree, octree.child_grid(grid, o as u32, c), entries, weights);
+                entries[index] = e.0;
+                *child = e;
             }
             _ => {}
         }
     }
+    let (mut color, mut weight) = (Vec3::ZERO, 0.0);
+    for (e, w) in &children {
+        color += e.color * *w;
+        weight += *w;
+    }
+    let mut opacity = [0.0f32; 3];
+    for (axis, a) in opacity.iter_mut().enumerate() {
+        let bit = 1usize << axis;
+        for o in (0..8).filter(|o| o & bit == 0) {
+            let (near, far) = (children[o].0.opacity[axis], children[o | bit].0.opacity[axis]);
+            *a += (1.0 - (1.0 - near) * (1.0 - far)) / 4.0;
+        }
+    }
+    let e = Entry { color: if weight > 0.0 { color / weight } else { Vec3::ZERO }, opacity: Vec3::from_array(opacity) };
     // The grid's mip cell gets its own entry too.
-    let e = sum / 8.0;
     entries[grid as usize * CELLS_PER_GRID] = e;
-    e
+    (e, weight / 8.0)
 }
 
-/// The radiance voxel `v` at `at` sends out (see the module doc).
-fn voxel_radiance(scene: &Scene, at: [u32; 3], v: svo::Voxel, sun_dir: Vec3, sky: &Sky) -> Vec3 {
+/// Voxel `v` at `at` as injection sees it, `None` when no face of it is exposed: its direct
+/// light is its emission plus the mean over its exposed faces of the sun they reflect.
+fn lit_voxel(scene: &Scene, index: u32, at: [u32; 3], v: svo::Voxel, sun_dir: Vec3, sky: &Sky) -> Option<Lit> {
     let octree = &scene.octree;
     let albedo = rgb_to_linear(v.color);
     let emission = albedo * scene.materials.get(v.material).emission;
     let side = octree.side();
-    let (mut sum, mut faces) = (Vec3::ZERO, 0u32);
+    let corner = Vec3::new(at[0] as f32, at[1] as f32, at[2] as f32);
+    let (mut sum, mut faces) = (Vec3::ZERO, Vec::new());
     for axis in 0..3 {
         for sign in [-1i64, 1] {
             let mut n = [0i64; 3];
@@ -245,19 +342,23 @@ fn voxel_radiance(scene: &Scene, at: [u32; 3], v: svo::Voxel, sun_dir: Vec3, sky
             if inside && octree.get(q[0] as u32, q[1] as u32, q[2] as u32).is_some() {
                 continue;
             }
-            faces += 1;
             let normal = Vec3::new(n[0] as f32, n[1] as f32, n[2] as f32);
+            faces.push(normal);
             let cos = normal.dot(sun_dir);
             if cos <= 0.0 {
                 continue;
             }
-            let centre = Vec3::new(at[0] as f32, at[1] as f32, at[2] as f32) + 0.5 + normal * (0.5 + RAY_EPS);
+            let centre = corner + 0.5 + normal * (0.5 + RAY_EPS);
             if !octree.occluded(&Ray::new(centre, sun_dir), Span::default()) {
                 sum += albedo * sky.sun * (cos / PI);
             }
         }
     }
-    if faces > 0 { sum / faces as f32 + emission } else { emission }
+    if faces.is_empty() {
+        return None;
+    }
+    let direct = sum / faces.len() as f32 + emission;
+    Some(Lit { index, at: corner, albedo, direct, faces })
 }
 
 /// The six diffuse cones around unit normal `n`: directions and weights.
@@ -355,14 +456,16 @@ mod tests {
         }
         let mut scene = scene_of(4, v);
         scene.materials = table;
-        let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() });
+        let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() }, 1);
         let expect = rgb_to_linear([200, 100, 50]) * 2.0;
         for j in 0..=4 {
-            let e = r.lookup(&scene.octree, Vec3::new(5.5, 9.5, 3.5), j);
-            assert!((e.truncate() - expect).abs().max_element() < 0.01 * expect.max_element(), "level {j}: {e}");
-            assert!((e.w - 1.0).abs() < 1e-3, "level {j}: {e}");
+            // On the block's face at x = 0 (inner voxels are opaque and lend no colour).
+            let e = r.lookup(&scene.octree, Vec3::new(0.5, 9.5, 3.5), j);
+            assert!((e.color - expect).abs().max_element() < 0.01 * expect.max_element(), "level {j}: {e:?}");
+            assert!((e.opacity - Vec3::ONE).abs().max_element() < 1e-3, "level {j}: {e:?}");
         }
-        // Half of a region filled: half the opacity, the same premultiplied-then-averaged colour.
+        // Half of a region filled (x < 8): opaque to rays along x, half opaque along y and z,
+        // the same colour.
         let half: Vec<_> = (0..16u32)
             .flat_map(|z| {
                 (0..16u32).flat_map(move |y| {
@@ -372,9 +475,10 @@ mod tests {
             .collect();
         let mut scene = scene_of(4, half);
         scene.materials = r_table(glow);
-        let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() });
+        let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() }, 1);
         let e = r.lookup(&scene.octree, Vec3::new(5.5, 9.5, 3.5), 4);
-        assert!((e.w - 0.5).abs() < 1e-3 && (e.truncate() - expect * 0.5).abs().max_element() < 0.01, "{e}");
+        assert!((e.opacity - Vec3::new(1.0, 0.5, 0.5)).abs().max_element() < 1e-3, "{e:?}");
+        assert!((e.color - expect).abs().max_element() < 0.01 * expect.max_element(), "{e:?}");
     }
 
     fn r_table(_glow: u8) -> MaterialTable {
@@ -387,7 +491,7 @@ mod tests {
     #[test]
     fn paired_lookups_match_single_ones() {
         let scene = svo_scene::load(&svo_scene::SceneSpec::Perlin { size: 32, seed: 4 }).unwrap();
-        let r = Radiance::inject(&scene, &Sky::default());
+        let r = Radiance::inject(&scene, &Sky::default(), 1);
         for i in 0..200u32 {
             let p = Vec3::new((i * 7 % 32) as f32 + 0.3, (i * 13 % 32) as f32 + 0.6, (i * 29 % 32) as f32 + 0.1);
             for j in 0..5 {
@@ -398,13 +502,31 @@ mod tests {
         }
     }
 
+    /// A wide cone towards a wall one voxel thick sees the wall, not the sky behind it: coarse
+    /// levels keep the wall opaque to rays that cross it.
+    #[test]
+    fn no_light_leaks_through_a_thin_wall() {
+        let mut v = Vec::new();
+        for z in 0..32 {
+            for y in 0..32 {
+                v.push(([16, y, z], Voxel { color: [10, 10, 10], material: 0 }));
+            }
+        }
+        let scene = scene_of(5, v);
+        let sky = Sky { sun: Vec3::ZERO, ..Sky::default() };
+        let r = Radiance::inject(&scene, &sky, 1);
+        let got = r.cone(&scene.octree, Vec3::new(6.5, 16.5, 16.5), Vec3::X, 0.5);
+        // The wall is black (no sun, no emission); what the cone returns is sky that leaked.
+        assert!(got.max_element() < 0.05 * sky.background(Vec3::X).max_element(), "{got}");
+    }
+
     /// A cone through empty space sees the sky (narrow enough that no cell it samples holds
     /// the scene's one voxel, in the far corner).
     #[test]
     fn a_cone_through_empty_space_returns_the_sky() {
         let scene = scene_of(5, vec![([0, 0, 0], Voxel { color: [255, 255, 255], material: 0 })]);
         let sky = Sky::default();
-        let r = Radiance::inject(&scene, &sky);
+        let r = Radiance::inject(&scene, &sky, 1);
         let dir = Vec3::new(0.2, 0.3, 0.9).normalize();
         let got = r.cone(&scene.octree, Vec3::new(20.0, 20.0, 4.0), dir, 0.1);
         assert!((got - sky.background(dir)).abs().max_element() < 1e-6, "{got}");
@@ -426,7 +548,7 @@ mod tests {
         let mut scene = scene_of(5, v);
         scene.materials = table;
         let sky = Sky { sun: Vec3::ZERO, ..Sky::default() };
-        let r = Radiance::inject(&scene, &sky);
+        let r = Radiance::inject(&scene, &sky, 1);
         let origin = Vec3::new(4.5, 16.5, 16.5);
         let got = r.cone(&scene.octree, origin, Vec3::X, 1e-4);
         let hit = scene.octree.trace(&Ray::new(origin, Vec3::X), Span::default()).unwrap();
