@@ -67,6 +67,7 @@ def main():
     p.add_argument("--bin", default="target/release/svoray")
     p.add_argument("--scenes", default=",".join(s[0] for s in SCENES))
     p.add_argument("--oidn", action="store_true", help="also OIDN (a binary built with --features oidn)")
+    p.add_argument("--reuse", action="store_true", help="keep references already in OUT (same --spp and --size)")
     a = p.parse_args()
     os.makedirs(a.out, exist_ok=True)
     oidn = a.oidn
@@ -77,7 +78,8 @@ def main():
             continue
         base = [a.bin, "render", scene, "--size", a.size, "--cpu", *cam]
         stem = os.path.join(a.out, name)
-        run(base + ["--mode", "gi", "--spp", str(a.spp), "-o", f"{stem}-reference.png", "-o", f"{stem}-reference.exr"])
+        if not (a.reuse and os.path.exists(f"{stem}-reference.exr")):
+            run(base + ["--mode", "gi", "--spp", str(a.spp), "-o", f"{stem}-reference.png", "-o", f"{stem}-reference.exr"])
         bench = json.loads(run([a.bin, "bench", scene, "--size", a.size, "--device", "cpu", "--mode", "vct",
                                 "--frames", "3", "--json", *cam]).strip().splitlines()[-1])
         ms = bench["median_ms"]

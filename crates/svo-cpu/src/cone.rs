@@ -14,8 +14,10 @@
 //! mean radiance of its eight octants and, per axis, the mean over the four columns of two
 //! octants along that axis of the pair's combined opacity `1 - (1 - a)(1 - b)`: a wall one voxel
 //! thick stays opaque, at every level, to cones that cross it (isotropic opacity, the mean of
-//! the eight, let the sky leak through thin walls: 0.59 against 0.?? relative MSE on the room,
-//! docs/CONE_TRACING.md). A coarse cell stands for everything below it.
+//! the eight, let the sky leak through thin walls; docs/CONE_TRACING.md has the numbers).
+//! Voxels with no exposed face are opaque but lend no colour. A coarse cell stands for
+//! everything below it. A second injection pass (`INJECTED_BOUNCES`) adds to each exposed
+//! voxel what its faces gather through their own cones from the first.
 //!
 //! **Cones** ([`Radiance::cone`]): marched front to back from just off the surface, each step
 //! half the cone's diameter there; the sample is the entry of the cell containing the point at
