@@ -59,6 +59,14 @@ pub enum RenderError {
     /// The camera is degenerate.
     #[error(transparent)]
     Camera(#[from] CameraError),
+    /// A buffer the frame needs could not be allocated.
+    #[error("{what} needs {bytes} bytes, more memory than this machine gave")]
+    OutOfMemory {
+        /// What the buffer is for.
+        what: &'static str,
+        /// Its size.
+        bytes: u64,
+    },
 }
 
 /// Checks an image size.

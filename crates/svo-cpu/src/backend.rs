@@ -83,7 +83,7 @@ impl<'b> Uploaded<'b> for CpuScene<'b> {
             let mut held = self.radiance.lock().unwrap_or_else(|e| e.into_inner());
             if held.as_ref().is_none_or(|r| *r.sky() != opts.sky) {
                 let r =
-                    self.backend.install(|| Radiance::inject(&self.scene, &opts.sky, crate::cone::INJECTED_BOUNCES));
+                    self.backend.install(|| Radiance::inject(&self.scene, &opts.sky, crate::cone::INJECTED_BOUNCES))?;
                 injected = format!(
                     "; radiance injected in {:.1} ms ({:.1} MiB, {:.2} bytes/voxel)",
                     r.inject_ms,

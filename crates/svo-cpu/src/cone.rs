@@ -7,8 +7,9 @@
 //! centre reaches the sky; the voxel's value is the mean over its exposed faces (isotropic),
 //! plus its emission (`albedo * emission`). Glass and metal voxels inject as diffuse ones.
 //!
-//! **Upward filtering**: the values live beside the packed cells, one entry of six half floats
-//! per cell (12 bytes; `Radiance::bytes`): radiance (RGB) and the opacity to rays along x, y
+//! **Upward filtering**: the values live beside the packed cells, one entry of six floats per
+//! cell (24 bytes; `Radiance::bytes`; half floats took 12 but their conversion made frames
+//! 1.5x slower on this CPU): radiance (RGB) and the opacity to rays along x, y
 //! and z. An octant cell holds its voxel's radiance, opaque every way, nothing when empty, or
 //! for a branch the filtered entry of its child grid. A grid's entry is the opacity-weighted
 //! mean radiance of its eight octants and, per axis, the mean over the four columns of two
@@ -34,19 +35,19 @@
 //! refraction). `vct-indirect` shows the indirect term alone.
 
 use glam::Vec3;
-use half::f16;
 use rayon::prelude::*;
 use std::f32::consts::PI;
 use svo::format::{CELLS_PER_GRID, Cell, decode, octant_cell, octant_of};
 use svo::{Hit, PackedOctree, Ray, Span};
-use svo_core::Sky;
 use svo_core::color::rgb_to_linear;
 use svo_core::contract::RAY_EPS;
+use svo_core::{RenderError, Sky};
 use svo_scene::{Scene, Surface};
 
 /// Cones stop once this opaque.
 const OPAQUE: f32 = 0.97;
-/// Steps as a share of the cone's diameter.
+/// Steps as a share of the cone's diameter (the opacity correction in [`Radiance::cone`]
+/// takes the square root for this value).
 const STEP: f32 = 0.5;
 /// Where cones start, in voxels along the cone, from their origin (half a voxel off the face).
 const START: f32 = 1.0;
@@ -82,22 +83,21 @@ impl Entry {
     fn opacity_along(&self, dir: Vec3) -> f32 {
         self.opacity.dot(dir * dir)
     }
+}
 
-    fn pack(&self) -> [f16; 6] {
-        let (c, a) = (self.color, self.opacity);
-        [c.x, c.y, c.z, a.x, a.y, a.z].map(f16::from_f32)
-    }
-
-    fn unpack(e: &[f16; 6]) -> Entry {
-        let v = e.map(f16::to_f32);
-        Entry { color: Vec3::new(v[0], v[1], v[2]), opacity: Vec3::new(v[3], v[4], v[5]) }
-    }
+/// `n` copies of `value`, or an error instead of an abort when the memory is not there.
+fn filled<T: Clone>(n: usize, value: T, what: &'static str) -> Result<Vec<T>, RenderError> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n)
+        .map_err(|_| RenderError::OutOfMemory { what, bytes: (n * std::mem::size_of::<T>()) as u64 })?;
+    v.resize(n, value);
+    Ok(v)
 }
 
 /// Pre-filtered radiance and opacity of every cell of a packed octree, for one sun.
 pub struct Radiance {
     /// Per packed cell (same index): radiance and directional opacity.
-    cells: Vec<[f16; 6]>,
+    cells: Vec<Entry>,
     /// The filtered entry of the root grid (the whole cube).
     root: Entry,
     /// The sky it was injected under.
@@ -127,7 +127,7 @@ impl Radiance {
     /// Injects the light of `sky`'s sun and of emissive voxels into `scene`'s voxels, then
     /// filters it upward (see the module doc); `bounces` above 1 cone-trace each exposed face's
     /// indirect light from the previous pass and inject again.
-    pub fn inject(scene: &Scene, sky: &Sky, bounces: u32) -> Radiance {
+    pub fn inject(scene: &Scene, sky: &Sky, bounces: u32) -> Result<Radiance, RenderError> {
         let start = std::time::Instant::now();
         let octree = &scene.octree;
         let cells = octree.cells();
@@ -157,7 +157,7 @@ impl Radiance {
                 lit_voxel(scene, index, at, v, sun_dir, sky)
             })
             .collect();
-        let mut pass = Self::filtered(octree, &lit, |_| Vec3::ZERO, sky);
+        let mut pass = Self::filtered(octree, &lit, |_| Vec3::ZERO, sky)?;
         for _ in 1..bounces {
             let bounced: Vec<Vec3> = lit
                 .par_iter()
@@ -168,25 +168,29 @@ impl Radiance {
                     l.albedo * gathered
                 })
                 .collect();
-            pass = Self::filtered(octree, &lit, |i| bounced[i], sky);
+            pass = Self::filtered(octree, &lit, |i| bounced[i], sky)?;
         }
         pass.inject_ms = start.elapsed().as_secs_f64() * 1e3;
-        pass
+        Ok(pass)
     }
 
     /// The radiance with each exposed voxel's direct light plus `extra(i)` (for `lit[i]`) in
     /// its cell, filtered upward; voxels without an exposed face are opaque but lend no colour.
-    fn filtered(octree: &PackedOctree, lit: &[Lit], extra: impl Fn(usize) -> Vec3, sky: &Sky) -> Radiance {
+    fn filtered(
+        octree: &PackedOctree,
+        lit: &[Lit],
+        extra: impl Fn(usize) -> Vec3,
+        sky: &Sky,
+    ) -> Result<Radiance, RenderError> {
         let n = octree.cells().len();
-        let mut entries = vec![Entry::ZERO; n];
-        let mut weights = vec![0.0f32; n];
+        let mut entries = filled(n, Entry::ZERO, "the cone tracer's radiance")?;
+        let mut weights = filled(n, 0.0f32, "the cone tracer's filter weights")?;
         for (i, l) in lit.iter().enumerate() {
             entries[l.index as usize] = Entry::solid(l.direct + extra(i));
             weights[l.index as usize] = 1.0;
         }
         let root = filter(octree, 0, &mut entries, &mut weights).0;
-        let cells = entries.iter().map(Entry::pack).collect();
-        Radiance { cells, root, sky: *sky, inject_ms: 0.0 }
+        Ok(Radiance { cells: entries, root, sky: *sky, inject_ms: 0.0 })
     }
 
     /// The sky it was injected under.
@@ -218,7 +222,7 @@ impl Radiance {
                 _ => return Entry::ZERO,
             }
         }
-        Entry::unpack(&self.cells[grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))])
+        self.cells[grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))]
     }
 
     /// [`Radiance::lookup`] at sizes `2^j` and `2^(j+1)` together, in one descent.
@@ -241,12 +245,12 @@ impl Radiance {
         }
         let o = octant_of(x, y, z, j + 1);
         let index = grid as usize * CELLS_PER_GRID + octant_cell(o);
-        let coarse = Entry::unpack(&self.cells[index]);
+        let coarse = self.cells[index];
         let c = cells[index];
         let fine = match decode(c) {
             Cell::Branch { .. } | Cell::Far { .. } => {
                 let child = octree.child_grid(grid, o, c);
-                Entry::unpack(&self.cells[child as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))])
+                self.cells[child as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))]
             }
             _ => Entry::ZERO,
         };
@@ -261,26 +265,39 @@ impl Radiance {
         let depth = octree.depth() as f32;
         let (mut color, mut alpha) = (Vec3::ZERO, 0.0f32);
         let mut t = START;
+        // Once the diameter passes one voxel, each step multiplies the distance (and so the
+        // diameter) by `growth`: its log2 grows by a constant, with no log per step.
+        let growth = (1.0 + 2.0 * tan_half * STEP).log2();
+        let mut log_diameter: Option<f32> = None;
         while alpha < OPAQUE {
             let p = origin + dir * t;
             if p.min_element() < 0.0 || p.max_element() >= side {
                 break;
             }
-            let diameter = (2.0 * t * tan_half).max(1.0);
-            let k = diameter.log2().min(depth);
-            let j0 = k.floor();
-            let f = k - j0;
-            let (fine, coarse) = self.lookup_pair(octree, p, j0 as u32);
+            let raw = 2.0 * t * tan_half;
+            let (diameter, k) = if raw <= 1.0 {
+                (1.0, 0.0)
+            } else {
+                let lg = *log_diameter.get_or_insert_with(|| raw.log2());
+                (raw, lg.min(depth))
+            };
+            // k >= 0: truncation is the floor.
+            let j0 = k as u32;
+            let f = k - j0 as f32;
+            let (fine, coarse) = self.lookup_pair(octree, p, j0);
             let s = fine.lerp(coarse, f);
-            let step = diameter * STEP;
             let opacity = s.opacity_along(dir);
             if opacity > 0.0 {
-                // Opacity over this step's length, relative to the sample's size.
-                let a = 1.0 - (1.0 - opacity.min(1.0)).powf(step / diameter);
+                // Opacity over this step's length relative to the sample's size, STEP = 1/2:
+                // 1 - (1 - a)^(1/2).
+                let a = 1.0 - (1.0 - opacity.min(1.0)).sqrt();
                 color += (1.0 - alpha) * s.color * a;
                 alpha += (1.0 - alpha) * a;
             }
-            t += step;
+            t += diameter * STEP;
+            if let Some(lg) = log_diameter.as_mut() {
+                *lg += growth;
+            }
         }
         color + (1.0 - alpha) * self.sky.background(dir)
     }
@@ -458,7 +475,7 @@ mod tests {
         }
         let mut scene = scene_of(4, v);
         scene.materials = table;
-        let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() }, 1);
+        let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() }, 1).unwrap();
         let expect = rgb_to_linear([200, 100, 50]) * 2.0;
         for j in 0..=4 {
             // On the block's face at x = 0 (inner voxels are opaque and lend no colour).
@@ -477,7 +494,7 @@ mod tests {
             .collect();
         let mut scene = scene_of(4, half);
         scene.materials = r_table(glow);
-        let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() }, 1);
+        let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() }, 1).unwrap();
         let e = r.lookup(&scene.octree, Vec3::new(5.5, 9.5, 3.5), 4);
         assert!((e.opacity - Vec3::new(1.0, 0.5, 0.5)).abs().max_element() < 1e-3, "{e:?}");
         assert!((e.color - expect).abs().max_element() < 0.01 * expect.max_element(), "{e:?}");
@@ -493,7 +510,7 @@ mod tests {
     #[test]
     fn paired_lookups_match_single_ones() {
         let scene = svo_scene::load(&svo_scene::SceneSpec::Perlin { size: 32, seed: 4 }).unwrap();
-        let r = Radiance::inject(&scene, &Sky::default(), 1);
+        let r = Radiance::inject(&scene, &Sky::default(), 1).unwrap();
         for i in 0..200u32 {
             let p = Vec3::new((i * 7 % 32) as f32 + 0.3, (i * 13 % 32) as f32 + 0.6, (i * 29 % 32) as f32 + 0.1);
             for j in 0..5 {
@@ -516,7 +533,7 @@ mod tests {
         }
         let scene = scene_of(5, v);
         let sky = Sky { sun: Vec3::ZERO, ..Sky::default() };
-        let r = Radiance::inject(&scene, &sky, 1);
+        let r = Radiance::inject(&scene, &sky, 1).unwrap();
         let got = r.cone(&scene.octree, Vec3::new(6.5, 16.5, 16.5), Vec3::X, 0.5);
         // The wall is black (no sun, no emission); what the cone returns is sky that leaked.
         assert!(got.max_element() < 0.05 * sky.background(Vec3::X).max_element(), "{got}");
@@ -528,7 +545,7 @@ mod tests {
     fn a_cone_through_empty_space_returns_the_sky() {
         let scene = scene_of(5, vec![([0, 0, 0], Voxel { color: [255, 255, 255], material: 0 })]);
         let sky = Sky::default();
-        let r = Radiance::inject(&scene, &sky, 1);
+        let r = Radiance::inject(&scene, &sky, 1).unwrap();
         let dir = Vec3::new(0.2, 0.3, 0.9).normalize();
         let got = r.cone(&scene.octree, Vec3::new(20.0, 20.0, 4.0), dir, 0.1);
         assert!((got - sky.background(dir)).abs().max_element() < 1e-6, "{got}");
@@ -550,7 +567,7 @@ mod tests {
         let mut scene = scene_of(5, v);
         scene.materials = table;
         let sky = Sky { sun: Vec3::ZERO, ..Sky::default() };
-        let r = Radiance::inject(&scene, &sky, 1);
+        let r = Radiance::inject(&scene, &sky, 1).unwrap();
         let origin = Vec3::new(4.5, 16.5, 16.5);
         let got = r.cone(&scene.octree, origin, Vec3::X, 1e-4);
         let hit = scene.octree.trace(&Ray::new(origin, Vec3::X), Span::default()).unwrap();

@@ -108,7 +108,7 @@ pub fn render_with(
         let r = match radiance {
             Some(r) => r,
             None => {
-                injected = cone::Radiance::inject(scene, &opts.sky, cone::INJECTED_BOUNCES);
+                injected = cone::Radiance::inject(scene, &opts.sky, cone::INJECTED_BOUNCES)?;
                 &injected
             }
         };
