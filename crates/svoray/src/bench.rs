@@ -216,6 +216,7 @@ fn table(args: &BenchArgs, scene: &Arc<Scene>, cam: &Camera, build_ms: f64) -> R
     let cpu = cpu.as_ref();
     let mut columns: Vec<(String, Column)> = vec![
         ("CPU shaded".into(), Box::new(move |s| time_frames(cpu, cam, Timed::direct(Mode::Shaded), s, n))),
+        ("CPU VCT".into(), Box::new(move |s| time_frames(cpu, cam, Timed::direct(Mode::Vct), s, n))),
         ("CPU GI 1 spp".into(), Box::new(move |s| time_frames(cpu, cam, Timed::gi(Denoiser::None), s, n))),
         ("CPU GI + à-trous".into(), Box::new(move |s| time_frames(cpu, cam, Timed::gi(Denoiser::Atrous), s, n))),
     ];

@@ -384,7 +384,10 @@ fn bench_prints_json_and_the_table_writes_its_figure() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(text.contains("32x24") && text.contains("64x48") && text.contains("CPU GI 1 spp"), "{text}");
+    assert!(
+        text.contains("32x24") && text.contains("64x48") && text.contains("CPU GI 1 spp") && text.contains("CPU VCT"),
+        "{text}"
+    );
     assert!(std::fs::read_to_string(&fig).unwrap().starts_with("<svg"));
 }
 
