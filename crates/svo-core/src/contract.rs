@@ -112,6 +112,19 @@ pub const RAY_EPS: f32 = 1e-3;
 pub const LUMINANCE: [f32; 3] = [0.2126, 0.7152, 0.0722];
 /// Weight of the sky's ambient term in the `shaded` mode.
 pub const SKY_AMBIENT: f32 = 0.55;
+/// Cones stop once this opaque (`vct`).
+pub const CONE_OPAQUE: f32 = 0.97;
+/// Where cones start, in voxels along the cone from their origin (half a voxel off the face).
+pub const CONE_START: f32 = 1.0;
+/// Cone steps as a share of the diameter (the step's opacity correction is a square root for
+/// this value).
+pub const CONE_STEP: f32 = 0.5;
+/// tan(30 degrees): the half-angle of the six diffuse cones.
+pub const CONE_DIFFUSE_TAN: f32 = 0.577_350_3;
+/// Weight of the diffuse cone along the normal; each of the five side cones has
+/// `(1 - CONE_W_NORMAL) / 5`.
+pub const CONE_W_NORMAL: f32 = 0.25;
+
 /// The sRGB curve: below this encoded value it is linear...
 pub const SRGB_KNEE: f32 = 0.04045;
 /// ... with this slope (encoded over linear);
@@ -142,6 +155,15 @@ pub fn wgsl() -> String {
     }
     out += &format!("const RAY_EPS: f32 = {:?};\n", RAY_EPS);
     out += &format!("const SKY_AMBIENT: f32 = {:?};\n", SKY_AMBIENT);
+    for (name, v) in [
+        ("CONE_OPAQUE", CONE_OPAQUE),
+        ("CONE_START", CONE_START),
+        ("CONE_STEP", CONE_STEP),
+        ("CONE_DIFFUSE_TAN", CONE_DIFFUSE_TAN),
+        ("CONE_W_NORMAL", CONE_W_NORMAL),
+    ] {
+        out += &format!("const {name}: f32 = {v:?};\n");
+    }
     let [r, g, b] = LUMINANCE;
     out += &format!("fn luminance(c: vec3<f32>) -> f32 {{\n    return dot(c, vec3<f32>({r:?}, {g:?}, {b:?}));\n}}\n");
     out += &format!(

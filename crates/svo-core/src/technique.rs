@@ -20,7 +20,7 @@ pub enum Mode {
     /// Traversal steps per pixel as a heat map (blue few, red many).
     Steps,
     /// Voxel cone tracing: emission, the sun with a shadow ray, and indirect light gathered by
-    /// cones through the octree's pre-filtered radiance (CPU only so far).
+    /// cones through the octree's pre-filtered radiance (`svo-light`).
     Vct,
     /// The cone-traced indirect light alone (times the albedo).
     VctIndirect,

@@ -14,6 +14,8 @@ struct Params {
 @group(0) @binding(2) var<storage, read> emission: array<f32>;
 @group(0) @binding(3) var<storage, read_write> pixels: array<u32>;
 @group(0) @binding(4) var<storage, read_write> linear_out: array<f32>;
+// The cone tracer's entries (svo-light): six floats per packed cell, then the root's.
+@group(0) @binding(5) var<storage, read> radiance: array<f32>;
 
 
 fn voxel_rgb(cell: u32) -> vec3<u32> {
@@ -86,6 +88,15 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                 rgb = vec3<u32>(u32(clamp(v, 0.0, 1.0) * 255.0 + 0.5));
                 lin = vec3<f32>(h.t);
             }
+        }
+        case MODE_VCT, MODE_VCT_INDIRECT: {
+            var radiance_out = background(dir);
+            if h.hit {
+                radiance_out = vct_radiance(o, dir, h, params.mode == MODE_VCT_INDIRECT);
+            }
+            let m = aces(radiance_out);
+            rgb = vec3<u32>(linear_to_srgb_byte(m.x), linear_to_srgb_byte(m.y), linear_to_srgb_byte(m.z));
+            lin = radiance_out;
         }
         default: {
             // shaded

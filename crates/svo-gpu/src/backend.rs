@@ -22,7 +22,12 @@ impl Backend for GpuRenderer {
     fn upload<'b>(&'b self, scene: Arc<Scene>) -> Result<Box<dyn Uploaded<'b> + 'b>, BackendError> {
         let t0 = std::time::Instant::now();
         let uploaded = GpuRenderer::upload(self, &scene)?;
-        Ok(Box::new(OnGpu { renderer: self, scene: uploaded, upload_ms: t0.elapsed().as_secs_f64() * 1e3 }))
+        Ok(Box::new(OnGpu {
+            renderer: self,
+            scene: uploaded,
+            source: scene,
+            upload_ms: t0.elapsed().as_secs_f64() * 1e3,
+        }))
     }
 }
 
@@ -30,11 +35,26 @@ impl Backend for GpuRenderer {
 struct OnGpu<'b> {
     renderer: &'b GpuRenderer,
     scene: GpuScene,
+    /// The scene on the CPU, which the cone tracer's light is injected into.
+    source: Arc<Scene>,
     upload_ms: f64,
+}
+
+impl OnGpu<'_> {
+    /// Injects (on the CPU, `svo_light`) and uploads the cone tracer's radiance when a
+    /// cone-traced mode asks for a sky it does not have yet.
+    fn prepare(&self, opts: &RenderOptions) -> Result<(), BackendError> {
+        if opts.mode.cone_traced() && self.scene.radiance_sky() != Some(opts.sky) {
+            let r = svo_light::Radiance::inject(&self.source, &opts.sky, svo_light::INJECTED_BOUNCES)?;
+            self.scene.set_radiance(self.renderer.device(), opts.sky, &r.gpu_entries())?;
+        }
+        Ok(())
+    }
 }
 
 impl<'b> Uploaded<'b> for OnGpu<'b> {
     fn render(&self, camera: &Camera, opts: &RenderOptions) -> Result<Rendered, BackendError> {
+        self.prepare(opts)?;
         let out = self.renderer.render_uploaded(&self.scene, camera, opts)?;
         let t = out.timings;
         Ok(Rendered {
@@ -66,6 +86,7 @@ impl<'b> Uploaded<'b> for OnGpu<'b> {
         screen: &mut dyn Screen,
         screenshot: bool,
     ) -> Result<Option<Vec<u8>>, BackendError> {
+        self.prepare(opts)?;
         match screen.as_any_mut().downcast_mut::<WindowTarget>() {
             Some(target) => {
                 let (width, height) = target.size();

@@ -39,6 +39,8 @@ pub const COMMON_WGSL: &str = include_str!("../shaders/common.wgsl");
 pub const TRAVERSE_WGSL: &str = include_str!("../shaders/traverse.wgsl");
 /// The single-hit render modes.
 pub const RENDER_WGSL: &str = include_str!("../shaders/render.wgsl");
+/// The cone tracer's march over svo-light's entries (part of the render shader).
+pub const CONE_WGSL: &str = include_str!("../shaders/cone.wgsl");
 /// The path tracer.
 pub const GI_WGSL: &str = include_str!("../shaders/gi.wgsl");
 /// The à-trous denoiser passes.
@@ -101,7 +103,7 @@ pub(crate) fn compute_pipeline(
 
 /// The render shader after the constants: shared helpers, modes, traversal.
 pub(crate) fn render_body() -> String {
-    format!("{COMMON_WGSL}\n{RENDER_WGSL}\n{TRAVERSE_WGSL}")
+    format!("{COMMON_WGSL}\n{RENDER_WGSL}\n{TRAVERSE_WGSL}\n{CONE_WGSL}")
 }
 
 /// The full source of the render shader (for validation without a device).

@@ -64,6 +64,7 @@ impl GpuRenderer {
                 buffer_entry(2, B::Storage { read_only: true }),
                 buffer_entry(3, B::Storage { read_only: false }),
                 buffer_entry(4, B::Storage { read_only: false }),
+                buffer_entry(5, B::Storage { read_only: true }),
             ],
         });
         let pipeline = compute_pipeline(device, "svoray render", &module, &layout, "main");
@@ -187,9 +188,20 @@ impl GpuRenderer {
     fn record(&self, uploaded: &GpuScene, camera: &Camera, opts: &RenderOptions) -> Result<Recorded, GpuError> {
         let wgpu_err = |e: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e };
         svo_core::check_size(opts.width, opts.height)?;
-        if opts.mode.cone_traced() {
-            return Err(wgpu_err(format!("--mode {} runs on the CPU only so far (--cpu)", opts.mode.name())));
-        }
+        let radiance = if opts.mode.cone_traced() {
+            let held = uploaded.radiance.lock().unwrap_or_else(|e| e.into_inner());
+            match held.as_ref() {
+                Some((sky, buf)) if *sky == opts.sky => buf.clone(),
+                _ => {
+                    return Err(wgpu_err(format!(
+                        "--mode {} needs the cone tracer's radiance for this sky (GpuScene::set_radiance)",
+                        opts.mode.name()
+                    )));
+                }
+            }
+        } else {
+            uploaded.no_radiance.clone()
+        };
         let basis = camera.basis(opts.width, opts.height).map_err(svo_core::RenderError::from)?;
         let device = &self.gpu.device;
         let limit = self.gpu.max_binding().min(device.limits().max_buffer_size);
@@ -234,6 +246,7 @@ impl GpuRenderer {
                 wgpu::BindGroupEntry { binding: 2, resource: uploaded.emission.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: pixel_buf.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 4, resource: linear_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 5, resource: radiance.as_entire_binding() },
             ],
         });
         let queries = self.gpu.timestamps.then(|| {

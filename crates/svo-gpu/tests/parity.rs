@@ -143,3 +143,39 @@ fn bad_frames_get_the_cpu_renderers_errors() {
     let huge = RenderOptions { width: 1 << 15, height: 1 << 15, ..Default::default() };
     assert!(matches!(g.render(&scene, &cam, &huge), Err(svo_gpu::GpuError::Render(_))));
 }
+
+/// The cone tracer on the GPU (through the backend trait, which injects the light on the CPU
+/// and uploads it) against the CPU's: the same march in WGSL, so all but a few pixels agree to
+/// within 2 of 255 (float rounding of sin, cos and log2 differs between the two).
+#[test]
+fn cone_tracing_agrees_within_tolerance() {
+    use svo_core::Backend;
+    let Some(g) = gpu() else { return };
+    for (scene, cam) in scenes() {
+        let scene = std::sync::Arc::new(scene);
+        let uploaded = Backend::upload(&g, scene.clone()).unwrap();
+        for mode in [Mode::Vct, Mode::VctIndirect] {
+            let opts = RenderOptions { width: 320, height: 200, mode, ..Default::default() };
+            let cpu = svo_cpu::render(&scene, &cam, &opts).unwrap();
+            let gpu = uploaded.render(&cam, &opts).unwrap().frame;
+            let first = &cpu.rgb[..3];
+            assert!(cpu.rgb.chunks_exact(3).any(|p| p != first), "{} {}: uniform", scene.name, mode.name());
+            let (d0, d2) = (differing(&cpu.rgb, &gpu.rgb, 0), differing(&cpu.rgb, &gpu.rgb, 2));
+            eprintln!(
+                "{} {}: {:.3}% differ at all, {:.3}% by more than 2",
+                scene.name,
+                mode.name(),
+                100.0 * d0,
+                100.0 * d2
+            );
+            assert!(
+                d0 <= 0.001 && d2 <= 0.0001,
+                "{} {}: {:.3}% of pixels differ, {:.3}% by more than 2",
+                scene.name,
+                mode.name(),
+                100.0 * d0,
+                100.0 * d2
+            );
+        }
+    }
+}

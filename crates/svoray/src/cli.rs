@@ -52,7 +52,7 @@ pub struct CompareArgs {
 pub struct RenderArgs {
     /// The scene: a .vox file, `perlin:N[:seed]`, `terrain:N[:seed]`, `room:N` (default: the built-in terrain).
     pub scene: Option<String>,
-    /// What pixels show: shaded, primary, normals, depth, albedo, mask, steps, vct (cone-traced global illumination, CPU), vct-indirect, or gi (path traced).
+    /// What pixels show: shaded, primary, normals, depth, albedo, mask, steps, vct (cone-traced global illumination), vct-indirect, or gi (path traced).
     #[arg(long, default_value = "shaded", value_parser = parse_mode)]
     pub mode: svo_core::Technique,
     /// Path tracing options (`--mode gi`).

@@ -418,10 +418,19 @@ fn vct_renders_and_compare_measures_it() {
     let bad = svoray(&["compare", &out("gi.exr"), &out("not.exr")]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(stderr(&bad).contains("not.exr"), "{}", stderr(&bad));
-    // On the GPU: refused with a message (that it runs on the CPU only, or that there is no
-    // adapter), never a wrong image.
-    let gpu = svoray(&["render", "room:32", "--size", "32x24", "--mode", "vct", "--gpu", "-o", &out("g.png")]);
-    assert_eq!(gpu.status.code(), Some(2), "{}", stderr(&gpu));
-    assert!(stderr(&gpu).contains("CPU only") || stderr(&gpu).contains("adapter"), "{}", stderr(&gpu));
-    assert!(!dir.join("g.png").exists());
+    // On the GPU (any adapter, lavapipe in CI): the same image within a few 8-bit steps, on a
+    // scene without metal (the GPU shades metal as diffuse so far).
+    let terrain = ["terrain:32:2", "--size", "64x48", "--mode", "vct"];
+    let gpu = svoray(&[&["render"][..], &terrain, &["--gpu", "-o", &out("g.png")]].concat());
+    if gpu.status.success() {
+        let r = svoray(&[&["render"][..], &terrain, &["--cpu", "-o", &out("c.png")]].concat());
+        assert!(r.status.success(), "{}", stderr(&r));
+        let (a, b) =
+            (image::open(dir.join("c.png")).unwrap().to_rgb8(), image::open(dir.join("g.png")).unwrap().to_rgb8());
+        let worst = a.as_raw().iter().zip(b.as_raw()).map(|(x, y)| x.abs_diff(*y)).max().unwrap();
+        assert!(worst <= 2, "CPU and GPU vct differ by {worst}");
+    } else {
+        assert!(std::env::var_os("CI").is_none(), "{}", stderr(&gpu));
+        assert!(stderr(&gpu).contains("adapter"), "{}", stderr(&gpu));
+    }
 }

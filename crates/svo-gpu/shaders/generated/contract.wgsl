@@ -13,6 +13,11 @@ const MATERIAL_METAL: u32 = 1u;
 const MATERIAL_GLASS: u32 = 2u;
 const RAY_EPS: f32 = 0.001;
 const SKY_AMBIENT: f32 = 0.55;
+const CONE_OPAQUE: f32 = 0.97;
+const CONE_START: f32 = 1.0;
+const CONE_STEP: f32 = 0.5;
+const CONE_DIFFUSE_TAN: f32 = 0.5773503;
+const CONE_W_NORMAL: f32 = 0.25;
 fn luminance(c: vec3<f32>) -> f32 {
     return dot(c, vec3<f32>(0.2126, 0.7152, 0.0722));
 }

@@ -1,0 +1,167 @@
+// Voxel cone tracing over svo-light's entries: crates/svo-light/src/lib.rs (Radiance::cone,
+// indirect) and crates/svo-cpu/src/cone.rs (the pixel) on the GPU, step for step. Expects
+// `cells` and `radiance` (six floats per packed cell: radiance, then the opacity along x, y,
+// z; then the root's entry), format.wgsl and traverse.wgsl. Metal is shaded as diffuse here
+// (the render pass has no material table yet).
+
+struct ConeEntry {
+    color: vec3<f32>,
+    opacity: vec3<f32>,
+}
+
+struct ConePair {
+    fine: ConeEntry,
+    coarse: ConeEntry,
+}
+
+fn cone_entry(index: u32) -> ConeEntry {
+    let b = index * 6u;
+    return ConeEntry(
+        vec3<f32>(radiance[b], radiance[b + 1u], radiance[b + 2u]),
+        vec3<f32>(radiance[b + 3u], radiance[b + 4u], radiance[b + 5u]),
+    );
+}
+
+fn cone_zero() -> ConeEntry {
+    return ConeEntry(vec3<f32>(0.0), vec3<f32>(0.0));
+}
+
+fn cone_root() -> ConeEntry {
+    return cone_entry(arrayLength(&cells));
+}
+
+fn octant_at(p: vec3<u32>, b: u32) -> u32 {
+    return ((p.x >> b) & 1u) | (((p.y >> b) & 1u) << 1u) | (((p.z >> b) & 1u) << 2u);
+}
+
+fn is_branch(c: u32) -> bool {
+    let ty = c >> TYPE_SHIFT;
+    return ty == TYPE_BRANCH || ty == TYPE_FAR;
+}
+
+// The entry of the cell of size 2^j holding p, or zero for the empty cell above it.
+fn cone_lookup(p: vec3<u32>, j: u32, depth: u32) -> ConeEntry {
+    if j >= depth {
+        return cone_root();
+    }
+    var grid = 0u;
+    for (var l = 0u; l < depth - 1u - j; l++) {
+        let o = octant_at(p, depth - 1u - l);
+        let c = cells[grid * 9u + 1u + o];
+        if !is_branch(c) {
+            return cone_zero();
+        }
+        grid = child_of(grid, o, c);
+    }
+    return cone_entry(grid * 9u + 1u + octant_at(p, j));
+}
+
+// The entries at sizes 2^j and 2^(j+1), in one descent.
+fn cone_pair(p: vec3<u32>, j: u32, depth: u32) -> ConePair {
+    if j + 1u >= depth {
+        return ConePair(cone_lookup(p, j, depth), cone_root());
+    }
+    var grid = 0u;
+    for (var l = 0u; l < depth - 2u - j; l++) {
+        let o = octant_at(p, depth - 1u - l);
+        let c = cells[grid * 9u + 1u + o];
+        if !is_branch(c) {
+            return ConePair(cone_zero(), cone_zero());
+        }
+        grid = child_of(grid, o, c);
+    }
+    let o = octant_at(p, j + 1u);
+    let index = grid * 9u + 1u + o;
+    let c = cells[index];
+    var fine = cone_zero();
+    if is_branch(c) {
+        fine = cone_entry(child_of(grid, o, c) * 9u + 1u + octant_at(p, j));
+    }
+    return ConePair(fine, cone_entry(index));
+}
+
+// Radiance::cone.
+fn cone_march(origin: vec3<f32>, dir: vec3<f32>, tan_half: f32, depth: u32) -> vec3<f32> {
+    let side = f32(1u << depth);
+    var color = vec3<f32>(0.0);
+    var alpha = 0.0;
+    var t = CONE_START;
+    let growth = log2(1.0 + 2.0 * tan_half * CONE_STEP);
+    var lg = 0.0;
+    var have_lg = false;
+    loop {
+        if alpha >= CONE_OPAQUE {
+            break;
+        }
+        let p = origin + dir * t;
+        if min(p.x, min(p.y, p.z)) < 0.0 || max(p.x, max(p.y, p.z)) >= side {
+            break;
+        }
+        let raw = 2.0 * t * tan_half;
+        var diameter = 1.0;
+        var k = 0.0;
+        if raw > 1.0 {
+            if !have_lg {
+                lg = log2(raw);
+                have_lg = true;
+            }
+            diameter = raw;
+            k = min(lg, f32(depth));
+        }
+        let j0 = u32(k);
+        let f = k - f32(j0);
+        let pair = cone_pair(vec3<u32>(p), j0, depth);
+        let c = mix(pair.fine.color, pair.coarse.color, f);
+        let opacity = dot(mix(pair.fine.opacity, pair.coarse.opacity, f), dir * dir);
+        if opacity > 0.0 {
+            let a = 1.0 - sqrt(1.0 - min(opacity, 1.0));
+            color += (1.0 - alpha) * c * a;
+            alpha += (1.0 - alpha) * a;
+        }
+        t += diameter * CONE_STEP;
+        if have_lg {
+            lg += growth;
+        }
+    }
+    return color + (1.0 - alpha) * background(dir);
+}
+
+// svo_light::indirect: six 60-degree cones around the normal.
+fn cone_indirect(p: vec3<f32>, n: vec3<f32>, depth: u32) -> vec3<f32> {
+    let s = select(-1.0, 1.0, n.z >= 0.0);
+    let a = -1.0 / (s + n.z);
+    let b = n.x * n.y * a;
+    let tb = vec3<f32>(1.0 + s * n.x * n.x * a, s * b, -s * n.x);
+    let ub = vec3<f32>(b, s + n.y * n.y * a, -n.y);
+    let origin = p + n * 0.5;
+    var sum = CONE_W_NORMAL * cone_march(origin, n, CONE_DIFFUSE_TAN, depth);
+    let w_side = (1.0 - CONE_W_NORMAL) / 5.0;
+    for (var i = 0u; i < 5u; i++) {
+        let phi = f32(i) * (2.0 * 3.14159265 / 5.0);
+        let d = n * 0.5 + (tb * cos(phi) + ub * sin(phi)) * 0.8660254;
+        sum += w_side * cone_march(origin, d, CONE_DIFFUSE_TAN, depth);
+    }
+    return sum;
+}
+
+// The vct radiance of a primary hit: emission, the sun with a shadow ray, the cones.
+fn vct_radiance(o: vec3<f32>, dir: vec3<f32>, h: Hit, indirect_only: bool) -> vec3<f32> {
+    let albedo = voxel_albedo(h.cell);
+    let glow = albedo * emission[(h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE];
+    let n = h.normal;
+    if all(n == vec3<f32>(0.0)) {
+        return glow;
+    }
+    let depth = params.frame.depth;
+    let p = hit_point(o, dir, h);
+    let indirect = albedo * cone_indirect(p, n, depth);
+    if indirect_only {
+        return indirect;
+    }
+    var direct = glow;
+    let cos_sun = dot(n, params.frame.sun_dir);
+    if cos_sun > 0.0 && !occluded(p + n * RAY_EPS, params.frame.sun_dir, BIG, depth) {
+        direct += albedo * params.frame.sun * (cos_sun / 3.14159265);
+    }
+    return direct + indirect;
+}

@@ -1,0 +1,545 @@
+//! # svo-light — light in the octree, for cone tracing
+//!
+//! Voxel cone tracing (`vct`, `vct-indirect`) is the design's approximate global illumination,
+//! built on the octree's levels as Crassin et al.'s mipmapped bricks are. This crate owns what
+//! both renderers read: the injected and pre-filtered [`Radiance`] of a scene, and the cone
+//! march over it ([`Radiance::cone`], [`indirect`]); `svo-cpu` shades pixels with it and
+//! `svo-gpu` uploads its entries ([`Radiance::gpu_entries`]) for the same march in WGSL.
+//!
+//! **Light injection** ([`Radiance::inject`]): every voxel gets the radiance it sends out under
+//! the current sun: for each of its exposed faces (no voxel beside it) the Lambertian
+//! reflection of the sun, `albedo * sun * max(0, n.l) / pi`, where a shadow ray from the face's
+//! centre reaches the sky; the voxel's value is the mean over its exposed faces (isotropic),
+//! plus its emission (`albedo * emission`). Glass and metal voxels inject as diffuse ones.
+//!
+//! **Upward filtering**: the values live beside the packed cells, one entry of six floats per
+//! cell (24 bytes; `Radiance::bytes`; half floats took 12 but their conversion made frames
+//! 1.5x slower on this CPU): radiance (RGB) and the opacity to rays along x, y
+//! and z. An octant cell holds its voxel's radiance, opaque every way, nothing when empty, or
+//! for a branch the filtered entry of its child grid. A grid's entry is the opacity-weighted
+//! mean radiance of its eight octants and, per axis, the mean over the four columns of two
+//! octants along that axis of the pair's combined opacity `1 - (1 - a)(1 - b)`: a wall one voxel
+//! thick stays opaque, at every level, to cones that cross it (isotropic opacity, the mean of
+//! the eight, let the sky leak through thin walls; docs/CONE_TRACING.md has the numbers).
+//! Voxels with no exposed face are opaque but lend no colour. A coarse cell stands for
+//! everything below it. A second injection pass (`INJECTED_BOUNCES`) adds to each exposed
+//! voxel what its faces gather through their own cones from the first.
+//!
+//! **Cones** ([`Radiance::cone`]): marched front to back from just off the surface, each step
+//! half the cone's diameter there; the sample is the entry of the cell containing the point at
+//! the level whose cell size matches the diameter, blended linearly between the two nearest
+//! levels; its opacity is corrected for the step length (`1 - (1 - a)^(step / size)`) and
+//! composited front to back until the cone is opaque or leaves the cube, where the rest sees
+//! the sky.
+//!
+//! **A pixel** (`svo_cpu::cone::shade`, and `cone.wgsl` on the GPU): the primary hit's emission, the sun exact (a shadow ray, as the path
+//! tracer's next-event estimation), and the indirect light of six 60-degree cones over the
+//! hemisphere (one along the normal, five at 60 degrees; weights 1/4 and 3/20, cosine-weighted);
+//! metal blends in a specular cone along the mirror direction whose half-angle's tangent is its
+//! roughness (at least 0.05), in proportion to its metalness. Glass is shaded as diffuse (no
+//! refraction). `vct-indirect` shows the indirect term alone.
+
+use glam::Vec3;
+use rayon::prelude::*;
+use std::f32::consts::PI;
+use svo::format::{CELLS_PER_GRID, Cell, decode, octant_cell, octant_of};
+use svo::{PackedOctree, Ray, Span};
+use svo_core::color::rgb_to_linear;
+use svo_core::contract::RAY_EPS;
+use svo_core::{RenderError, Sky};
+use svo_scene::Scene;
+
+use svo_core::contract::{
+    CONE_DIFFUSE_TAN as DIFFUSE_TAN, CONE_OPAQUE as OPAQUE, CONE_START as START, CONE_STEP as STEP,
+    CONE_W_NORMAL as W_NORMAL,
+};
+
+/// Weight of each of the five side cones.
+const W_SIDE: f32 = (1.0 - W_NORMAL) / 5.0;
+
+/// What a cell holds for cones: the mean radiance of what fills it, and its opacity to rays
+/// along each axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Entry {
+    /// Mean outgoing radiance of the voxels below, weighted by their opacity.
+    color: Vec3,
+    /// Opacity to a ray crossing the cell along x, y and z.
+    opacity: Vec3,
+}
+
+impl Entry {
+    const ZERO: Entry = Entry { color: Vec3::ZERO, opacity: Vec3::ZERO };
+
+    fn solid(color: Vec3) -> Entry {
+        Entry { color, opacity: Vec3::ONE }
+    }
+
+    fn lerp(self, other: Entry, f: f32) -> Entry {
+        Entry { color: self.color.lerp(other.color, f), opacity: self.opacity.lerp(other.opacity, f) }
+    }
+
+    /// Opacity to a ray along unit `dir`: the axes' opacities weighted by `dir`'s squared
+    /// components.
+    fn opacity_along(&self, dir: Vec3) -> f32 {
+        self.opacity.dot(dir * dir)
+    }
+}
+
+/// `n` copies of `value`, or an error instead of an abort when the memory is not there.
+fn filled<T: Clone>(n: usize, value: T, what: &'static str) -> Result<Vec<T>, RenderError> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n)
+        .map_err(|_| RenderError::OutOfMemory { what, bytes: (n * std::mem::size_of::<T>()) as u64 })?;
+    v.resize(n, value);
+    Ok(v)
+}
+
+/// Pre-filtered radiance and opacity of every cell of a packed octree, for one sun.
+pub struct Radiance {
+    /// Per packed cell (same index): radiance and directional opacity.
+    cells: Vec<Entry>,
+    /// The filtered entry of the root grid (the whole cube).
+    root: Entry,
+    /// The sky it was injected under.
+    sky: Sky,
+    /// How long injection and filtering took, in ms.
+    pub inject_ms: f64,
+}
+
+/// A voxel with at least one exposed face, as injection sees it.
+struct Lit {
+    /// Its cell.
+    index: u32,
+    /// Its minimum corner.
+    at: Vec3,
+    albedo: Vec3,
+    /// Emission plus the sun over its exposed faces (their mean).
+    direct: Vec3,
+    /// The normals of its exposed faces.
+    faces: Vec<Vec3>,
+}
+
+/// Light bounces carried by the injected radiance by default: the direct light, then once more
+/// what the voxels receive from each other and the sky through their own cones.
+pub const INJECTED_BOUNCES: u32 = 2;
+
+impl Radiance {
+    /// Injects the light of `sky`'s sun and of emissive voxels into `scene`'s voxels, then
+    /// filters it upward (see the module doc); `bounces` above 1 cone-trace each exposed face's
+    /// indirect light from the previous pass and inject again.
+    pub fn inject(scene: &Scene, sky: &Sky, bounces: u32) -> Result<Radiance, RenderError> {
+        let start = std::time::Instant::now();
+        let octree = &scene.octree;
+        let cells = octree.cells();
+        // Every voxel's cell index and coordinates.
+        let mut voxels: Vec<(u32, [u32; 3])> = Vec::with_capacity(octree.voxel_count() as usize);
+        let depth = octree.depth();
+        let mut todo = vec![(0u32, 0u32, [0u32; 3])];
+        while let Some((grid, level, base)) = todo.pop() {
+            let half = 1u32 << (depth - 1 - level);
+            for o in 0..8u32 {
+                let at = [base[0] + (o & 1) * half, base[1] + (o >> 1 & 1) * half, base[2] + (o >> 2 & 1) * half];
+                let index = grid * CELLS_PER_GRID as u32 + octant_cell(o) as u32;
+                match decode(cells[index as usize]) {
+                    Cell::Voxel(_) => voxels.push((index, at)),
+                    Cell::Branch { .. } | Cell::Far { .. } => {
+                        todo.push((octree.child_grid(grid, o, cells[index as usize]), level + 1, at))
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let sun_dir = sky.sun_direction();
+        let lit: Vec<Lit> = voxels
+            .par_iter()
+            .filter_map(|&(index, at)| {
+                let Cell::Voxel(v) = decode(cells[index as usize]) else { unreachable!("listed as a voxel") };
+                lit_voxel(scene, index, at, v, sun_dir, sky)
+            })
+            .collect();
+        let mut pass = Self::filtered(octree, &lit, |_| Vec3::ZERO, sky)?;
+        for _ in 1..bounces {
+            let bounced: Vec<Vec3> = lit
+                .par_iter()
+                .map(|l| {
+                    let gathered: Vec3 =
+                        l.faces.iter().map(|&n| indirect(&pass, octree, l.at + 0.5 + n * 0.5, n)).sum::<Vec3>()
+                            / l.faces.len() as f32;
+                    l.albedo * gathered
+                })
+                .collect();
+            pass = Self::filtered(octree, &lit, |i| bounced[i], sky)?;
+        }
+        pass.inject_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(pass)
+    }
+
+    /// The radiance with each exposed voxel's direct light plus `extra(i)` (for `lit[i]`) in
+    /// its cell, filtered upward; voxels without an exposed face are opaque but lend no colour.
+    fn filtered(
+        octree: &PackedOctree,
+        lit: &[Lit],
+        extra: impl Fn(usize) -> Vec3,
+        sky: &Sky,
+    ) -> Result<Radiance, RenderError> {
+        let n = octree.cells().len();
+        let mut entries = filled(n, Entry::ZERO, "the cone tracer's radiance")?;
+        let mut weights = filled(n, 0.0f32, "the cone tracer's filter weights")?;
+        for (i, l) in lit.iter().enumerate() {
+            entries[l.index as usize] = Entry::solid(l.direct + extra(i));
+            weights[l.index as usize] = 1.0;
+        }
+        let root = filter(octree, 0, &mut entries, &mut weights).0;
+        Ok(Radiance { cells: entries, root, sky: *sky, inject_ms: 0.0 })
+    }
+
+    /// The sky it was injected under.
+    pub fn sky(&self) -> &Sky {
+        &self.sky
+    }
+
+    /// The entries as the GPU reads them: six floats per packed cell (radiance, then the
+    /// opacity along x, y, z), then the root's entry.
+    pub fn gpu_entries(&self) -> Vec<f32> {
+        let mut out = Vec::with_capacity((self.cells.len() + 1) * 6);
+        for e in self.cells.iter().chain(std::iter::once(&self.root)) {
+            out.extend_from_slice(&[e.color.x, e.color.y, e.color.z, e.opacity.x, e.opacity.y, e.opacity.z]);
+        }
+        out
+    }
+
+    /// Bytes it takes beside the packed cells.
+    pub fn bytes(&self) -> usize {
+        std::mem::size_of_val(self.cells.as_slice())
+    }
+
+    /// The entry (premultiplied radiance, opacity) of the cell of size `2^j` voxels holding
+    /// `p` (inside the cube), or of the coarser empty cell that holds it.
+    fn lookup(&self, octree: &PackedOctree, p: Vec3, j: u32) -> Entry {
+        let depth = octree.depth();
+        if j >= depth {
+            return self.root;
+        }
+        let cells = octree.cells();
+        let [x, y, z] = p.to_array().map(|c| c as u32);
+        let mut grid = 0u32;
+        // Grids at levels 0..depth-1-j; the cell of size 2^j is an octant of the last one.
+        for l in 0..depth - 1 - j {
+            let o = octant_of(x, y, z, depth - 1 - l);
+            let c = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
+            match decode(c) {
+                Cell::Branch { .. } | Cell::Far { .. } => grid = octree.child_grid(grid, o, c),
+                _ => return Entry::ZERO,
+            }
+        }
+        self.cells[grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))]
+    }
+
+    /// [`Radiance::lookup`] at sizes `2^j` and `2^(j+1)` together, in one descent.
+    fn lookup_pair(&self, octree: &PackedOctree, p: Vec3, j: u32) -> (Entry, Entry) {
+        let depth = octree.depth();
+        if j + 1 >= depth {
+            return (self.lookup(octree, p, j), self.root);
+        }
+        let cells = octree.cells();
+        let [x, y, z] = p.to_array().map(|c| c as u32);
+        let mut grid = 0u32;
+        // Down to the grid whose octants are of size 2^(j+1), then one more step.
+        for l in 0..depth - 2 - j {
+            let o = octant_of(x, y, z, depth - 1 - l);
+            let c = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
+            match decode(c) {
+                Cell::Branch { .. } | Cell::Far { .. } => grid = octree.child_grid(grid, o, c),
+                _ => return (Entry::ZERO, Entry::ZERO),
+            }
+        }
+        let o = octant_of(x, y, z, j + 1);
+        let index = grid as usize * CELLS_PER_GRID + octant_cell(o);
+        let coarse = self.cells[index];
+        let c = cells[index];
+        let fine = match decode(c) {
+            Cell::Branch { .. } | Cell::Far { .. } => {
+                let child = octree.child_grid(grid, o, c);
+                self.cells[child as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))]
+            }
+            _ => Entry::ZERO,
+        };
+        (fine, coarse)
+    }
+
+    /// The radiance a cone gathers from `origin` along unit `dir`, whose radius grows by
+    /// `tan_half` per unit of distance: composited front to back from [`START`] voxels out, the
+    /// sky's background behind whatever it leaves transparent.
+    pub fn cone(&self, octree: &PackedOctree, origin: Vec3, dir: Vec3, tan_half: f32) -> Vec3 {
+        let side = octree.side() as f32;
+        let depth = octree.depth() as f32;
+        let (mut color, mut alpha) = (Vec3::ZERO, 0.0f32);
+        let mut t = START;
+        // Once the diameter passes one voxel, each step multiplies the distance (and so the
+        // diameter) by `growth`: its log2 grows by a constant, with no log per step.
+        let growth = (1.0 + 2.0 * tan_half * STEP).log2();
+        let mut log_diameter: Option<f32> = None;
+        while alpha < OPAQUE {
+            let p = origin + dir * t;
+            if p.min_element() < 0.0 || p.max_element() >= side {
+                break;
+            }
+            let raw = 2.0 * t * tan_half;
+            let (diameter, k) = if raw <= 1.0 {
+                (1.0, 0.0)
+            } else {
+                let lg = *log_diameter.get_or_insert_with(|| raw.log2());
+                (raw, lg.min(depth))
+            };
+            // k >= 0: truncation is the floor.
+            let j0 = k as u32;
+            let f = k - j0 as f32;
+            let (fine, coarse) = self.lookup_pair(octree, p, j0);
+            let s = fine.lerp(coarse, f);
+            let opacity = s.opacity_along(dir);
+            if opacity > 0.0 {
+                // Opacity over this step's length relative to the sample's size, STEP = 1/2:
+                // 1 - (1 - a)^(1/2).
+                let a = 1.0 - (1.0 - opacity.min(1.0)).sqrt();
+                color += (1.0 - alpha) * s.color * a;
+                alpha += (1.0 - alpha) * a;
+            }
+            t += diameter * STEP;
+            if let Some(lg) = log_diameter.as_mut() {
+                *lg += growth;
+            }
+        }
+        color + (1.0 - alpha) * self.sky.background(dir)
+    }
+}
+
+/// Fills the entries of `grid`'s octants from their voxels (already there) and child grids, and
+/// returns the grid's own filtered entry: the opacity-weighted mean radiance, and per axis the
+/// mean over the four columns of octants along it of the pair's combined opacity (a wall one
+/// voxel thick stays opaque to rays crossing it at every level: no light leaks through).
+fn filter(octree: &PackedOctree, grid: u32, entries: &mut [Entry], weights: &mut [f32]) -> (Entry, f32) {
+    let cells = octree.cells();
+    let mut children = [(Entry::ZERO, 0.0f32); 8];
+    for (o, child) in children.iter_mut().enumerate() {
+        let index = grid as usize * CELLS_PER_GRID + octant_cell(o as u32);
+        let c = cells[index];
+        match decode(c) {
+            // Solid either way; its colour counts only where it has an exposed face.
+            Cell::Voxel(_) => *child = (Entry { opacity: Vec3::ONE, ..entries[index] }, weights[index]),
+            Cell::Branch { .. } | Cell::Far { .. } => {
+                let e = filter(octree, octree.child_grid(grid, o as u32, c), entries, weights);
+                entries[index] = e.0;
+                *child = e;
+            }
+            _ => {}
+        }
+    }
+    let (mut color, mut weight) = (Vec3::ZERO, 0.0);
+    for (e, w) in &children {
+        color += e.color * *w;
+        weight += *w;
+    }
+    let mut opacity = [0.0f32; 3];
+    for (axis, a) in opacity.iter_mut().enumerate() {
+        let bit = 1usize << axis;
+        for o in (0..8).filter(|o| o & bit == 0) {
+            let (near, far) = (children[o].0.opacity[axis], children[o | bit].0.opacity[axis]);
+            *a += (1.0 - (1.0 - near) * (1.0 - far)) / 4.0;
+        }
+    }
+    let e = Entry { color: if weight > 0.0 { color / weight } else { Vec3::ZERO }, opacity: Vec3::from_array(opacity) };
+    // The grid's mip cell gets its own entry too.
+    entries[grid as usize * CELLS_PER_GRID] = e;
+    (e, weight / 8.0)
+}
+
+/// Voxel `v` at `at` as injection sees it, `None` when no face of it is exposed: its direct
+/// light is its emission plus the mean over its exposed faces of the sun they reflect.
+fn lit_voxel(scene: &Scene, index: u32, at: [u32; 3], v: svo::Voxel, sun_dir: Vec3, sky: &Sky) -> Option<Lit> {
+    let octree = &scene.octree;
+    let albedo = rgb_to_linear(v.color);
+    let emission = albedo * scene.materials.get(v.material).emission;
+    let side = octree.side();
+    let corner = Vec3::new(at[0] as f32, at[1] as f32, at[2] as f32);
+    let (mut sum, mut faces) = (Vec3::ZERO, Vec::new());
+    for axis in 0..3 {
+        for sign in [-1i64, 1] {
+            let mut n = [0i64; 3];
+            n[axis] = sign;
+            let q = [at[0] as i64 + n[0], at[1] as i64 + n[1], at[2] as i64 + n[2]];
+            let inside = q.iter().all(|&c| c >= 0 && (c as u64) < side);
+            if inside && octree.get(q[0] as u32, q[1] as u32, q[2] as u32).is_some() {
+                continue;
+            }
+            let normal = Vec3::new(n[0] as f32, n[1] as f32, n[2] as f32);
+            faces.push(normal);
+            let cos = normal.dot(sun_dir);
+            if cos <= 0.0 {
+                continue;
+            }
+            let centre = corner + 0.5 + normal * (0.5 + RAY_EPS);
+            if !octree.occluded(&Ray::new(centre, sun_dir), Span::default()) {
+                sum += albedo * sky.sun * (cos / PI);
+            }
+        }
+    }
+    if faces.is_empty() {
+        return None;
+    }
+    let direct = sum / faces.len() as f32 + emission;
+    Some(Lit { index, at: corner, albedo, direct, faces })
+}
+
+/// The six diffuse cones around unit normal `n`: directions and weights.
+fn diffuse_cones(n: Vec3) -> [(Vec3, f32); 6] {
+    // Duff et al.'s branchless orthonormal basis.
+    let s = 1.0f32.copysign(n.z);
+    let a = -1.0 / (s + n.z);
+    let b = n.x * n.y * a;
+    let t = Vec3::new(1.0 + s * n.x * n.x * a, s * b, -s * n.x);
+    let u = Vec3::new(b, s + n.y * n.y * a, -n.y);
+    let mut out = [(n, W_NORMAL); 6];
+    let (sin60, cos60) = (0.866_025_4, 0.5);
+    for (i, slot) in out.iter_mut().enumerate().skip(1) {
+        let phi = (i - 1) as f32 * (2.0 * PI / 5.0);
+        let d = n * cos60 + (t * phi.cos() + u * phi.sin()) * sin60;
+        *slot = (d, W_SIDE);
+    }
+    out
+}
+
+/// The indirect light a surface at `p` with normal `n` receives (radiance to multiply by its
+/// albedo): the six diffuse cones.
+pub fn indirect(radiance: &Radiance, octree: &PackedOctree, p: Vec3, n: Vec3) -> Vec3 {
+    let origin = p + n * 0.5;
+    diffuse_cones(n).iter().map(|&(d, w)| w * radiance.cone(octree, origin, d, DIFFUSE_TAN)).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use svo::{PackOptions, Voxel};
+    use svo_scene::{MaterialTable, Surface};
+
+    fn scene_of(depth: u32, voxels: Vec<([u32; 3], Voxel)>) -> Scene {
+        let side = 1u32 << depth;
+        let octree = PackedOctree::from_voxels(depth, voxels, PackOptions::default()).unwrap();
+        Scene { name: "test".into(), octree, extent: glam::UVec3::splat(side), materials: MaterialTable::default() }
+    }
+
+    /// A full 16^3 block of one emissive colour, no sun: every coarser entry of the region
+    /// holds the same radiance as its voxels, at full opacity.
+    #[test]
+    fn filtering_a_uniform_full_region_keeps_its_radiance() {
+        let mut table = MaterialTable::default();
+        let glow = table.intern(svo_scene::Material { surface: Surface::Diffuse, emission: 2.0 }).unwrap();
+        let mut v = Vec::new();
+        for z in 0..16 {
+            for y in 0..16 {
+                for x in 0..16 {
+                    v.push(([x, y, z], Voxel { color: [200, 100, 50], material: glow }));
+                }
+            }
+        }
+        let mut scene = scene_of(4, v);
+        scene.materials = table;
+        let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() }, 1).unwrap();
+        let expect = rgb_to_linear([200, 100, 50]) * 2.0;
+        for j in 0..=4 {
+            // On the block's face at x = 0 (inner voxels are opaque and lend no colour).
+            let e = r.lookup(&scene.octree, Vec3::new(0.5, 9.5, 3.5), j);
+            assert!((e.color - expect).abs().max_element() < 0.01 * expect.max_element(), "level {j}: {e:?}");
+            assert!((e.opacity - Vec3::ONE).abs().max_element() < 1e-3, "level {j}: {e:?}");
+        }
+        // Half of a region filled (x < 8): opaque to rays along x, half opaque along y and z,
+        // the same colour.
+        let half: Vec<_> = (0..16u32)
+            .flat_map(|z| {
+                (0..16u32).flat_map(move |y| {
+                    (0..8u32).map(move |x| ([x, y, z], Voxel { color: [200, 100, 50], material: glow }))
+                })
+            })
+            .collect();
+        let mut scene = scene_of(4, half);
+        scene.materials = r_table(glow);
+        let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() }, 1).unwrap();
+        let e = r.lookup(&scene.octree, Vec3::new(5.5, 9.5, 3.5), 4);
+        assert!((e.opacity - Vec3::new(1.0, 0.5, 0.5)).abs().max_element() < 1e-3, "{e:?}");
+        assert!((e.color - expect).abs().max_element() < 0.01 * expect.max_element(), "{e:?}");
+    }
+
+    fn r_table(_glow: u8) -> MaterialTable {
+        let mut table = MaterialTable::default();
+        table.intern(svo_scene::Material { surface: Surface::Diffuse, emission: 2.0 }).unwrap();
+        table
+    }
+
+    /// One descent for two levels finds what two descents find.
+    #[test]
+    fn paired_lookups_match_single_ones() {
+        let scene = svo_scene::load(&svo_scene::SceneSpec::Perlin { size: 32, seed: 4 }).unwrap();
+        let r = Radiance::inject(&scene, &Sky::default(), 1).unwrap();
+        for i in 0..200u32 {
+            let p = Vec3::new((i * 7 % 32) as f32 + 0.3, (i * 13 % 32) as f32 + 0.6, (i * 29 % 32) as f32 + 0.1);
+            for j in 0..5 {
+                let (fine, coarse) = r.lookup_pair(&scene.octree, p, j);
+                assert_eq!(fine, r.lookup(&scene.octree, p, j), "{p} {j}");
+                assert_eq!(coarse, r.lookup(&scene.octree, p, j + 1), "{p} {j}");
+            }
+        }
+    }
+
+    /// A wide cone towards a wall one voxel thick sees the wall, not the sky behind it: coarse
+    /// levels keep the wall opaque to rays that cross it.
+    #[test]
+    fn no_light_leaks_through_a_thin_wall() {
+        let mut v = Vec::new();
+        for z in 0..32 {
+            for y in 0..32 {
+                v.push(([16, y, z], Voxel { color: [10, 10, 10], material: 0 }));
+            }
+        }
+        let scene = scene_of(5, v);
+        let sky = Sky { sun: Vec3::ZERO, ..Sky::default() };
+        let r = Radiance::inject(&scene, &sky, 1).unwrap();
+        let got = r.cone(&scene.octree, Vec3::new(6.5, 16.5, 16.5), Vec3::X, 0.5);
+        // The wall is black (no sun, no emission); what the cone returns is sky that leaked.
+        assert!(got.max_element() < 0.05 * sky.background(Vec3::X).max_element(), "{got}");
+    }
+
+    /// A cone through empty space sees the sky (narrow enough that no cell it samples holds
+    /// the scene's one voxel, in the far corner).
+    #[test]
+    fn a_cone_through_empty_space_returns_the_sky() {
+        let scene = scene_of(5, vec![([0, 0, 0], Voxel { color: [255, 255, 255], material: 0 })]);
+        let sky = Sky::default();
+        let r = Radiance::inject(&scene, &sky, 1).unwrap();
+        let dir = Vec3::new(0.2, 0.3, 0.9).normalize();
+        let got = r.cone(&scene.octree, Vec3::new(20.0, 20.0, 4.0), dir, 0.1);
+        assert!((got - sky.background(dir)).abs().max_element() < 1e-6, "{got}");
+    }
+
+    /// A cone of tiny aperture returns the radiance of the first voxel a ray would hit (here a
+    /// lit wall of emissive voxels behind an empty gap).
+    #[test]
+    fn a_thin_cone_returns_the_first_voxel_a_ray_hits() {
+        let mut table = MaterialTable::default();
+        let glow = table.intern(svo_scene::Material { surface: Surface::Diffuse, emission: 3.0 }).unwrap();
+        let mut v = Vec::new();
+        for z in 0..32 {
+            for y in 0..32 {
+                v.push(([20, y, z], Voxel { color: [40, 200, 90], material: glow }));
+                v.push(([26, y, z], Voxel { color: [250, 10, 10], material: glow }));
+            }
+        }
+        let mut scene = scene_of(5, v);
+        scene.materials = table;
+        let sky = Sky { sun: Vec3::ZERO, ..Sky::default() };
+        let r = Radiance::inject(&scene, &sky, 1).unwrap();
+        let origin = Vec3::new(4.5, 16.5, 16.5);
+        let got = r.cone(&scene.octree, origin, Vec3::X, 1e-4);
+        let hit = scene.octree.trace(&Ray::new(origin, Vec3::X), Span::default()).unwrap();
+        let expect = rgb_to_linear(hit.voxel.color) * 3.0;
+        assert!((got - expect).abs().max_element() < 0.02 * expect.max_element(), "{got} against {expect}");
+    }
+}
