@@ -1,8 +1,7 @@
 // Voxel cone tracing over svo-light's entries: crates/svo-light/src/lib.rs (Radiance::cone,
 // indirect) and crates/svo-cpu/src/cone.rs (the pixel) on the GPU, step for step. Expects
 // `cells` and `radiance` (six floats per packed cell: radiance, then the opacity along x, y,
-// z; then the root's entry), format.wgsl and traverse.wgsl. Metal is shaded as diffuse here
-// (the render pass has no material table yet).
+// z; then the root's entry), `materials`, format.wgsl and traverse.wgsl.
 
 struct ConeEntry {
     color: vec3<f32>,
@@ -144,24 +143,39 @@ fn cone_indirect(p: vec3<f32>, n: vec3<f32>, depth: u32) -> vec3<f32> {
     return sum;
 }
 
-// The vct radiance of a primary hit: emission, the sun with a shadow ray, the cones.
+// The vct radiance of a primary hit: emission, the sun with a shadow ray, the diffuse cones,
+// and for metal a specular cone along the mirror direction (svo_cpu::cone::shade).
 fn vct_radiance(o: vec3<f32>, dir: vec3<f32>, h: Hit, indirect_only: bool) -> vec3<f32> {
     let albedo = voxel_albedo(h.cell);
-    let glow = albedo * emission[(h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE];
+    let id = (h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE;
+    let m0 = materials[2u * id];
+    let glow = albedo * materials[2u * id + 1u].x;
     let n = h.normal;
     if all(n == vec3<f32>(0.0)) {
         return glow;
     }
     let depth = params.frame.depth;
     let p = hit_point(o, dir, h);
-    let indirect = albedo * cone_indirect(p, n, depth);
+    var metal = 0.0;
+    var roughness = 0.0;
+    if u32(m0.x) == MATERIAL_METAL {
+        roughness = m0.y;
+        metal = m0.z;
+    }
+    let diffuse = albedo * cone_indirect(p, n, depth);
+    var specular = vec3<f32>(0.0);
+    if metal > 0.0 {
+        let r = dir - 2.0 * dot(dir, n) * n;
+        specular = albedo * cone_march(p + n * 0.5, r, max(roughness, 0.05), depth);
+    }
+    let indirect = diffuse * (1.0 - metal) + specular * metal;
     if indirect_only {
         return indirect;
     }
     var direct = glow;
     let cos_sun = dot(n, params.frame.sun_dir);
     if cos_sun > 0.0 && !occluded(p + n * RAY_EPS, params.frame.sun_dir, BIG, depth) {
-        direct += albedo * params.frame.sun * (cos_sun / 3.14159265);
+        direct += albedo * params.frame.sun * (cos_sun / 3.14159265) * (1.0 - metal);
     }
     return direct + indirect;
 }

@@ -11,7 +11,8 @@ struct Params {
 
 @group(0) @binding(0) var<storage, read> cells: array<u32>;
 @group(0) @binding(1) var<uniform> params: Params;
-@group(0) @binding(2) var<storage, read> emission: array<f32>;
+// Two vec4 per material id, as the path tracer reads them: (kind, p0, p1, p2), (emission, ...).
+@group(0) @binding(2) var<storage, read> materials: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> pixels: array<u32>;
 @group(0) @binding(4) var<storage, read_write> linear_out: array<f32>;
 // The cone tracer's entries (svo-light): six floats per packed cell, then the root's.
@@ -103,7 +104,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             var radiance = background(dir);
             if h.hit {
                 let albedo = voxel_albedo(h.cell);
-                let glow = albedo * emission[(h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE];
+                let glow = albedo * materials[2u * ((h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE) + 1u].x;
                 let n = h.normal;
                 if all(n == vec3<f32>(0.0)) {
                     radiance = albedo * params.frame.zenith + glow;

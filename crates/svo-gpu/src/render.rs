@@ -243,7 +243,7 @@ impl GpuRenderer {
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: uploaded.cells.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 1, resource: params_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: uploaded.emission.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: uploaded.materials.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: pixel_buf.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 4, resource: linear_buf.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 5, resource: radiance.as_entire_binding() },

@@ -11,9 +11,7 @@ use wgpu::util::DeviceExt;
 pub struct GpuScene {
     /// The packed octree, as `array<u32>`.
     pub(crate) cells: wgpu::Buffer,
-    /// Emission per material id (`array<f32>`, 253 entries), for the single-hit modes.
-    pub(crate) emission: wgpu::Buffer,
-    /// Two `vec4` per material id for the path tracer: (kind, p0, p1, p2), (emission, 0, 0, 0).
+    /// Two `vec4` per material id, for every pass: (kind, p0, p1, p2), (emission, 0, 0, 0).
     pub(crate) materials: wgpu::Buffer,
     /// The octree's depth.
     pub(crate) depth: u32,
@@ -58,7 +56,6 @@ impl GpuScene {
             return Err(GpuError::TooLarge { bytes, limit, adapter: gpu.summary.name.clone() });
         }
         let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let emission: Vec<f32> = (0..MAX_MATERIALS).map(|m| scene.materials.get(m as u8).emission).collect();
         let mut materials: Vec<[f32; 4]> = Vec::with_capacity(2 * MAX_MATERIALS as usize);
         for id in 0..MAX_MATERIALS {
             let m = scene.materials.get(id as u8);
@@ -74,7 +71,6 @@ impl GpuScene {
         };
         let uploaded = GpuScene {
             cells: init("octree", bytemuck::cast_slice(cells)),
-            emission: init("emission", bytemuck::cast_slice(&emission)),
             materials: init("materials", bytemuck::cast_slice(&materials)),
             depth: scene.octree.depth(),
             extent: scene.extent,

@@ -145,13 +145,16 @@ fn bad_frames_get_the_cpu_renderers_errors() {
 }
 
 /// The cone tracer on the GPU (through the backend trait, which injects the light on the CPU
-/// and uploads it) against the CPU's: the same march in WGSL, so all but a few pixels agree to
+/// and uploads it) against the CPU's, metal's specular cone included: the same march in WGSL, so all but a few pixels agree to
 /// within 2 of 255 (float rounding of sin, cos and log2 differs between the two).
 #[test]
 fn cone_tracing_agrees_within_tolerance() {
     use svo_core::Backend;
     let Some(g) = gpu() else { return };
-    for (scene, cam) in scenes() {
+    // The room adds glass, fuzzy metal (its specular cone) and a lamp.
+    let room = svo_scene::procedural::room(32, &svo_scene::Budget::machine_default()).unwrap();
+    let with_room = scenes().into_iter().chain([(room, svo_scene::procedural::room_camera(32))]);
+    for (scene, cam) in with_room {
         let scene = std::sync::Arc::new(scene);
         let uploaded = Backend::upload(&g, scene.clone()).unwrap();
         for mode in [Mode::Vct, Mode::VctIndirect] {

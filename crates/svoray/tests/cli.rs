@@ -418,8 +418,7 @@ fn vct_renders_and_compare_measures_it() {
     let bad = svoray(&["compare", &out("gi.exr"), &out("not.exr")]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(stderr(&bad).contains("not.exr"), "{}", stderr(&bad));
-    // On the GPU (any adapter, lavapipe in CI): the same image within a few 8-bit steps, on a
-    // scene without metal (the GPU shades metal as diffuse so far).
+    // On the GPU (any adapter, lavapipe in CI): the same image within a few 8-bit steps.
     let terrain = ["terrain:32:2", "--size", "64x48", "--mode", "vct"];
     let gpu = svoray(&[&["render"][..], &terrain, &["--gpu", "-o", &out("g.png")]].concat());
     if gpu.status.success() {
