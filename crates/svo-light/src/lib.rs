@@ -220,19 +220,12 @@ impl Radiance {
         if j >= depth {
             return self.root;
         }
-        let cells = octree.cells();
         let [x, y, z] = p.to_array().map(|c| c as u32);
-        let mut grid = 0u32;
-        // Grids at levels 0..depth-1-j; the cell of size 2^j is an octant of the last one.
-        for l in 0..depth - 1 - j {
-            let o = octant_of(x, y, z, depth - 1 - l);
-            let c = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
-            match decode(c) {
-                Cell::Branch { .. } | Cell::Far { .. } => grid = octree.child_grid(grid, o, c),
-                _ => return Entry::ZERO,
-            }
+        // The cell of size 2^j is an octant of the grid at level depth-1-j.
+        match octree.grid_at(x, y, z, depth - 1 - j) {
+            Some(grid) => self.cells[grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))],
+            None => Entry::ZERO,
         }
-        self.cells[grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, j))]
     }
 
     /// [`Radiance::lookup`] at sizes `2^j` and `2^(j+1)` together, in one descent.
@@ -243,16 +236,10 @@ impl Radiance {
         }
         let cells = octree.cells();
         let [x, y, z] = p.to_array().map(|c| c as u32);
-        let mut grid = 0u32;
         // Down to the grid whose octants are of size 2^(j+1), then one more step.
-        for l in 0..depth - 2 - j {
-            let o = octant_of(x, y, z, depth - 1 - l);
-            let c = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
-            match decode(c) {
-                Cell::Branch { .. } | Cell::Far { .. } => grid = octree.child_grid(grid, o, c),
-                _ => return (Entry::ZERO, Entry::ZERO),
-            }
-        }
+        let Some(grid) = octree.grid_at(x, y, z, depth - 2 - j) else {
+            return (Entry::ZERO, Entry::ZERO);
+        };
         let o = octant_of(x, y, z, j + 1);
         let index = grid as usize * CELLS_PER_GRID + octant_cell(o);
         let coarse = self.cells[index];

@@ -120,7 +120,7 @@ impl PackedOctree {
 
     /// The voxel at `(x, y, z)`, found by descending from the root. `None` outside the cube.
     pub fn get(&self, x: u32, y: u32, z: u32) -> Option<Voxel> {
-        let grid = self.get_grid(x, y, z, self.depth - 1)?;
+        let grid = self.grid_at(x, y, z, self.depth - 1)?;
         match decode(self.cells[grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, 0))]) {
             Cell::Voxel(v) => Some(v),
             _ => None,
@@ -132,12 +132,12 @@ impl PackedOctree {
         if level >= self.depth {
             return None;
         }
-        self.get_grid(x, y, z, level).map(|g| decode_mip(self.cells[g as usize * CELLS_PER_GRID]))
+        self.grid_at(x, y, z, level).map(|g| decode_mip(self.cells[g as usize * CELLS_PER_GRID]))
     }
 
-    /// The grid at tree level `level` holding voxel `(x, y, z)`; `None` outside the cube or where
-    /// an empty cell (or a voxel, above the leaf level) ends the descent first.
-    fn get_grid(&self, x: u32, y: u32, z: u32, level: u32) -> Option<u32> {
+    /// The grid at tree level `level` (0: the root) holding voxel `(x, y, z)`; `None` outside the
+    /// cube or where an empty cell (or a voxel, above the leaf level) ends the descent first.
+    pub fn grid_at(&self, x: u32, y: u32, z: u32, level: u32) -> Option<u32> {
         if u64::from(x.max(y).max(z)) >= self.side() {
             return None;
         }
