@@ -130,33 +130,12 @@ impl Radiance {
     pub fn inject(scene: &Scene, sky: &Sky, bounces: u32) -> Result<Radiance, RenderError> {
         let start = std::time::Instant::now();
         let octree = &scene.octree;
-        let cells = octree.cells();
-        // Every voxel's cell index and coordinates.
-        let mut voxels: Vec<(u32, [u32; 3])> = Vec::with_capacity(octree.voxel_count() as usize);
-        let depth = octree.depth();
-        let mut todo = vec![(0u32, 0u32, [0u32; 3])];
-        while let Some((grid, level, base)) = todo.pop() {
-            let half = 1u32 << (depth - 1 - level);
-            for o in 0..8u32 {
-                let at = [base[0] + (o & 1) * half, base[1] + (o >> 1 & 1) * half, base[2] + (o >> 2 & 1) * half];
-                let index = grid * CELLS_PER_GRID as u32 + octant_cell(o) as u32;
-                match decode(cells[index as usize]) {
-                    Cell::Voxel(_) => voxels.push((index, at)),
-                    Cell::Branch { .. } | Cell::Far { .. } => {
-                        todo.push((octree.child_grid(grid, o, cells[index as usize]), level + 1, at))
-                    }
-                    _ => {}
-                }
-            }
-        }
+        // Every voxel with its cell index and coordinates.
+        let mut voxels: Vec<(u32, [u32; 3], svo::Voxel)> = Vec::with_capacity(octree.voxel_count() as usize);
+        octree.for_each_voxel(|index, at, v| voxels.push((index as u32, at, v)));
         let sun_dir = sky.sun_direction();
-        let lit: Vec<Lit> = voxels
-            .par_iter()
-            .filter_map(|&(index, at)| {
-                let Cell::Voxel(v) = decode(cells[index as usize]) else { unreachable!("listed as a voxel") };
-                lit_voxel(scene, index, at, v, sun_dir, sky)
-            })
-            .collect();
+        let lit: Vec<Lit> =
+            voxels.par_iter().filter_map(|&(index, at, v)| lit_voxel(scene, index, at, v, sun_dir, sky)).collect();
         let mut pass = Self::filtered(octree, &lit, |_| Vec3::ZERO, sky)?;
         for _ in 1..bounces {
             let bounced: Vec<Vec3> = lit

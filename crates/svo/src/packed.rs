@@ -156,20 +156,27 @@ impl PackedOctree {
     /// Every voxel with its coordinates, in octant order (depth first from the root).
     pub fn voxels(&self) -> Vec<([u32; 3], Voxel)> {
         let mut out = Vec::with_capacity(self.voxels as usize);
+        self.for_each_voxel(|_, at, v| out.push((at, v)));
+        out
+    }
+
+    /// Calls `f(cell, coordinates, voxel)` for every voxel, `cell` being its index in
+    /// [`PackedOctree::cells`], in the order of [`PackedOctree::voxels`].
+    pub fn for_each_voxel(&self, mut f: impl FnMut(usize, [u32; 3], Voxel)) {
         let mut todo = vec![(0u32, 0u32, [0u32; 3])];
         while let Some((grid, level, base)) = todo.pop() {
             let half = 1u32 << (self.depth - 1 - level);
             for o in 0..8u32 {
-                let c = self.cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
+                let index = grid as usize * CELLS_PER_GRID + octant_cell(o);
+                let c = self.cells[index];
                 let at = [base[0] + (o & 1) * half, base[1] + (o >> 1 & 1) * half, base[2] + (o >> 2 & 1) * half];
                 match decode(c) {
                     Cell::Empty => {}
-                    Cell::Voxel(v) => out.push((at, v)),
+                    Cell::Voxel(v) => f(index, at, v),
                     Cell::Branch { .. } | Cell::Far { .. } => todo.push((self.child_grid(grid, o, c), level + 1, at)),
                 }
             }
         }
-        out
     }
 
     /// Re-checks every cell; a buffer that passes can be traced without out-of-range reads.
