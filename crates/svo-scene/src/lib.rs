@@ -7,6 +7,8 @@
 //!   room of materials for global illumination.
 //! - [`material`]: what a voxel's material id means (diffuse, metal, glass, emission).
 //! - [`vox`]: MagicaVoxel `.vox` files: models, palette, materials, scene graph, Teardown chunks.
+//! - [`mesh`], [`voxelize`]: OBJ and glTF triangle meshes, voxelized conservatively (no holes),
+//!   optionally filled, in parallel bricks streamed into the packer.
 //! - [`Camera`]: a pinhole camera, with the orbit default shared with `../shared/peers`.
 //! - [`Budget`]: the memory a scene build may hold; every source estimates its cost against it
 //!   before allocating.
@@ -16,16 +18,19 @@
 
 mod budget;
 mod camera;
+mod gltf;
 pub mod material;
+pub mod mesh;
 pub mod procedural;
 mod spec;
 pub mod vox;
 mod vox_write;
+pub mod voxelize;
 
 pub use budget::{BUILD_BYTES_PER_VOXEL, Budget, Bytes, MAX_INSTANCES};
 pub use camera::{Camera, CameraBasis, CameraError, Orbit};
 pub use material::{Material, MaterialTable, Surface};
-pub use spec::{SceneSpec, load, load_with};
+pub use spec::{SceneSpec, load, load_with, load_with_notes};
 pub use vox_write::write_vox;
 
 use glam::UVec3;

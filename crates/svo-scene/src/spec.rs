@@ -1,6 +1,8 @@
 //! Scene specs as typed on the command line.
 
+use crate::mesh::Mesh;
 use crate::procedural::{self, MAX_PROCEDURAL_SIZE};
+use crate::voxelize::MeshOptions;
 use crate::{Budget, Scene, SceneError};
 use std::path::PathBuf;
 
@@ -26,8 +28,15 @@ pub enum SceneSpec {
         /// Grid side.
         size: u32,
     },
-    /// A file.
+    /// A `.vox` file.
     File(PathBuf),
+    /// A triangle mesh (`.obj`, `.gltf`, `.glb`), voxelized with `options`.
+    Mesh {
+        /// The file.
+        path: PathBuf,
+        /// Resolution, up axis, solid fill.
+        options: MeshOptions,
+    },
 }
 
 impl SceneSpec {
@@ -44,7 +53,15 @@ impl SceneSpec {
     /// The file the scene is read from, if it is one (so outputs never overwrite it).
     pub fn file(&self) -> Option<&std::path::Path> {
         match self {
-            SceneSpec::File(p) => Some(p),
+            SceneSpec::File(p) | SceneSpec::Mesh { path: p, .. } => Some(p),
+            _ => None,
+        }
+    }
+
+    /// The voxelizer's options, for a mesh; `None` for any other scene.
+    pub fn mesh_options_mut(&mut self) -> Option<&mut MeshOptions> {
+        match self {
+            SceneSpec::Mesh { options, .. } => Some(options),
             _ => None,
         }
     }
@@ -83,6 +100,8 @@ impl SceneSpec {
             Ok(SceneSpec::Room { size })
         } else if s.is_empty() {
             Err(SceneError::BadSpec("empty scene name".into()))
+        } else if Mesh::is_mesh_path(std::path::Path::new(s)) {
+            Ok(SceneSpec::Mesh { path: PathBuf::from(s), options: MeshOptions::default() })
         } else {
             Ok(SceneSpec::File(PathBuf::from(s)))
         }
@@ -96,6 +115,7 @@ impl std::fmt::Display for SceneSpec {
             SceneSpec::Terrain { size, seed } => write!(f, "terrain:{size}:{seed}"),
             SceneSpec::Room { size } => write!(f, "room:{size}"),
             SceneSpec::File(p) => write!(f, "{}", p.display()),
+            SceneSpec::Mesh { path, options } => write!(f, "{}@{}", path.display(), options.resolution),
         }
     }
 }
@@ -107,12 +127,43 @@ pub fn load(spec: &SceneSpec) -> Result<Scene, SceneError> {
 
 /// Makes the scene a spec names, within `budget`.
 pub fn load_with(spec: &SceneSpec, budget: &Budget) -> Result<Scene, SceneError> {
-    match spec {
-        SceneSpec::Perlin { size, seed } => procedural::perlin_within(*size, *seed, budget),
-        SceneSpec::Terrain { size, seed } => procedural::terrain_within(*size, *seed, budget),
-        SceneSpec::Room { size } => procedural::room(*size, budget),
-        SceneSpec::File(p) => crate::vox::load_vox_with(p, budget),
-    }
+    load_with_notes(spec, budget).map(|(scene, _)| scene)
+}
+
+/// Makes the scene a spec names, within `budget`, with what the user should be told about it:
+/// warnings met loading (a missing texture) and, for a mesh, what the voxelizer did.
+pub fn load_with_notes(spec: &SceneSpec, budget: &Budget) -> Result<(Scene, Vec<String>), SceneError> {
+    let scene = match spec {
+        SceneSpec::Perlin { size, seed } => procedural::perlin_within(*size, *seed, budget)?,
+        SceneSpec::Terrain { size, seed } => procedural::terrain_within(*size, *seed, budget)?,
+        SceneSpec::Room { size } => procedural::room(*size, budget)?,
+        SceneSpec::File(p) => crate::vox::load_vox_with(p, budget)?,
+        SceneSpec::Mesh { path, options } => {
+            let start = std::time::Instant::now();
+            let mesh = Mesh::load(path, budget)?;
+            let loaded = start.elapsed().as_secs_f64();
+            let mut notes: Vec<String> =
+                mesh.warnings.iter().map(|w| format!("warning: {}: {w}", path.display())).collect();
+            let (scene, stats) =
+                crate::voxelize::voxelize(spec.to_string(), &mesh, options, budget).map_err(|e| match e {
+                    SceneError::Vox { problem, .. } => SceneError::Vox { file: path.display().to_string(), problem },
+                    e => e,
+                })?;
+            let total = start.elapsed().as_secs_f64();
+            notes.push(format!(
+                "{}: {} triangles read in {:.2} s, voxelized at {} in {:.2} s: {} surface voxels{}",
+                path.display(),
+                stats.triangles,
+                loaded,
+                options.resolution,
+                total - loaded,
+                stats.surface_voxels,
+                if options.solid { format!(", {} inside", stats.interior_voxels) } else { String::new() }
+            ));
+            return Ok((scene, notes));
+        }
+    };
+    Ok((scene, Vec::new()))
 }
 
 #[cfg(test)]

@@ -16,6 +16,23 @@ pub struct Cli {
     /// memory). A scene estimated to need more is refused before it is built.
     #[arg(long, global = true, value_parser = parse_budget)]
     pub max_memory: Option<svo_scene::Budget>,
+    /// How mesh scenes (.obj, .gltf, .glb) are voxelized.
+    #[command(flatten)]
+    pub mesh: MeshArgs,
+}
+
+/// The voxelizer's flags, for any command that takes a scene.
+#[derive(Clone, Debug, Default, Args)]
+pub struct MeshArgs {
+    /// Voxels along a mesh's longest side (default 256).
+    #[arg(long, global = true, value_parser = clap::value_parser!(u32).range(1..=i64::from(svo_scene::voxelize::MAX_RESOLUTION)))]
+    pub resolution: Option<u32>,
+    /// Which of a mesh's axes points up: z (as stored, the default) or y (most OBJ and all glTF files).
+    #[arg(long, global = true, value_parser = ["z", "y"])]
+    pub mesh_up: Option<String>,
+    /// Fill the inside of a closed mesh, not only its surface.
+    #[arg(long, global = true)]
+    pub solid: bool,
 }
 
 /// The subcommands.
@@ -50,7 +67,7 @@ pub struct CompareArgs {
 /// `svoray render`.
 #[derive(Debug, Args)]
 pub struct RenderArgs {
-    /// The scene: a .vox file, `perlin:N[:seed]`, `terrain:N[:seed]`, `room:N` (default: the built-in terrain).
+    /// The scene: a .vox file, a mesh (.obj, .gltf, .glb; see --resolution), `perlin:N[:seed]`, `terrain:N[:seed]`, `room:N` (default: the built-in terrain).
     pub scene: Option<String>,
     /// What pixels show: shaded, primary, normals, depth, albedo, mask, steps, vct (cone-traced global illumination), vct-indirect, or gi (path traced).
     #[arg(long, default_value = "shaded", value_parser = parse_mode)]
@@ -175,7 +192,7 @@ pub struct ViewArgs {
 /// `svoray convert`.
 #[derive(Debug, Args)]
 pub struct ConvertArgs {
-    /// The scene: a .vox file, `perlin:N[:seed]`, `terrain:N[:seed]` or `room:N`.
+    /// The scene: a .vox file, a mesh (.obj, .gltf, .glb; see --resolution), `perlin:N[:seed]`, `terrain:N[:seed]` or `room:N`.
     pub scene: String,
     /// The .vox file to write (never one of the inputs).
     pub output: PathBuf,
@@ -252,7 +269,7 @@ impl OrbitArgs {
 /// `svoray info`.
 #[derive(Debug, Args)]
 pub struct InfoArgs {
-    /// The scene: a .vox file, `perlin:N[:seed]`, `terrain:N[:seed]`, `room:N`.
+    /// The scene: a .vox file, a mesh (.obj, .gltf, .glb; see --resolution), `perlin:N[:seed]`, `terrain:N[:seed]`, `room:N`.
     pub scene: String,
 }
 

@@ -9,11 +9,13 @@
 //! the rest.
 
 use crate::backend::{Chosen, choose};
+use crate::cli::MeshArgs;
 use crate::cli::{BenchArgs, CameraArgs, DeviceArgs, RenderArgs, ViewArgs};
 use anyhow::{Result, ensure};
 use std::sync::Arc;
 use std::time::Instant;
 use svo_core::{Denoiser, GiSettings, Mode, RenderOptions, Sky, Technique};
+use svo_scene::voxelize::UpAxis;
 use svo_scene::{Budget, Camera, Orbit, Scene, SceneSpec};
 
 /// The viewer's field of view, in degrees.
@@ -47,9 +49,42 @@ pub struct Config {
     pub threads: Option<usize>,
 }
 
-/// The scene the flags name (the built-in terrain when none).
-pub fn spec(scene: Option<&str>) -> Result<SceneSpec> {
-    Ok(SceneSpec::parse_or_default(scene)?)
+/// The scene the flags name (the built-in terrain when none), with the voxelizer's flags when it
+/// is a mesh (and an error when they are given for a scene that is not).
+pub fn spec(scene: Option<&str>, mesh: &MeshArgs) -> Result<SceneSpec> {
+    let mut spec = SceneSpec::parse_or_default(scene)?;
+    apply_mesh_flags(&mut spec, mesh)?;
+    Ok(spec)
+}
+
+/// Sets a mesh scene's voxelizer options from the flags.
+pub fn apply_mesh_flags(spec: &mut SceneSpec, mesh: &MeshArgs) -> Result<()> {
+    match spec.mesh_options_mut() {
+        Some(o) => {
+            if let Some(r) = mesh.resolution {
+                o.resolution = r;
+            }
+            if mesh.mesh_up.as_deref() == Some("y") {
+                o.up = UpAxis::Y;
+            }
+            o.solid = mesh.solid;
+        }
+        None if mesh.resolution.is_some() || mesh.mesh_up.is_some() || mesh.solid => {
+            anyhow::bail!("--resolution, --mesh-up and --solid apply to mesh scenes (.obj, .gltf, .glb), not to {spec}")
+        }
+        None => {}
+    }
+    Ok(())
+}
+
+/// Builds the scene of `spec` within `budget`, printing to stderr what the user should know
+/// (warnings met loading; what the voxelizer did).
+pub fn build_scene(spec: &SceneSpec, budget: &Budget) -> Result<Scene> {
+    let (scene, notes) = svo_scene::load_with_notes(spec, budget)?;
+    for n in notes {
+        eprintln!("{n}");
+    }
+    Ok(scene)
 }
 
 /// The camera that `flags` describe for `scene` and an image of `size`; without `--dist` the
@@ -74,7 +109,7 @@ fn camera(flags: &CameraArgs, scene: &Scene, size: (u32, u32), default_dist: Opt
 /// The scene of `spec`, loaded within `budget`, and the time it took in ms.
 fn load(spec: &SceneSpec, budget: &Budget) -> Result<(Arc<Scene>, f64)> {
     let start = Instant::now();
-    let scene = Arc::new(svo_scene::load_with(spec, budget)?);
+    let scene = Arc::new(build_scene(spec, budget)?);
     Ok((scene, start.elapsed().as_secs_f64() * 1e3))
 }
 

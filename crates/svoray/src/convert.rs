@@ -3,14 +3,13 @@
 use crate::cli::ConvertArgs;
 use crate::output::{check_output, write_bytes};
 use anyhow::Result;
-use svo_scene::SceneSpec;
 
 /// Runs `svoray convert`.
-pub fn run(args: ConvertArgs, budget: &svo_scene::Budget) -> Result<()> {
-    let spec = SceneSpec::parse(&args.scene)?;
+pub fn run(args: ConvertArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshArgs) -> Result<()> {
+    let spec = crate::config::spec(Some(&args.scene), mesh)?;
     let protect = spec.file();
     check_output(&args.output, &["vox"], protect)?;
-    let scene = svo_scene::load_with(&spec, budget)?;
+    let scene = crate::config::build_scene(&spec, budget)?;
     let bytes = svo_scene::write_vox(&scene)?;
     write_bytes(&args.output, "vox", &bytes, protect)?;
     println!(

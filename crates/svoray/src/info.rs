@@ -3,13 +3,12 @@
 use crate::cli::InfoArgs;
 use anyhow::Result;
 use std::time::Instant;
-use svo_scene::SceneSpec;
 
 /// Runs `svoray info`.
-pub fn run(args: InfoArgs, budget: &svo_scene::Budget) -> Result<()> {
-    let spec = SceneSpec::parse(&args.scene)?;
+pub fn run(args: InfoArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshArgs) -> Result<()> {
+    let spec = crate::config::spec(Some(&args.scene), mesh)?;
     let start = Instant::now();
-    let scene = svo_scene::load_with(&spec, budget)?;
+    let scene = crate::config::build_scene(&spec, budget)?;
     let build = start.elapsed();
     let s = scene.octree.stats();
     let e = scene.extent;

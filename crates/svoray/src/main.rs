@@ -47,12 +47,12 @@ fn main() -> ExitCode {
     let cli = cli::Cli::parse();
     let budget = cli.max_memory.unwrap_or_else(svo_scene::Budget::machine_default);
     let result = match cli.command {
-        cli::Command::Render(args) => render::run(*args, &budget),
-        cli::Command::Info(args) => info::run(args, &budget),
-        cli::Command::Convert(args) => convert::run(args, &budget),
+        cli::Command::Render(args) => render::run(*args, &budget, &cli.mesh),
+        cli::Command::Info(args) => info::run(args, &budget, &cli.mesh),
+        cli::Command::Convert(args) => convert::run(args, &budget, &cli.mesh),
         cli::Command::Gpus => gpus(),
-        cli::Command::Bench(args) => bench::run(*args, &budget),
-        cli::Command::View(args) => view::run(args, &budget),
+        cli::Command::Bench(args) => bench::run(*args, &budget, &cli.mesh),
+        cli::Command::View(args) => view::run(args, &budget, &cli.mesh),
         cli::Command::Compare(args) => output::compare(&args, &budget),
     };
     match result {

@@ -12,8 +12,8 @@ use svo_core::{Backend, Denoiser, Frame, Technique};
 use svo_cpu::CpuBackend;
 
 /// Runs `svoray render`.
-pub fn run(args: RenderArgs, budget: &svo_scene::Budget) -> Result<()> {
-    let spec = crate::config::spec(args.scene.as_deref())?;
+pub fn run(args: RenderArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshArgs) -> Result<()> {
+    let spec = crate::config::spec(args.scene.as_deref(), mesh)?;
     let mut linear = false;
     for (i, path) in args.output.iter().enumerate() {
         linear |= check_output(path, &["png", "exr"], spec.file())? == "exr";

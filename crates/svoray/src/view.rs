@@ -113,6 +113,8 @@ struct Viewer<'b> {
     message: Option<String>,
     /// The memory budget dropped files are built within.
     budget: svo_scene::Budget,
+    /// How dropped meshes are voxelized.
+    mesh: crate::cli::MeshArgs,
 }
 
 impl Viewer<'_> {
@@ -129,8 +131,13 @@ impl Viewer<'_> {
     }
 
     fn load(&mut self, path: PathBuf) {
-        let loaded = svo_scene::load_with(&SceneSpec::File(path.clone()), &self.budget)
-            .map_err(anyhow::Error::from)
+        let mut spec = if svo_scene::mesh::Mesh::is_mesh_path(&path) {
+            SceneSpec::Mesh { path: path.clone(), options: Default::default() }
+        } else {
+            SceneSpec::File(path.clone())
+        };
+        let loaded = crate::config::apply_mesh_flags(&mut spec, &self.mesh)
+            .and_then(|()| crate::config::build_scene(&spec, &self.budget))
             .map(Arc::new)
             .and_then(|s| Ok((self.backend.upload(s.clone()).map_err(anyhow::Error::from_boxed)?, s)));
         match loaded {
@@ -310,6 +317,8 @@ struct App<'b> {
     /// `--screenshot`.
     screenshot: Option<PathBuf>,
     budget: svo_scene::Budget,
+    /// How dropped meshes are voxelized.
+    mesh: crate::cli::MeshArgs,
     /// The backend, chosen before the event loop starts.
     chosen: &'b Chosen,
     viewer: Option<Viewer<'b>>,
@@ -350,6 +359,7 @@ impl App<'_> {
             frames: 0,
             message: None,
             budget: self.budget,
+            mesh: self.mesh.clone(),
         });
         Ok(())
     }
@@ -471,8 +481,8 @@ impl ApplicationHandler for App<'_> {
 }
 
 /// Runs `svoray view`.
-pub fn run(args: ViewArgs, budget: &svo_scene::Budget) -> Result<()> {
-    let spec = crate::config::spec(args.scene.as_deref())?;
+pub fn run(args: ViewArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshArgs) -> Result<()> {
+    let spec = crate::config::spec(args.scene.as_deref(), mesh)?;
     if let Some(p) = &args.screenshot {
         crate::output::check_output(p, &["png"], spec.file())?;
     }
@@ -482,7 +492,16 @@ pub fn run(args: ViewArgs, budget: &svo_scene::Budget) -> Result<()> {
         EventLoop::new().context("cannot open a window: no display (set DISPLAY, or run under xvfb-run)")?;
     event_loop.set_control_flow(ControlFlow::Poll);
     let (frames, screenshot) = (args.frames, args.screenshot);
-    let mut app = App { config, frames, screenshot, budget: *budget, chosen: &chosen, viewer: None, error: None };
+    let mut app = App {
+        config,
+        frames,
+        screenshot,
+        budget: *budget,
+        mesh: mesh.clone(),
+        chosen: &chosen,
+        viewer: None,
+        error: None,
+    };
     event_loop.run_app(&mut app).context("the window's event loop failed")?;
     match app.error {
         Some(e) => Err(e),

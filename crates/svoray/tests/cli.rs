@@ -433,3 +433,57 @@ fn vct_renders_and_compare_measures_it() {
         assert!(stderr(&gpu).contains("adapter"), "{}", stderr(&gpu));
     }
 }
+
+/// A tetrahedron, closed and outward-facing.
+const TETRA: &str = "v 0 0 0\nv 4 0 0\nv 0 4 0\nv 0 0 4\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
+
+#[test]
+fn meshes_are_scenes_for_render_info_and_convert() {
+    let dir = scratch("mesh");
+    let obj = dir.join("tetra.obj");
+    std::fs::write(&obj, TETRA).unwrap();
+    let obj = obj.to_str().unwrap();
+    let png = dir.join("t.png");
+    let o = svoray(&["render", obj, "--resolution", "64", "--size", "48x32", "-o", png.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("voxelized at 64"), "{}", stderr(&o));
+    assert_eq!(image::image_dimensions(&png).unwrap(), (48, 32));
+    let voxels = |args: &[&str]| {
+        let o = svoray(args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        let out = String::from_utf8_lossy(&o.stdout).into_owned();
+        out.lines()
+            .find(|l| l.starts_with("voxels"))
+            .unwrap()
+            .split_whitespace()
+            .nth(1)
+            .unwrap()
+            .parse::<u64>()
+            .unwrap()
+    };
+    let surface = voxels(&["info", obj, "--resolution", "64"]);
+    let solid = voxels(&["info", obj, "--resolution", "64", "--solid"]);
+    // The tetrahedron's volume is a sixth of the cube's: 64^3 / 6 = 43,690.
+    assert!(solid > surface && (40_000..48_000).contains(&solid), "surface {surface}, solid {solid}");
+    let vox = dir.join("t.vox");
+    let o = svoray(&["convert", obj, vox.to_str().unwrap(), "--resolution", "64"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(voxels(&["info", vox.to_str().unwrap()]), surface);
+    // Mesh flags on a scene that is not a mesh, an absurd resolution, an open mesh filled, a
+    // mesh without triangles: exit 2 with a message.
+    let open = dir.join("open.obj");
+    std::fs::write(&open, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let empty = dir.join("empty.obj");
+    std::fs::write(&empty, "v 0 0 0\n").unwrap();
+    for (args, needle) in [
+        (vec!["info", "perlin:16", "--resolution", "64"], "apply to mesh scenes"),
+        (vec!["info", obj, "--resolution", "0"], "resolution"),
+        (vec!["info", obj, "--resolution", "99999999"], "resolution"),
+        (vec!["info", open.to_str().unwrap(), "--solid"], "not a closed"),
+        (vec!["info", empty.to_str().unwrap()], "no triangles"),
+    ] {
+        let o = svoray(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
+    }
+}
