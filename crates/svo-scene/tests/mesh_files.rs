@@ -230,3 +230,39 @@ fn hostile_meshes_are_errors_naming_the_file() {
     assert!(e.to_string().contains("memory budget"), "{e}");
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn glb_reads_its_binary_chunk() {
+    let d = scratch("glb");
+    let json = gltf_quad("", "").replace(",\"uri\":\"\"", "");
+    let mut json = json.into_bytes();
+    while json.len() % 4 != 0 {
+        json.push(b' ');
+    }
+    let mut bin = quad_buffer();
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let total = 12 + 8 + json.len() + 8 + bin.len();
+    let mut glb = Vec::new();
+    glb.extend(b"glTF");
+    glb.extend(2u32.to_le_bytes());
+    glb.extend((total as u32).to_le_bytes());
+    glb.extend((json.len() as u32).to_le_bytes());
+    glb.extend(b"JSON");
+    glb.extend(&json);
+    glb.extend((bin.len() as u32).to_le_bytes());
+    glb.extend(b"BIN\0");
+    glb.extend(&bin);
+    std::fs::write(d.join("quad.glb"), &glb).unwrap();
+    let mesh = Mesh::load(&d.join("quad.glb"), &Budget::machine_default()).unwrap();
+    assert_eq!(mesh.triangles.len(), 2);
+    assert_eq!(mesh.bounds().1, Vec3::new(12.0, 2.0, 0.0));
+    // Cut anywhere, it is an error naming the file, never a panic.
+    for cut in (0..glb.len()).step_by(7) {
+        std::fs::write(d.join("cut.glb"), &glb[..cut]).unwrap();
+        let e = Mesh::load(&d.join("cut.glb"), &Budget::machine_default()).expect_err("a cut GLB");
+        assert!(e.to_string().contains("cut.glb"), "{e}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
