@@ -16,17 +16,29 @@ use std::sync::Arc;
 /// Deepest node hierarchy followed.
 const MAX_NODE_DEPTH: usize = 64;
 
-pub(crate) fn load(path: &Path, budget: &Budget) -> Result<Mesh, SceneError> {
-    let bytes = crate::read_regular_file(path, budget, "a glTF file")?;
+pub(crate) fn parse(bytes: &[u8], path: &Path, budget: &Budget) -> Result<Mesh, SceneError> {
     let err = |p: String| bad(path, &p);
-    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| err(format!("is not a valid glTF file: {e}")))?;
-    let doc = &gltf.document;
+    let invalid = |e: gltf::Error| err(format!("is not a valid glTF file: {e}"));
+    let parsed = gltf::Gltf::from_slice_without_validation(bytes).map_err(invalid)?;
+    // gltf-json's validation indexes a primitive's POSITION accessor before it checks that the
+    // index exists (a panic on a hostile file): check every attribute's index first.
+    let json = parsed.document.into_json();
+    let accessors = json.accessors.len();
+    for (m, mesh) in json.meshes.iter().enumerate() {
+        for p in &mesh.primitives {
+            let targets = p.targets.iter().flatten().flat_map(|t| [t.positions, t.normals, t.tangents]).flatten();
+            if p.attributes.values().copied().chain(p.indices).chain(targets).any(|a| a.value() >= accessors) {
+                return Err(err(format!("mesh {m} names an accessor past the {accessors} there are")));
+            }
+        }
+    }
+    let doc = &gltf::Document::from_json(json).map_err(invalid)?;
+    let blob = parsed.blob;
 
     let mut buffers: Vec<Vec<u8>> = Vec::new();
     for b in doc.buffers() {
         let data = match b.source() {
-            gltf::buffer::Source::Bin => gltf
-                .blob
+            gltf::buffer::Source::Bin => blob
                 .clone()
                 .ok_or_else(|| err(format!("buffer {} is the GLB's binary chunk, which it lacks", b.index())))?,
             gltf::buffer::Source::Uri(uri) => read_uri(path, uri, budget)?,
@@ -63,9 +75,15 @@ pub(crate) fn load(path: &Path, budget: &Budget) -> Result<Mesh, SceneError> {
             }
             if textures[t.index()].is_none() {
                 let img = t.source();
-                let loaded = match img.source() {
-                    gltf::image::Source::View { view, .. } => view_bytes(&view).map(<[u8]>::to_vec),
-                    gltf::image::Source::Uri { uri, .. } => read_uri(path, uri, budget),
+                // From the JSON: `Image::source` unwraps a missing MIME type or URI.
+                let json = &doc.as_json().images[img.index()];
+                let loaded = match (&json.buffer_view, &json.uri) {
+                    (Some(v), _) => match doc.views().nth(v.value()) {
+                        Some(view) => view_bytes(&view).map(<[u8]>::to_vec),
+                        None => Err(err(format!("image {} names a buffer view that does not exist", img.index()))),
+                    },
+                    (None, Some(uri)) => read_uri(path, uri, budget),
+                    (None, None) => Err(err(format!("image {} has neither a buffer view nor a URI", img.index()))),
                 }
                 .map_err(|e| e.to_string())
                 .and_then(|b| decode_texture(&b, budget));

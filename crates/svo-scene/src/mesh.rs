@@ -113,9 +113,19 @@ impl Mesh {
 
     /// Loads an OBJ, glTF or GLB file, checked.
     pub fn load(path: &Path, budget: &Budget) -> Result<Mesh, SceneError> {
+        if !Self::is_mesh_path(path) {
+            return Err(bad(path, "is not a mesh (.obj, .gltf or .glb)"));
+        }
+        let bytes = crate::read_regular_file(path, budget, "a mesh")?;
+        Self::from_bytes(&bytes, path, budget)
+    }
+
+    /// Parses a mesh file's bytes, checked; `path` gives the format (by its extension), the name
+    /// in messages and the directory the files it names (MTL, textures, buffers) are read from.
+    pub fn from_bytes(bytes: &[u8], path: &Path, budget: &Budget) -> Result<Mesh, SceneError> {
         let mesh = match extension(path).as_deref() {
-            Some("obj") => load_obj(path, budget)?,
-            Some("gltf" | "glb") => crate::gltf::load(path, budget)?,
+            Some("obj") => parse_obj(bytes, path, budget)?,
+            Some("gltf" | "glb") => crate::gltf::parse(bytes, path, budget)?,
             _ => return Err(bad(path, "is not a mesh (.obj, .gltf or .glb)")),
         };
         mesh.check().map_err(|problem| bad(path, &problem))?;
@@ -257,12 +267,11 @@ pub(crate) fn read_beside(mesh: &Path, name: &str, budget: &Budget) -> Result<(P
     Ok((path, bytes))
 }
 
-fn load_obj(path: &Path, budget: &Budget) -> Result<Mesh, SceneError> {
-    let bytes = crate::read_regular_file(path, budget, "an OBJ mesh")?;
+fn parse_obj(bytes: &[u8], path: &Path, budget: &Budget) -> Result<Mesh, SceneError> {
     let mut warnings = Vec::new();
     let mtl_errors = std::cell::RefCell::new(Vec::new());
     let opts = tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true };
-    let (models, materials) = tobj::load_obj_buf(&mut std::io::Cursor::new(&bytes), &opts, |mtl| {
+    let (models, materials) = tobj::load_obj_buf(&mut std::io::Cursor::new(bytes), &opts, |mtl| {
         match read_beside(path, &mtl.to_string_lossy(), budget) {
             Ok((_, b)) => tobj::load_mtl_buf(&mut std::io::Cursor::new(b)),
             Err(e) => {

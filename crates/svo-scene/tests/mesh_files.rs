@@ -236,11 +236,11 @@ fn glb_reads_its_binary_chunk() {
     let d = scratch("glb");
     let json = gltf_quad("", "").replace(",\"uri\":\"\"", "");
     let mut json = json.into_bytes();
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
     let mut bin = quad_buffer();
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let total = 12 + 8 + json.len() + 8 + bin.len();
@@ -265,4 +265,36 @@ fn glb_reads_its_binary_chunk() {
         assert!(e.to_string().contains("cut.glb"), "{e}");
     }
     std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn gltf_textures_metal_glass_and_the_node_hierarchy() {
+    // tests/data/mesh/quad.gltf and .glb: one mesh of two primitives (a textured metal, a glass)
+    // under a node rotated, scaled and moved, and again at the root.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/mesh");
+    for f in ["quad.gltf", "quad.glb"] {
+        let mesh = Mesh::load(&dir.join(f), &Budget::machine_default()).unwrap();
+        assert!(mesh.warnings.is_empty(), "{f}: {:?}", mesh.warnings);
+        assert_eq!(mesh.triangles.len(), 8, "{f}");
+        let metal = &mesh.materials[1];
+        assert_eq!(metal.material.surface, Surface::Metal { roughness: 0.3, metalness: 0.8 }, "{f}");
+        let texel = metal.color_at(glam::Vec2::new(0.5, 0.5));
+        let linear = |c: f32| ((c / 255.0 + 0.055) / 1.055).powf(2.4);
+        assert!(
+            (texel - Vec3::new(linear(200.0), linear(30.0), linear(30.0))).abs().max_element() < 1e-4,
+            "{f}: {texel}"
+        );
+        assert_eq!(
+            mesh.materials[2].material.surface,
+            Surface::Glass { ior: 1.33, roughness: 1.0, transparency: 0.9 },
+            "{f}"
+        );
+        // The rotated copy: translate (3, 0, 0) * rotate 90 degrees about z * scale 2, after the
+        // child's lift by 1 in z: its quad spans x in [1, 3], y in [0, 2], z = 2.
+        let (lo, hi) = mesh.bounds();
+        assert!(
+            (lo - Vec3::new(0.0, 0.0, 0.0)).length() < 1e-5 && (hi - Vec3::new(3.0, 2.0, 2.0)).length() < 1e-5,
+            "{f}: {lo} {hi}"
+        );
+    }
 }
