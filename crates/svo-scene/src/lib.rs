@@ -9,6 +9,7 @@
 //! - [`vox`]: MagicaVoxel `.vox` files: models, palette, materials, scene graph, Teardown chunks.
 //! - [`mesh`], [`voxelize`]: OBJ and glTF triangle meshes, voxelized conservatively (no holes),
 //!   optionally filled, in parallel bricks streamed into the packer.
+//! - [`write_svo`], [`open_svo`]: scenes as octree files, opened by a memory map.
 //! - [`Camera`]: a pinhole camera, with the orbit default shared with `../shared/peers`.
 //! - [`Budget`]: the memory a scene build may hold; every source estimates its cost against it
 //!   before allocating.
@@ -23,6 +24,7 @@ pub mod material;
 pub mod mesh;
 pub mod procedural;
 mod spec;
+mod svo_file;
 pub mod vox;
 mod vox_write;
 pub mod voxelize;
@@ -31,6 +33,7 @@ pub use budget::{BUILD_BYTES_PER_VOXEL, Budget, Bytes, MAX_INSTANCES};
 pub use camera::{Camera, CameraBasis, CameraError, Orbit};
 pub use material::{Material, MaterialTable, Surface};
 pub use spec::{SceneSpec, load, load_with, load_with_notes};
+pub use svo_file::{open_svo, write_svo};
 pub use vox_write::write_vox;
 
 use glam::UVec3;

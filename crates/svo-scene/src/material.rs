@@ -47,6 +47,23 @@ impl Surface {
         }
     }
 
+    /// The surface a [`Surface::record`] describes; `None` for an unknown kind or parameters
+    /// that are not finite.
+    pub fn from_record(r: [f32; 4]) -> Option<Surface> {
+        if !r.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        let unit = |x: f32| x.clamp(0.0, 1.0);
+        match r[0] as i32 {
+            0 if r[0] == 0.0 => Some(Surface::Diffuse),
+            1 if r[0] == 1.0 => Some(Surface::Metal { roughness: unit(r[1]), metalness: unit(r[2]) }),
+            2 if r[0] == 2.0 => {
+                Some(Surface::Glass { ior: r[1].max(1.0), roughness: unit(r[2]), transparency: unit(r[3]) })
+            }
+            _ => None,
+        }
+    }
+
     /// The surface as the renderers' material tables store it: the kind's id, then up to three
     /// parameters (metal: roughness, metalness; glass: ior, roughness, transparency).
     pub fn record(&self) -> [f32; 4] {
@@ -106,6 +123,11 @@ impl MaterialTable {
     /// The material of an id (diffuse for an id the table does not have).
     pub fn get(&self, id: u8) -> Material {
         self.materials.get(id as usize).copied().unwrap_or(Material::DIFFUSE)
+    }
+
+    /// The materials in id order.
+    pub fn iter(&self) -> impl Iterator<Item = &Material> {
+        self.materials.iter()
     }
 
     /// Number of materials.

@@ -137,6 +137,9 @@ pub fn load_with_notes(spec: &SceneSpec, budget: &Budget) -> Result<(Scene, Vec<
         SceneSpec::Perlin { size, seed } => procedural::perlin_within(*size, *seed, budget)?,
         SceneSpec::Terrain { size, seed } => procedural::terrain_within(*size, *seed, budget)?,
         SceneSpec::Room { size } => procedural::room(*size, budget)?,
+        SceneSpec::File(p) if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("svo")) => {
+            crate::open_svo(p, false)?
+        }
         SceneSpec::File(p) => crate::vox::load_vox_with(p, budget)?,
         SceneSpec::Mesh { path, options } => {
             let start = std::time::Instant::now();

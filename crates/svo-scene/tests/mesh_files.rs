@@ -298,3 +298,25 @@ fn gltf_textures_metal_glass_and_the_node_hierarchy() {
         );
     }
 }
+
+#[test]
+fn octree_files_keep_the_scene_its_extent_and_materials() {
+    let d = scratch("svo");
+    let budget = Budget::machine_default();
+    let room = svo_scene::load_with(&SceneSpec::parse("room:32").unwrap(), &budget).unwrap();
+    assert!(room.materials.len() > 2, "the room has glass, metal and a lamp");
+    let path = d.join("room.svo");
+    svo_scene::write_svo(&path, &room).unwrap();
+    let back = svo_scene::load_with(&SceneSpec::parse(path.to_str().unwrap()).unwrap(), &budget).unwrap();
+    assert!(back.octree.is_mapped());
+    assert_eq!(back.octree, room.octree);
+    assert_eq!(back.extent, room.extent);
+    assert_eq!(back.materials, room.materials);
+    // A material table the renderers do not know is refused.
+    let mut bytes = std::fs::read(&path).unwrap();
+    bytes[76 + 20] = 0x7f; // material 1's kind, in the header: the header checksum catches it
+    std::fs::write(&path, &bytes).unwrap();
+    let e = svo_scene::open_svo(&path, false).unwrap_err().to_string();
+    assert!(e.contains("room.svo") && e.contains("checksum"), "{e}");
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -307,6 +307,27 @@ mod tests {
     }
 
     #[test]
+    fn shared_grids_are_refused_in_linear_time() {
+        // A chain of 20 grids whose eight octants all branch to the next: as a tree walk it
+        // would visit 8^19 grids; the check refuses the second branch to a grid at once.
+        let depth = 20;
+        use crate::format::CELLS_PER_GRID;
+        let mut cells = vec![0u32; 20 * CELLS_PER_GRID];
+        for g in 0..19 {
+            for o in 0..8 {
+                cells[g * CELLS_PER_GRID + 1 + o] = crate::format::encode_branch(1);
+            }
+        }
+        for o in 0..8 {
+            cells[19 * CELLS_PER_GRID + 1 + o] = 0x0300_00ff;
+        }
+        let start = std::time::Instant::now();
+        let e = PackedOctree::from_cells(depth, cells).unwrap_err();
+        assert!(e.to_string().contains("another branch reaches"), "{e}");
+        assert!(start.elapsed().as_secs() < 5);
+    }
+
+    #[test]
     fn mip_cells_summarise_their_subtree() {
         let p = PackedOctree::from_octree(&two_voxel_tree()).unwrap();
         let leaf = p.mip_at(3, 3, 3, 1).unwrap();

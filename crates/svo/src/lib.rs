@@ -1,6 +1,6 @@
 //! # svo — the sparse voxel octree
 //!
-//! Owns the octree and nothing else: no rendering, no file I/O.
+//! Owns the octree and nothing else: no rendering, and no file I/O but its own file form.
 //!
 //! - [`Octree`]: the editable pointer-based octree (insert, get, remove voxels).
 //! - [`PackedOctree`]: the runtime format, a flat `u32` array of 9-cell grids (bits in
@@ -12,6 +12,8 @@
 //!   [`PackedOctree::trace_batch`], the same first hits for many rays, walked 16 (AVX-512) or 8
 //!   (AVX2) at a time in SIMD lanes; and
 //!   [`PackedOctree::trace_float`], the float-coordinate variant kept for comparison.
+//! - [`file`]: the octree file (`.svo`): a versioned, checksummed header and the cells as they
+//!   lie in memory, written atomically and opened by a memory map with its structure checked.
 //! - `reference` (feature `reference`, on in this crate's tests): a dense grid and an
 //!   Amanatides–Woo DDA, the oracle the traversal tests check against.
 //!
@@ -20,6 +22,7 @@
 
 mod build;
 mod error;
+pub mod file;
 pub mod format;
 mod mip;
 pub mod morton;

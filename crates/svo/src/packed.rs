@@ -15,9 +15,47 @@ use crate::voxel::Voxel;
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct PackedOctree {
     depth: u32,
-    cells: Vec<u32>,
+    cells: Cells,
     voxels: u64,
     far_pointers: u64,
+}
+
+/// Where the cells live: built in memory, or mapped from an octree file ([`crate::file`]).
+#[derive(Clone)]
+pub(crate) enum Cells {
+    Owned(Vec<u32>),
+    /// Little-endian `u32`s at a 4-aligned offset of a mapping (page-aligned itself).
+    Mapped {
+        map: std::sync::Arc<memmap2::Mmap>,
+        start: usize,
+        len: usize,
+    },
+}
+
+impl std::ops::Deref for Cells {
+    type Target = [u32];
+    fn deref(&self) -> &[u32] {
+        match self {
+            Cells::Owned(v) => v,
+            // The file module checked the offset's alignment and the length when it mapped it.
+            Cells::Mapped { map, start, len } => bytemuck::cast_slice(&map[*start..*start + *len * 4]),
+        }
+    }
+}
+
+impl PartialEq for Cells {
+    fn eq(&self, other: &Self) -> bool {
+        **self == **other
+    }
+}
+
+impl Eq for Cells {}
+
+impl std::fmt::Debug for Cells {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let how = if matches!(self, Cells::Owned(_)) { "owned" } else { "mapped" };
+        write!(f, "{} cells ({how})", self.len())
+    }
 }
 
 /// Size figures of a packed octree.
@@ -44,14 +82,23 @@ const MAGIC: u32 = u32::from_le_bytes(*b"SVO1");
 
 impl PackedOctree {
     pub(crate) fn from_parts(depth: u32, cells: Vec<u32>, voxels: u64, far_pointers: u64) -> Self {
-        PackedOctree { depth, cells, voxels, far_pointers }
+        PackedOctree { depth, cells: Cells::Owned(cells), voxels, far_pointers }
     }
 
     /// Wraps an existing buffer after checking every cell ([`PackedOctree::validate`]'s rules).
     pub fn from_cells(depth: u32, cells: Vec<u32>) -> Result<Self, SvoError> {
+        Self::from_checked(depth, Cells::Owned(cells))
+    }
+
+    pub(crate) fn from_checked(depth: u32, cells: Cells) -> Result<Self, SvoError> {
         check_depth(depth)?;
         let (voxels, far_pointers) = validate(depth, &cells)?;
         Ok(PackedOctree { depth, cells, voxels, far_pointers })
+    }
+
+    /// Whether the cells are mapped from a file rather than held in memory.
+    pub fn is_mapped(&self) -> bool {
+        matches!(self.cells, Cells::Mapped { .. })
     }
 
     /// Levels of grids; the cube's side is `2^depth` voxels.
@@ -190,7 +237,7 @@ impl PackedOctree {
         for w in [MAGIC, self.depth, self.cells.len() as u32] {
             out.extend_from_slice(&w.to_le_bytes());
         }
-        for c in &self.cells {
+        for c in self.cells.iter() {
             out.extend_from_slice(&c.to_le_bytes());
         }
         out
@@ -233,40 +280,56 @@ fn validate(depth: u32, cells: &[u32]) -> Result<(u64, u64), SvoError> {
         return bad(0, 0, "more grids than 32-bit cell indices can address");
     }
     let (mut voxels, mut far) = (0u64, 0u64);
-    // Depth-first walk from the root; every grid is reached through a chain of later grids,
-    // so the walk ends.
-    let mut todo = vec![(0u32, 0u32)];
-    while let Some((g, level)) = todo.pop() {
+    // One forward pass: children lie later than their parents, so a grid's level is known (set
+    // by its parent) when the pass reaches it. A grid no branch reaches (a far block, or unused
+    // space) is never read as a grid, so it is not checked as one. Each grid may be reached once:
+    // the plain format is a tree, and a file whose branches share grids (which would make a walk
+    // exponential) is refused.
+    let mut level: Vec<u8> = Vec::new();
+    if level.try_reserve_exact(grids as usize).is_err() {
+        return bad(0, 0, "no memory to check the buffer");
+    }
+    level.resize(grids as usize, 0);
+    level[0] = 1;
+    for g in 0..grids as usize {
+        if level[g] == 0 {
+            continue;
+        }
+        let lvl = u32::from(level[g] - 1);
+        let gu = g as u64;
         for o in 0..8u32 {
             let ci = o + 1;
-            let c = cells[g as usize * CELLS_PER_GRID + octant_cell(o)];
+            let c = cells[g * CELLS_PER_GRID + octant_cell(o)];
             let t = cell_type(c);
             if is_voxel(c) {
-                if level + 1 != depth {
-                    return bad(g.into(), ci, "a voxel above the leaf level");
+                if lvl + 1 != depth {
+                    return bad(gu, ci, "a voxel above the leaf level");
                 }
                 voxels += 1;
             } else if t == TYPE_BRANCH || t == TYPE_FAR {
-                if level + 1 == depth {
-                    return bad(g.into(), ci, "a branch at the leaf level");
+                if lvl + 1 == depth {
+                    return bad(gu, ci, "a branch at the leaf level");
                 }
                 let off = u64::from(cell_payload(c));
-                if off == 0 || u64::from(g) + off >= grids {
-                    return bad(g.into(), ci, "a branch offset outside the buffer or not forward");
+                if off == 0 || gu + off >= grids {
+                    return bad(gu, ci, "a branch offset outside the buffer or not forward");
                 }
                 let child = if t == TYPE_FAR {
                     far += 1;
-                    let slot = cells[(u64::from(g) + off) as usize * CELLS_PER_GRID + octant_cell(o)];
-                    if slot <= g || u64::from(slot) >= grids {
-                        return bad(g.into(), ci, "a far pointer to a grid outside the buffer or not forward");
+                    let slot = cells[(gu + off) as usize * CELLS_PER_GRID + octant_cell(o)];
+                    if u64::from(slot) <= gu || u64::from(slot) >= grids {
+                        return bad(gu, ci, "a far pointer to a grid outside the buffer or not forward");
                     }
-                    slot
+                    slot as usize
                 } else {
-                    g + off as u32
+                    (gu + off) as usize
                 };
-                todo.push((child, level + 1));
+                if level[child] != 0 {
+                    return bad(gu, ci, "a branch to a grid another branch reaches (the plain format is a tree)");
+                }
+                level[child] = (lvl + 2) as u8;
             } else if c != 0 {
-                return bad(g.into(), ci, "an empty cell with a non-zero payload");
+                return bad(gu, ci, "an empty cell with a non-zero payload");
             }
         }
     }

@@ -44,6 +44,9 @@ pub enum Command {
     Info(InfoArgs),
     /// Write a scene as a MagicaVoxel .vox file (several models when wider than 256).
     Convert(ConvertArgs),
+    /// Build a scene's octree once and write it as an octree file (.svo) that any command opens
+    /// by a memory map instead of building again.
+    Build(BuildArgs),
     /// List the GPU adapters wgpu can use.
     Gpus,
     /// Time frames of one configuration, or the design's Table 1 with `--table`.
@@ -187,6 +190,16 @@ pub struct ViewArgs {
     /// With --frames: save the last frame, as presented, to this PNG.
     #[arg(long, requires = "frames")]
     pub screenshot: Option<PathBuf>,
+}
+
+/// `svoray build`.
+#[derive(Debug, Args)]
+pub struct BuildArgs {
+    /// The scene: a .vox file, a mesh (.obj, .gltf, .glb; see --resolution), `perlin:N[:seed]`, `terrain:N[:seed]` or `room:N`.
+    pub scene: String,
+    /// The octree file to write (.svo; written beside it and renamed, so it appears whole or not at all).
+    #[arg(long, short)]
+    pub output: PathBuf,
 }
 
 /// `svoray convert`.

@@ -1,4 +1,5 @@
-//! `svoray convert`: any scene to a MagicaVoxel .vox file.
+//! `svoray convert`: any scene to a MagicaVoxel .vox file; `svoray build`: any scene to an
+//! octree file.
 
 use crate::cli::ConvertArgs;
 use crate::output::{check_output, write_bytes};
@@ -20,6 +21,31 @@ pub fn run(args: ConvertArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Mes
         scene.extent.y,
         scene.extent.z,
         bytes.len()
+    );
+    Ok(())
+}
+
+/// Runs `svoray build`.
+pub fn build(args: crate::cli::BuildArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshArgs) -> Result<()> {
+    let spec = crate::config::spec(Some(&args.scene), mesh)?;
+    let protect = spec.file();
+    check_output(&args.output, &["svo"], protect)?;
+    let start = std::time::Instant::now();
+    let scene = crate::config::build_scene(&spec, budget)?;
+    let built = start.elapsed().as_secs_f64();
+    let start = std::time::Instant::now();
+    let bytes = svo_scene::write_svo(&args.output, &scene)?;
+    let s = scene.octree.stats();
+    println!(
+        "wrote {} ({} voxels, {} grids, {} far pointers, {} bytes, {:.2} bytes/voxel; built in {:.2} s, written in {:.2} s)",
+        args.output.display(),
+        s.voxels,
+        s.grids,
+        s.far_pointers,
+        bytes,
+        s.bytes_per_voxel,
+        built,
+        start.elapsed().as_secs_f64()
     );
     Ok(())
 }

@@ -8,7 +8,12 @@ use std::time::Instant;
 pub fn run(args: InfoArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshArgs) -> Result<()> {
     let spec = crate::config::spec(Some(&args.scene), mesh)?;
     let start = Instant::now();
-    let scene = crate::config::build_scene(&spec, budget)?;
+    // An octree file is opened and, here, its cells' checksum checked too.
+    let svo_file = spec.file().filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("svo")));
+    let scene = match svo_file {
+        Some(p) => svo_scene::open_svo(p, true)?,
+        None => crate::config::build_scene(&spec, budget)?,
+    };
     let build = start.elapsed();
     let s = scene.octree.stats();
     let e = scene.extent;
@@ -20,11 +25,19 @@ pub fn run(args: InfoArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshAr
     println!("far pointers    {} (in {} far blocks)", s.far_pointers, s.far_blocks);
     println!("bytes           {} ({:.1} MiB)", s.bytes, s.bytes as f64 / (1024.0 * 1024.0));
     println!("bytes per voxel {:.3}", s.bytes_per_voxel);
-    println!(
-        "build time      {:.1} ms ({:.1} M voxels/s)",
-        build.as_secs_f64() * 1e3,
-        s.voxels as f64 / build.as_secs_f64() / 1e6
-    );
+    if svo_file.is_some() {
+        println!(
+            "open time       {:.1} ms (mapped; structure and checksum checked at {:.0} MB/s)",
+            build.as_secs_f64() * 1e3,
+            s.bytes as f64 / build.as_secs_f64() / 1e6
+        );
+    } else {
+        println!(
+            "build time      {:.1} ms ({:.1} M voxels/s)",
+            build.as_secs_f64() * 1e3,
+            s.voxels as f64 / build.as_secs_f64() / 1e6
+        );
+    }
     if let Some(peak) = peak_memory() {
         println!("peak memory     {} (resident, the whole run)", svo_scene::Bytes(peak));
     }

@@ -50,6 +50,7 @@ fn main() -> ExitCode {
         cli::Command::Render(args) => render::run(*args, &budget, &cli.mesh),
         cli::Command::Info(args) => info::run(args, &budget, &cli.mesh),
         cli::Command::Convert(args) => convert::run(args, &budget, &cli.mesh),
+        cli::Command::Build(args) => convert::build(args, &budget, &cli.mesh),
         cli::Command::Gpus => gpus(),
         cli::Command::Bench(args) => bench::run(*args, &budget, &cli.mesh),
         cli::Command::View(args) => view::run(args, &budget, &cli.mesh),

@@ -487,3 +487,64 @@ fn meshes_are_scenes_for_render_info_and_convert() {
         assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn build_writes_an_octree_file_that_renders_like_the_scene() {
+    let dir = scratch("build");
+    let svo = dir.join("room.svo");
+    let svo = svo.to_str().unwrap();
+    let o = svoray(&["build", "room:32", "-o", svo]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (a, b) = (dir.join("a.png"), dir.join("b.png"));
+    for (scene, out) in [("room:32", &a), (svo, &b)] {
+        let o = svoray(&[
+            "render",
+            scene,
+            "--size",
+            "64x48",
+            "--mode",
+            "gi",
+            "--spp",
+            "2",
+            "--cpu",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    assert_eq!(
+        std::fs::read(&a).unwrap(),
+        std::fs::read(&b).unwrap(),
+        "the file renders as the scene it was built from"
+    );
+    let o = svoray(&["info", svo]);
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("checksum checked"), "{}", stderr(&o));
+    // Its own input, a wrong extension: refused, the file untouched.
+    let before = std::fs::read(svo).unwrap();
+    for (args, needle) in [
+        (vec!["build", svo, "-o", svo], "refusing to overwrite"),
+        (vec!["build", "room:32", "-o", a.to_str().unwrap()], ".svo"),
+    ] {
+        let o = svoray(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
+    }
+    assert_eq!(std::fs::read(svo).unwrap(), before);
+    // Truncated, corrupted, foreign: exit 2 naming the file.
+    let bad = dir.join("bad.svo");
+    let mut flipped = before.clone();
+    let n = flipped.len();
+    flipped[n - 5] ^= 0x80;
+    for (bytes, needle) in [
+        (before[..before.len() / 2].to_vec(), "truncated"),
+        (b"not an octree".to_vec(), "not a svoray octree file"),
+        (flipped, "corrupt"),
+    ] {
+        std::fs::write(&bad, &bytes).unwrap();
+        let o = svoray(&["info", bad.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2));
+        let e = stderr(&o);
+        assert!(e.contains("bad.svo") && e.contains(needle), "{e}");
+    }
+    assert_eq!(leftovers(&dir).len(), 4, "{:?}", leftovers(&dir));
+}
