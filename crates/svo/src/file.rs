@@ -105,7 +105,6 @@ fn header(octree: &PackedOctree, meta: &FileMeta, body_sum: u64) -> Result<Vec<u
     if meta.name.len() as u64 > u64::from(MAX_NAME) {
         return invalid(format!("a name of {} bytes, longer than a file holds ({MAX_NAME})", meta.name.len()));
     }
-    let stats = octree.stats();
     let mut h = Vec::with_capacity(256);
     h.extend(MAGIC);
     let fixed_len = FIXED + 20 * meta.materials.len() + meta.name.len() + 8;
@@ -122,7 +121,7 @@ fn header(octree: &PackedOctree, meta: &FileMeta, body_sum: u64) -> Result<Vec<u
     ] {
         h.extend(w.to_le_bytes());
     }
-    for w in [octree.cells().len() as u64, stats.voxels, stats.far_pointers, body_sum] {
+    for w in [octree.cells().len() as u64, octree.voxel_count(), octree.far_pointer_count(), body_sum] {
         h.extend(w.to_le_bytes());
     }
     h.extend((meta.name.len() as u32).to_le_bytes());
@@ -263,7 +262,7 @@ pub fn open(path: &Path) -> Result<Opened, FileError> {
     // temporary file and a rename, which leaves the mapped inode as it was). Another program
     // truncating the file while it is mapped would end the process with SIGBUS, as for any
     // mapped file.
-    let map = unsafe { memmap2::Mmap::map(&file)? };
+    let map = unsafe { memmap2::MmapOptions::new().populate().map(&file)? };
     let h = parse_header(&map)?;
     let cells = if cfg!(target_endian = "little") {
         Cells::Mapped { map: std::sync::Arc::new(map), start: h.start, len: h.cells }
@@ -272,11 +271,11 @@ pub fn open(path: &Path) -> Result<Opened, FileError> {
     };
     let octree = PackedOctree::from_checked(h.depth, cells)
         .map_err(|e| FileError::Invalid(format!("holds cells that are not a valid octree: {e}")))?;
-    let stats = octree.stats();
-    if stats.voxels != h.voxels || stats.far_pointers != h.far_pointers {
+    let (voxels, far_pointers) = (octree.voxel_count(), octree.far_pointer_count());
+    if voxels != h.voxels || far_pointers != h.far_pointers {
         return invalid(format!(
-            "holds {} voxels and {} far pointers where its header says {} and {} (corrupt)",
-            stats.voxels, stats.far_pointers, h.voxels, h.far_pointers
+            "holds {voxels} voxels and {far_pointers} far pointers where its header says {} and {} (corrupt)",
+            h.voxels, h.far_pointers
         ));
     }
     Ok(Opened { octree, meta: h.meta, body_sum: h.body_sum })

@@ -12,13 +12,26 @@ use crate::octree::check_depth;
 use crate::voxel::Voxel;
 
 /// A packed sparse voxel octree over the cube `[0, 2^depth)^3`.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug)]
 pub struct PackedOctree {
     depth: u32,
     cells: Cells,
     voxels: u64,
     far_pointers: u64,
+    /// Far blocks, when known (the structure check counts them; for a built octree they are
+    /// counted when asked).
+    far_blocks: Option<u64>,
 }
+
+/// Equal octrees have equal cells (the counts follow from them; where the cells live does not
+/// matter).
+impl PartialEq for PackedOctree {
+    fn eq(&self, other: &Self) -> bool {
+        self.depth == other.depth && self.cells == other.cells
+    }
+}
+
+impl Eq for PackedOctree {}
 
 /// Where the cells live: built in memory, or mapped from an octree file ([`crate::file`]).
 #[derive(Clone)]
@@ -82,7 +95,7 @@ const MAGIC: u32 = u32::from_le_bytes(*b"SVO1");
 
 impl PackedOctree {
     pub(crate) fn from_parts(depth: u32, cells: Vec<u32>, voxels: u64, far_pointers: u64) -> Self {
-        PackedOctree { depth, cells: Cells::Owned(cells), voxels, far_pointers }
+        PackedOctree { depth, cells: Cells::Owned(cells), voxels, far_pointers, far_blocks: None }
     }
 
     /// Wraps an existing buffer after checking every cell ([`PackedOctree::validate`]'s rules).
@@ -92,8 +105,8 @@ impl PackedOctree {
 
     pub(crate) fn from_checked(depth: u32, cells: Cells) -> Result<Self, SvoError> {
         check_depth(depth)?;
-        let (voxels, far_pointers) = validate(depth, &cells)?;
-        Ok(PackedOctree { depth, cells, voxels, far_pointers })
+        let (voxels, far_pointers, far_blocks) = validate(depth, &cells)?;
+        Ok(PackedOctree { depth, cells, voxels, far_pointers, far_blocks: Some(far_blocks) })
     }
 
     /// Whether the cells are mapped from a file rather than held in memory.
@@ -126,6 +139,11 @@ impl PackedOctree {
         self.voxels
     }
 
+    /// Number of far pointers (octant cells of type FAR).
+    pub fn far_pointer_count(&self) -> u64 {
+        self.far_pointers
+    }
+
     /// The root's mip cell: average colour and coverage of the whole scene.
     pub fn root_mip(&self) -> Mip {
         decode_mip(self.cells[0])
@@ -137,7 +155,11 @@ impl PackedOctree {
         PackStats {
             depth: self.depth,
             grids: self.grid_count(),
-            far_blocks: if self.far_pointers == 0 { 0 } else { self.count_far_blocks() },
+            far_blocks: if self.far_pointers == 0 {
+                0
+            } else {
+                self.far_blocks.unwrap_or_else(|| self.count_far_blocks())
+            },
             far_pointers: self.far_pointers,
             voxels: self.voxels,
             bytes,
@@ -145,17 +167,10 @@ impl PackedOctree {
         }
     }
 
+    /// Far blocks, found by the structure check's walk: only grids reached as grids are read
+    /// as grids (a far block's slots hold grid indices, which past 2^25 look like FAR cells).
     fn count_far_blocks(&self) -> u64 {
-        let mut blocks = std::collections::HashSet::new();
-        for g in 0..self.grid_count() as usize {
-            for o in 0..8 {
-                let c = self.cells[g * CELLS_PER_GRID + octant_cell(o)];
-                if cell_type(c) == TYPE_FAR {
-                    blocks.insert(g + cell_payload(c) as usize);
-                }
-            }
-        }
-        blocks.len() as u64
+        validate(self.depth, &self.cells).map_or(0, |(_, _, blocks)| blocks)
     }
 
     /// The grid that octant cell `cell` of grid `grid` points to, following a far pointer if needed.
@@ -268,70 +283,101 @@ pub(crate) fn child_of(cells: &[u32], grid: u32, octant: u32, cell: u32) -> u32 
     if cell_type(cell) == TYPE_FAR { cells[target as usize * CELLS_PER_GRID + octant_cell(octant)] } else { target }
 }
 
-/// Checks the structure of a buffer; returns (voxels, far pointers).
-fn validate(depth: u32, cells: &[u32]) -> Result<(u64, u64), SvoError> {
+/// What checking a chunk of one level's grids found: the next level's grids, the voxels, and
+/// the far blocks its far pointers use (one entry per far pointer).
+type Checked = (Vec<u32>, u64, Vec<u64>);
+
+/// Checks the structure of a buffer; returns (voxels, far pointers, far blocks).
+fn validate(depth: u32, cells: &[u32]) -> Result<(u64, u64, u64), SvoError> {
     debug_assert!((1..=MAX_DEPTH).contains(&depth));
-    let bad = |grid: u64, cell: u32, problem| Err(SvoError::InvalidPacked { grid, cell, problem });
+    let bad = |grid: u64, cell: u32, problem| SvoError::InvalidPacked { grid, cell, problem };
     if cells.is_empty() || !cells.len().is_multiple_of(CELLS_PER_GRID) {
-        return bad(0, 0, "the buffer is not a whole number of 9-cell grids");
+        return Err(bad(0, 0, "the buffer is not a whole number of 9-cell grids"));
     }
     let grids = (cells.len() / CELLS_PER_GRID) as u64;
     if grids > crate::format::MAX_GRIDS {
-        return bad(0, 0, "more grids than 32-bit cell indices can address");
+        return Err(bad(0, 0, "more grids than 32-bit cell indices can address"));
     }
-    let (mut voxels, mut far) = (0u64, 0u64);
-    // One forward pass: children lie later than their parents, so a grid's level is known (set
-    // by its parent) when the pass reaches it. A grid no branch reaches (a far block, or unused
-    // space) is never read as a grid, so it is not checked as one. Each grid may be reached once:
-    // the plain format is a tree, and a file whose branches share grids (which would make a walk
-    // exponential) is refused.
-    let mut level: Vec<u8> = Vec::new();
-    if level.try_reserve_exact(grids as usize).is_err() {
-        return bad(0, 0, "no memory to check the buffer");
+    // Level by level from the root, each level's grids checked in parallel: a grid's level is
+    // the round that reaches it. Each grid may be reached once (an atomic bit per grid): the
+    // plain format is a tree, and a file whose branches share grids (which would make a walk
+    // exponential) is refused. A grid no branch reaches (a far block, or unused space) is never
+    // read as a grid, so it is not checked as one.
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let words = grids.div_ceil(64) as usize;
+    let mut reached: Vec<AtomicU64> = Vec::new();
+    if reached.try_reserve_exact(words).is_err() {
+        return Err(bad(0, 0, "no memory to check the buffer"));
     }
-    level.resize(grids as usize, 0);
-    level[0] = 1;
-    for g in 0..grids as usize {
-        if level[g] == 0 {
-            continue;
-        }
-        let lvl = u32::from(level[g] - 1);
-        let gu = g as u64;
-        for o in 0..8u32 {
-            let ci = o + 1;
-            let c = cells[g * CELLS_PER_GRID + octant_cell(o)];
-            let t = cell_type(c);
-            if is_voxel(c) {
-                if lvl + 1 != depth {
-                    return bad(gu, ci, "a voxel above the leaf level");
-                }
-                voxels += 1;
-            } else if t == TYPE_BRANCH || t == TYPE_FAR {
-                if lvl + 1 == depth {
-                    return bad(gu, ci, "a branch at the leaf level");
-                }
-                let off = u64::from(cell_payload(c));
-                if off == 0 || gu + off >= grids {
-                    return bad(gu, ci, "a branch offset outside the buffer or not forward");
-                }
-                let child = if t == TYPE_FAR {
-                    far += 1;
-                    let slot = cells[(gu + off) as usize * CELLS_PER_GRID + octant_cell(o)];
-                    if u64::from(slot) <= gu || u64::from(slot) >= grids {
-                        return bad(gu, ci, "a far pointer to a grid outside the buffer or not forward");
+    reached.resize_with(words, || AtomicU64::new(0));
+    reached[0].store(1, Ordering::Relaxed);
+    let (mut voxels, mut far) = (0u64, Vec::new());
+    let mut frontier: Vec<u32> = vec![0];
+    for level in 0..depth {
+        let leaf = level + 1 == depth;
+        let check = |chunk: &[u32]| -> Result<Checked, SvoError> {
+            let (mut next, mut voxels, mut far) = (Vec::new(), 0u64, Vec::new());
+            for &g in chunk {
+                let gu = u64::from(g);
+                for o in 0..8u32 {
+                    let ci = o + 1;
+                    let c = cells[g as usize * CELLS_PER_GRID + octant_cell(o)];
+                    let t = cell_type(c);
+                    if is_voxel(c) {
+                        if !leaf {
+                            return Err(bad(gu, ci, "a voxel above the leaf level"));
+                        }
+                        voxels += 1;
+                    } else if t == TYPE_BRANCH || t == TYPE_FAR {
+                        if leaf {
+                            return Err(bad(gu, ci, "a branch at the leaf level"));
+                        }
+                        let off = u64::from(cell_payload(c));
+                        if off == 0 || gu + off >= grids {
+                            return Err(bad(gu, ci, "a branch offset outside the buffer or not forward"));
+                        }
+                        let child = if t == TYPE_FAR {
+                            far.push(gu + off);
+                            let slot = cells[(gu + off) as usize * CELLS_PER_GRID + octant_cell(o)];
+                            if u64::from(slot) <= gu || u64::from(slot) >= grids {
+                                return Err(bad(gu, ci, "a far pointer to a grid outside the buffer or not forward"));
+                            }
+                            slot
+                        } else {
+                            (gu + off) as u32
+                        };
+                        let bit = 1u64 << (child % 64);
+                        if reached[child as usize / 64].fetch_or(bit, Ordering::Relaxed) & bit != 0 {
+                            return Err(bad(
+                                gu,
+                                ci,
+                                "a branch to a grid another branch reaches (the plain format is a tree)",
+                            ));
+                        }
+                        next.push(child);
+                    } else if c != 0 {
+                        return Err(bad(gu, ci, "an empty cell with a non-zero payload"));
                     }
-                    slot as usize
-                } else {
-                    (gu + off) as usize
-                };
-                if level[child] != 0 {
-                    return bad(gu, ci, "a branch to a grid another branch reaches (the plain format is a tree)");
                 }
-                level[child] = (lvl + 2) as u8;
-            } else if c != 0 {
-                return bad(gu, ci, "an empty cell with a non-zero payload");
             }
+            Ok((next, voxels, far))
+        };
+        let parts: Vec<Result<Checked, SvoError>> = frontier.par_chunks(4096).map(check).collect();
+        let mut next = Vec::new();
+        for part in parts {
+            let (n, v, f) = part?;
+            next.extend(n);
+            voxels += v;
+            far.extend(f);
+        }
+        frontier = next;
+        if frontier.is_empty() {
+            break;
         }
     }
-    Ok((voxels, far))
+    let far_pointers = far.len() as u64;
+    far.sort_unstable();
+    far.dedup();
+    Ok((voxels, far_pointers, far.len() as u64))
 }
