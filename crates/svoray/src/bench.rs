@@ -185,9 +185,10 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshA
             println!("{}", t.detail);
         }
         println!(
-            "octree: {} voxels, {:.2} bytes/voxel, built in {build_ms:.1} ms ({:.1} M voxels/s)",
+            "octree: {} voxels, {:.2} bytes/voxel, {} in {build_ms:.1} ms ({:.1} M voxels/s)",
             stats.voxels,
             stats.bytes_per_voxel,
+            if config.scene.octree.is_mapped() { "opened (mapped)" } else { "built" },
             stats.voxels as f64 / build_ms * 1e-3
         );
     }

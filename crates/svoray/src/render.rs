@@ -24,12 +24,13 @@ pub fn run(args: RenderArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Mesh
     let scene = &config.scene;
     let stats = scene.octree.stats();
     println!(
-        "scene {}: {} voxels, {} grids, {:.1} MiB ({:.2} bytes/voxel), built in {:.1} ms",
+        "scene {}: {} voxels, {} grids, {:.1} MiB ({:.2} bytes/voxel), {} in {:.1} ms",
         scene.name,
         stats.voxels,
         stats.grids,
         stats.bytes as f64 / (1024.0 * 1024.0),
         stats.bytes_per_voxel,
+        if scene.octree.is_mapped() { "opened (mapped)" } else { "built" },
         config.build_ms
     );
     let start = Instant::now();
