@@ -58,6 +58,14 @@ impl SceneSpec {
         }
     }
 
+    /// The octree file (`.svo`) the scene is opened from, if it is one.
+    pub fn octree_file(&self) -> Option<&std::path::Path> {
+        match self {
+            SceneSpec::File(p) if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("svo")) => Some(p),
+            _ => None,
+        }
+    }
+
     /// The voxelizer's options, for a mesh; `None` for any other scene.
     pub fn mesh_options_mut(&mut self) -> Option<&mut MeshOptions> {
         match self {
@@ -137,9 +145,7 @@ pub fn load_with_notes(spec: &SceneSpec, budget: &Budget) -> Result<(Scene, Vec<
         SceneSpec::Perlin { size, seed } => procedural::perlin_within(*size, *seed, budget)?,
         SceneSpec::Terrain { size, seed } => procedural::terrain_within(*size, *seed, budget)?,
         SceneSpec::Room { size } => procedural::room(*size, budget)?,
-        SceneSpec::File(p) if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("svo")) => {
-            crate::open_svo(p, false)?
-        }
+        SceneSpec::File(p) if spec.octree_file().is_some() => crate::open_svo(p, false)?,
         SceneSpec::File(p) => crate::vox::load_vox_with(p, budget)?,
         SceneSpec::Mesh { path, options } => {
             let start = std::time::Instant::now();

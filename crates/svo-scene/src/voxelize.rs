@@ -509,69 +509,46 @@ pub fn voxelize(
                     Voxel { color: c.to_array().map(linear_to_srgb), material: s.material[li] }
                 };
                 surface.fetch_add(s.touched.len() as u64, Ordering::Relaxed);
-                match &runs {
-                    None => {
-                        let mut codes: Vec<(u64, u32)> = s
-                            .touched
-                            .iter()
-                            .map(|&li| {
-                                let (x, y, z) = (li % b, (li / b) % b, li / (b * b));
-                                (morton::encode(x, y, z), li)
-                            })
-                            .collect();
-                        codes.sort_unstable();
-                        out.extend(codes.iter().map(|&(m, li)| ((code << shift) | m, voxel_at(s, li as usize))));
-                    }
-                    Some(runs) => {
-                        // Mark the inside voxels in `best` as -1 (surface voxels keep theirs).
-                        let bx = origin.x / b;
-                        let by = origin.y / b;
-                        let cr = &runs[(bx + by * bricks_per_axis.x) as usize];
-                        let mut inside: Vec<(u32, Voxel)> = Vec::new();
-                        for ly in 0..b {
-                            for lx in 0..b {
-                                let col = (lx + ly * b) as usize;
-                                for r in &cr.runs[cr.offsets[col] as usize..cr.offsets[col + 1] as usize] {
-                                    let z0 = r.k0.max(origin.z);
-                                    let z1 = r.k1.min(origin.z + b);
-                                    for z in z0..z1 {
-                                        let li = lx + b * (ly + b * (z - origin.z));
-                                        if s.count[li as usize] == 0 {
-                                            inside.push((li, r.voxel));
-                                            s.count[li as usize] = u32::MAX;
-                                        }
+                // With the fill, the inside voxels of the brick's columns that no triangle set,
+                // marked in `count` with u32::MAX and listed with their colour.
+                let mut inside: Vec<(u32, Voxel)> = Vec::new();
+                if let Some(runs) = &runs {
+                    let cr = &runs[(origin.x / b + origin.y / b * bricks_per_axis.x) as usize];
+                    for ly in 0..b {
+                        for lx in 0..b {
+                            let col = (lx + ly * b) as usize;
+                            for r in &cr.runs[cr.offsets[col] as usize..cr.offsets[col + 1] as usize] {
+                                for z in r.k0.max(origin.z)..r.k1.min(origin.z + b) {
+                                    let li = lx + b * (ly + b * (z - origin.z));
+                                    if s.count[li as usize] == 0 {
+                                        inside.push((li, r.voxel));
+                                        s.count[li as usize] = u32::MAX;
                                     }
                                 }
                             }
                         }
-                        interior.fetch_add(inside.len() as u64, Ordering::Relaxed);
-                        if inside.is_empty() {
-                            let mut codes: Vec<(u64, u32)> = s
-                                .touched
-                                .iter()
-                                .map(|&li| (morton::encode(li % b, (li / b) % b, li / (b * b)), li))
-                                .collect();
-                            codes.sort_unstable();
-                            out.extend(codes.iter().map(|&(m, li)| ((code << shift) | m, voxel_at(s, li as usize))));
-                        } else {
-                            inside.sort_unstable_by_key(|x| x.0);
-                            for (m, &li) in local.iter().enumerate() {
-                                let n = s.count[li as usize];
-                                if n == 0 {
-                                    continue;
-                                }
-                                let v = if n == u32::MAX {
-                                    let i = inside.binary_search_by_key(&li, |x| x.0).expect("marked inside");
-                                    inside[i].1
-                                } else {
-                                    voxel_at(s, li as usize)
-                                };
-                                out.push(((code << shift) | m as u64, v));
-                            }
-                            for &(li, _) in &inside {
-                                s.count[li as usize] = 0;
-                            }
-                        }
+                    }
+                    interior.fetch_add(inside.len() as u64, Ordering::Relaxed);
+                }
+                if inside.is_empty() {
+                    // Surface voxels only: sort the few set ones into Morton order.
+                    let mut codes: Vec<(u64, u32)> =
+                        s.touched.iter().map(|&li| (morton::encode(li % b, (li / b) % b, li / (b * b)), li)).collect();
+                    codes.sort_unstable();
+                    out.extend(codes.iter().map(|&(m, li)| ((code << shift) | m, voxel_at(s, li as usize))));
+                } else {
+                    // Many voxels: walk the brick in Morton order.
+                    inside.sort_unstable_by_key(|x| x.0);
+                    for (m, &li) in local.iter().enumerate() {
+                        let v = match s.count[li as usize] {
+                            0 => continue,
+                            u32::MAX => inside[inside.binary_search_by_key(&li, |x| x.0).expect("marked inside")].1,
+                            _ => voxel_at(s, li as usize),
+                        };
+                        out.push(((code << shift) | m as u64, v));
+                    }
+                    for &(li, _) in &inside {
+                        s.count[li as usize] = 0;
                     }
                 }
                 for &li in &s.touched {

@@ -9,7 +9,7 @@ pub fn run(args: InfoArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshAr
     let spec = crate::config::spec(Some(&args.scene), mesh)?;
     let start = Instant::now();
     // An octree file is opened and, here, its cells' checksum checked too.
-    let svo_file = spec.file().filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("svo")));
+    let svo_file = spec.octree_file();
     let scene = match svo_file {
         Some(p) => svo_scene::open_svo(p, true)?,
         None => crate::config::build_scene(&spec, budget)?,
