@@ -226,7 +226,14 @@ fn conservative_voxels_leave_no_hole_and_stay_within_a_voxel_of_the_triangles() 
 
 #[test]
 fn the_hole_check_catches_centre_only_and_vertex_only_voxelizers() {
-    let (name, mesh) = meshes().into_iter().next().unwrap();
+    // The shared bunny: thin rules leave holes in its fine triangles (the generated torus's
+    // large ones may not show them), so without ../shared/meshes there is nothing to show.
+    let Some(dir) = mesh_dir() else {
+        eprintln!("../shared/meshes not found: skipping");
+        return;
+    };
+    let name = "stanford-bunny".to_string();
+    let mesh = Mesh::load(&dir.join("stanford-bunny.obj"), &Budget::machine_default()).unwrap();
     let n = 256;
     let reference = reference(&mesh, n);
     for coverage in [Coverage::DominantAxisCentres, Coverage::Vertices] {
