@@ -33,6 +33,6 @@ pub use frame::{Frame, FrameStats};
 pub use light::{SUN_COS, Sky, depth_range, steps_scale};
 pub use options::{
     ABSORPTION_LENGTH, AtrousParams, Denoiser, Features, GiSettings, MAX_PIXELS, RenderError, RenderOptions, SKY_DEPTH,
-    check_size,
+    SvgfParams, check_size,
 };
 pub use technique::{Mode, Technique};

@@ -108,6 +108,10 @@ pub struct Features {
     pub normal: Vec<Vec3>,
     /// Its distance (a large constant for the sky).
     pub depth: Vec<f32>,
+    /// Its face's plane: `n · p` for the face normal `n` and any point `p` of the face, an
+    /// integer on voxel faces (0 for the sky). With the normal it names the surface a pixel
+    /// sees exactly: what the spatiotemporal filter compares to accept history.
+    pub plane: Vec<f32>,
     /// Variance of the pixel's mean luminance (sample variance over the sample count): how
     /// noisy it still is.
     pub variance: Vec<f32>,
@@ -119,7 +123,7 @@ pub const SKY_DEPTH: f32 = 1e6;
 /// Edge-stopping widths of the filter.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AtrousParams {
-    /// Passes (kernel spread 2^pass).
+    /// Passes (kernel spread 2^pass), at most 5.
     pub passes: u32,
     /// Width of the signal weight, in standard deviations of the pixel's noise.
     pub sigma_color: f32,
@@ -137,6 +141,42 @@ impl Default for AtrousParams {
     }
 }
 
+/// Settings of the spatiotemporal variance-guided filter (SVGF, Schied et al. 2017).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SvgfParams {
+    /// Smallest weight of the newest frame in the running averages of colour and moments while
+    /// the camera moves (SVGF's α): history counts as at most `1/α − 1` frames. When the camera
+    /// stays, the tracer's own samples add up and the history's share falls as `1/spp`.
+    pub alpha: f32,
+    /// History (in frames) below which a pixel's variance is estimated from its neighbours.
+    pub min_history: f32,
+    /// History (in frames) kept where the lighting changed (the sun moved).
+    pub relit_history: f32,
+    /// Passes and edge-stopping widths of the variance-guided à-trous filter (the albedo weight
+    /// is not used: the filter works on demodulated light).
+    pub atrous: AtrousParams,
+    /// Taps per side of its kernel: 3 (3x3) or 5 (5x5).
+    pub taps: u32,
+}
+
+impl Default for SvgfParams {
+    fn default() -> Self {
+        SvgfParams {
+            alpha: 0.2,
+            min_history: 4.0,
+            relit_history: 1.0,
+            atrous: AtrousParams {
+                passes: 5,
+                sigma_color: 4.0,
+                sigma_normal: 0.3,
+                sigma_depth: 0.02,
+                sigma_albedo: 1.0,
+            },
+            taps: 3,
+        }
+    }
+}
+
 /// A denoiser choice.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Denoiser {
@@ -146,12 +186,15 @@ pub enum Denoiser {
     Atrous,
     /// Intel Open Image Denoise (feature `oidn`).
     Oidn,
+    /// The spatiotemporal variance-guided filter: over frames along a camera path (the viewer,
+    /// `render --orbit-frames`), or on one image its spatial half.
+    Svgf,
 }
 
 impl Denoiser {
     /// Every denoiser with its command-line name.
-    pub const ALL: [(&'static str, Denoiser); 3] =
-        [("none", Denoiser::None), ("atrous", Denoiser::Atrous), ("oidn", Denoiser::Oidn)];
+    pub const ALL: [(&'static str, Denoiser); 4] =
+        [("none", Denoiser::None), ("atrous", Denoiser::Atrous), ("oidn", Denoiser::Oidn), ("svgf", Denoiser::Svgf)];
 
     /// The denoiser of a name.
     pub fn from_name(name: &str) -> Option<Denoiser> {

@@ -85,6 +85,7 @@ struct PixelSums {
     albedo: Vec3,
     normal: Vec3,
     depth: f32,
+    plane: f32,
 }
 
 /// One sample's result.
@@ -93,6 +94,7 @@ struct Sample {
     albedo: Vec3,
     normal: Vec3,
     depth: f32,
+    plane: f32,
     rays: u32,
 }
 
@@ -193,6 +195,7 @@ impl<'a> PathTracer<'a> {
                 acc.albedo += smp.albedo;
                 acc.normal += smp.normal;
                 acc.depth += smp.depth;
+                acc.plane += smp.plane;
                 u64::from(smp.rays)
             })
             .sum();
@@ -204,7 +207,7 @@ impl<'a> PathTracer<'a> {
     /// The mean radiance per pixel (linear), row-major from the top.
     pub fn radiance(&self) -> Vec<Vec3> {
         let k = 1.0 / self.spp.max(1) as f32;
-        self.sums.iter().map(|p| p.radiance * k).collect()
+        self.sums.par_iter().map(|p| p.radiance * k).collect()
     }
 
     /// The guide buffers, averaged over the samples so far.
@@ -213,16 +216,17 @@ impl<'a> PathTracer<'a> {
         let k = 1.0 / n;
         let variance = self
             .sums
-            .iter()
+            .par_iter()
             .map(|p| {
                 let m = luminance(p.radiance) * k;
                 (p.lum_sq * k - m * m).max(0.0) / (n - 1.0).max(1.0)
             })
             .collect();
         Features {
-            albedo: self.sums.iter().map(|p| p.albedo * k).collect(),
-            normal: self.sums.iter().map(|p| p.normal * k).collect(),
-            depth: self.sums.iter().map(|p| p.depth * k).collect(),
+            albedo: self.sums.par_iter().map(|p| p.albedo * k).collect(),
+            normal: self.sums.par_iter().map(|p| p.normal * k).collect(),
+            depth: self.sums.par_iter().map(|p| p.depth * k).collect(),
+            plane: self.sums.par_iter().map(|p| p.plane * k).collect(),
             variance,
         }
     }
@@ -240,7 +244,14 @@ impl<'a> PathTracer<'a> {
     /// One path from a camera ray.
     /// One path from a camera ray; `start` is its tile's beam bound (`None`: it hits nothing).
     fn path(&self, mut ray: Ray, start: Option<f32>, rng: &mut Pcg32) -> Sample {
-        let mut out = Sample { radiance: Vec3::ZERO, albedo: Vec3::ONE, normal: Vec3::ZERO, depth: SKY_DEPTH, rays: 0 };
+        let mut out = Sample {
+            radiance: Vec3::ZERO,
+            albedo: Vec3::ONE,
+            normal: Vec3::ZERO,
+            depth: SKY_DEPTH,
+            plane: 0.0,
+            rays: 0,
+        };
         let mut throughput = Vec3::ONE;
         let mut specular = true;
         let mut pending: Option<Hit> = None;
@@ -269,6 +280,7 @@ impl<'a> PathTracer<'a> {
                 out.albedo = albedo;
                 out.normal = n;
                 out.depth = h.t * ray.dir.length();
+                out.plane = n.dot(h.point(&ray));
             }
             let material = self.scene.materials.get(h.voxel.material);
             out.radiance += throughput * albedo * material.emission;

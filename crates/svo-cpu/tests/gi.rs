@@ -174,8 +174,13 @@ fn oidn_without_the_feature_says_how_to_get_it() {
     if cfg!(feature = "oidn") {
         return;
     }
-    let f =
-        svo_core::Features { albedo: vec![Vec3::ONE], normal: vec![Vec3::Z], depth: vec![1.0], variance: vec![0.0] };
+    let f = svo_core::Features {
+        albedo: vec![Vec3::ONE],
+        normal: vec![Vec3::Z],
+        depth: vec![1.0],
+        plane: vec![1.0],
+        variance: vec![0.0],
+    };
     let e = denoise(Denoiser::Oidn, &[Vec3::ONE], &f, 1, 1).unwrap_err().to_string();
     assert!(e.contains("--features oidn") && e.contains("pyoidn"), "{e}");
 }

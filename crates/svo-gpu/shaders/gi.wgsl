@@ -180,6 +180,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var first_albedo = vec3<f32>(1.0);
     var first_normal = vec3<f32>(0.0);
     var first_depth = SKY_DEPTH;
+    var first_plane = 0.0;
     var throughput = vec3<f32>(1.0);
     var specular = true;
     var pending = false;
@@ -204,6 +205,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             first_albedo = albedo;
             first_normal = n;
             first_depth = h.t * length(rd);
+            first_plane = dot(n, hit_point(ro, rd, h));
         }
         let id = (h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE;
         let m0 = materials[2u * id];
@@ -314,5 +316,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let l = luminance(radiance);
     accum[i] += vec4<f32>(radiance, l * l);
     feats[2u * i] += vec4<f32>(first_albedo, first_depth);
-    feats[2u * i + 1u] += vec4<f32>(first_normal, 0.0);
+    feats[2u * i + 1u] += vec4<f32>(first_normal, first_plane);
 }

@@ -305,6 +305,7 @@ impl<'a> GpuPathTracer<'a> {
             albedo: f.chunks_exact(2).map(|p| Vec3::new(p[0][0], p[0][1], p[0][2]) * k).collect(),
             depth: f.chunks_exact(2).map(|p| p[0][3] * k).collect(),
             normal: f.chunks_exact(2).map(|p| Vec3::new(p[1][0], p[1][1], p[1][2]) * k).collect(),
+            plane: f.chunks_exact(2).map(|p| p[1][3] * k).collect(),
             variance: acc
                 .iter()
                 .map(|a| {

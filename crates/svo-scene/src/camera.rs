@@ -39,7 +39,7 @@ impl Default for Orbit {
 }
 
 /// The camera's frame for one image size: ray directions per pixel.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CameraBasis {
     eye: Vec3,
     forward: Vec3,
@@ -203,6 +203,21 @@ impl CameraBasis {
         }));
     }
 
+    /// Where point `p` appears on the image, in pixels (`(0, 0)` the top-left corner, as
+    /// [`CameraBasis::ray_at`] takes them): the inverse of `ray_at`. `None` for a point behind
+    /// the eye or on its plane; positions outside the image are returned as they are.
+    pub fn project(&self, p: Vec3) -> Option<glam::Vec2> {
+        let d = p - self.eye;
+        let z = d.dot(self.forward);
+        if z.is_nan() || z <= 1e-6 * d.length() {
+            return None;
+        }
+        let (sx, sy) = (d.dot(self.right) / z, d.dot(self.up) / z);
+        let x = (sx / (self.tan_half * self.aspect) + 1.0) * 0.5 * self.width as f32;
+        let y = (1.0 - sy / self.tan_half) * 0.5 * self.height as f32;
+        (x.is_finite() && y.is_finite()).then_some(glam::Vec2::new(x, y))
+    }
+
     /// Image width.
     pub fn width(&self) -> u32 {
         self.width
@@ -268,6 +283,19 @@ mod tests {
         // The top edge of a 90° view is 45° up.
         let top = b.ray_at(50.5, 0.0);
         assert!((top.dir.z - top.dir.y).abs() < 1e-5);
+    }
+
+    #[test]
+    fn project_inverts_ray_at() {
+        let c =
+            Camera { eye: Vec3::new(3.0, -20.0, 7.0), target: Vec3::new(1.0, 2.0, -1.0), up: Vec3::Z, fov_deg: 50.0 };
+        let b = c.basis(320, 180).unwrap();
+        for (x, y) in [(0.0, 0.0), (160.0, 90.0), (319.5, 12.25), (-40.0, 200.0)] {
+            let r = b.ray_at(x, y);
+            let p = b.project(r.origin + r.dir * 37.0).unwrap();
+            assert!((p.x - x).abs() < 1e-3 && (p.y - y).abs() < 1e-3, "{x},{y} came back as {p}");
+        }
+        assert_eq!(b.project(c.eye - (c.target - c.eye)), None, "behind the eye");
     }
 
     #[test]

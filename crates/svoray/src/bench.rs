@@ -6,7 +6,7 @@ use crate::config::Config;
 use anyhow::{Result, bail};
 use std::sync::Arc;
 use std::time::Instant;
-use svo_core::{AtrousParams, Backend, Denoiser, GiSettings, Mode, Progressive, RenderOptions, Technique, Uploaded};
+use svo_core::{Backend, Denoiser, GiSettings, Mode, Progressive, RenderOptions, Technique, Uploaded};
 use svo_cpu::CpuBackend;
 use svo_gpu::{GpuDevice, GpuRenderer};
 use svo_scene::{Camera, Scene};
@@ -78,8 +78,21 @@ fn time_frames(
     let mut gpu_ms = Vec::new();
     let mut rays = 0.0;
     let mut tracer: Option<Box<dyn Progressive>> = None;
+    let mut svgf =
+        (config.denoiser == Denoiser::Svgf).then(|| svo_cpu::denoise::Svgf::new(w, h, svo_core::SvgfParams::default()));
     let mut detail = String::new();
     for i in 0..=frames {
+        // With svgf the camera turns half a degree a frame about the point looked at, so that
+        // every frame reprojects its history (as in the viewer while it moves).
+        let turned;
+        let cam = match svgf {
+            Some(_) => {
+                let turn = glam::Quat::from_axis_angle(cam.up.normalize(), (0.5 * i as f32).to_radians());
+                turned = Camera { eye: cam.target + turn * (cam.eye - cam.target), ..*cam };
+                &turned
+            }
+            None => cam,
+        };
         let start = Instant::now();
         let frame_rays = match config.technique {
             Technique::Direct(mode) => {
@@ -107,14 +120,7 @@ fn time_frames(
                     ),
                 };
                 t.add_sample().map_err(boxed)?;
-                match config.denoiser {
-                    Denoiser::None => drop(t.radiance().map_err(boxed)?),
-                    Denoiser::Atrous => drop(t.atrous(&AtrousParams::default()).map_err(boxed)?),
-                    Denoiser::Oidn => {
-                        let (r, f) = (t.radiance().map_err(boxed)?, t.features().map_err(boxed)?);
-                        svo_cpu::denoise(Denoiser::Oidn, &r, &f, w, h)?;
-                    }
-                }
+                drop(crate::render::filtered(&**t, config.denoiser, svgf.as_mut(), cam)?);
                 // The CPU counts every ray; on the GPU, one path per pixel.
                 t.rays().map_or(f64::from(w) * f64::from(h), |r| r as f64)
             }

@@ -94,6 +94,14 @@ pub struct RenderArgs {
     /// Camera placement.
     #[command(flatten)]
     pub camera: CameraArgs,
+    /// Render a camera path instead of one frame: this many frames along the orbit, yaw
+    /// advancing by --orbit-step each; the outputs are numbered (`render-0000.png`, ...). With
+    /// `--mode gi` each frame takes --spp samples and `--denoise svgf` filters across frames.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub orbit_frames: Option<u32>,
+    /// Degrees of yaw from one frame of --orbit-frames to the next.
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true, value_parser = parse_orbit_step)]
+    pub orbit_step: f32,
     /// Direction towards the sun, X,Y,Z (shaded mode).
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub sun: Option<Vec3>,
@@ -174,9 +182,18 @@ pub struct ViewArgs {
     /// Window size, WIDTHxHEIGHT.
     #[arg(long, default_value = "1280x720", value_parser = parse_size, allow_hyphen_values = true)]
     pub size: (u32, u32),
-    /// Denoise gi while it converges (key N toggles).
+    /// Denoise gi with à-trous while it converges, when the spatiotemporal filter is off (key
+    /// N toggles).
     #[arg(long)]
     pub denoise: bool,
+    /// Start gi without the spatiotemporal filter (SVGF), which is on by default (key T
+    /// toggles).
+    #[arg(long)]
+    pub no_temporal: bool,
+    /// Turn the orbit by this many degrees of yaw every frame (a moving camera without a
+    /// mouse: demos, tests).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = parse_orbit_step)]
+    pub spin: f32,
     /// Where frames are drawn: the same rule as render's (auto: a hardware GPU, else the CPU
     /// into the window).
     #[command(flatten)]
@@ -220,7 +237,8 @@ pub struct GiArgs {
     /// Instead of a sample count: render for this many seconds (at least one sample).
     #[arg(long, allow_hyphen_values = true, value_parser = parse_seconds)]
     pub time: Option<f64>,
-    /// Denoiser for the result: none, atrous (built in) or oidn (Open Image Denoise).
+    /// Denoiser for the result: none, atrous (built in), oidn (Open Image Denoise) or svgf
+    /// (spatiotemporal: across the frames of --orbit-frames; on one image its spatial half).
     #[arg(long, default_value = "none", value_parser = parse_denoiser)]
     pub denoise: svo_core::Denoiser,
     /// Most bounces per path.
@@ -319,6 +337,13 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h): (u32, u32) = (w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?);
     svo_core::check_size(w, h).map_err(|e| e.to_string())?;
     Ok((w, h))
+}
+
+fn parse_orbit_step(s: &str) -> Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(v) if v.is_finite() && v.abs() <= 360.0 => Ok(v),
+        _ => Err(format!("'{s}' is not a number of degrees between -360 and 360")),
+    }
 }
 
 fn parse_vec3(s: &str) -> Result<Vec3, String> {

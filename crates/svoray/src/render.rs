@@ -4,12 +4,14 @@ use crate::backend::Device;
 use crate::cli::{GiArgs, RenderArgs};
 use crate::config::Config;
 use crate::output::{check_output, write_frame};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 use std::time::Instant;
-use svo_core::{Backend, Denoiser, Frame, Technique};
+use svo_core::{Backend, Denoiser, Frame, Progressive, SvgfParams, Technique};
 use svo_cpu::CpuBackend;
+use svo_cpu::denoise::Svgf;
+use svo_scene::{Camera, Orbit};
 
 /// Runs `svoray render`.
 pub fn run(args: RenderArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshArgs) -> Result<()> {
@@ -36,6 +38,16 @@ pub fn run(args: RenderArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Mesh
     let start = Instant::now();
     let backend = config.backend()?;
     let setup_ms = start.elapsed().as_secs_f64() * 1e3;
+    if let Some(frames) = args.orbit_frames {
+        anyhow::ensure!(
+            args.camera.eye.is_none(),
+            "--orbit-frames moves the camera along the orbit: it cannot be used with --eye"
+        );
+        return orbit(&*backend, &config, &args, frames, protect.as_deref());
+    }
+    if config.denoiser == Denoiser::Svgf && config.technique != Technique::PathTrace {
+        anyhow::bail!("--denoise svgf filters path-traced frames: use it with --mode gi");
+    }
     let frame = match config.technique {
         Technique::Direct(_) => match single(&*backend, &config, setup_ms) {
             Ok(frame) => frame,
@@ -145,20 +157,134 @@ fn gi(backend: &dyn Backend, config: &Config, g: &GiArgs) -> Result<Frame> {
         ),
     }
     let t_denoise = Instant::now();
-    let radiance = match config.denoiser {
+    let mut svgf = (config.denoiser == Denoiser::Svgf).then(|| Svgf::new(w, h, SvgfParams::default()));
+    let radiance = filtered(&*tracer, config.denoiser, svgf.as_mut(), cam)?;
+    if config.denoiser != Denoiser::None {
+        println!("denoised ({}) in {:.1} ms", config.denoiser.name(), t_denoise.elapsed().as_secs_f64() * 1e3);
+    }
+    let scale = g.exposure.exp2();
+    let radiance: Vec<_> = radiance.into_iter().map(|l| l * scale).collect();
+    Ok(Frame::from_radiance(w, h, &radiance, linear))
+}
+
+/// The tracer's image through `denoiser`; `svgf` is the spatiotemporal filter's state when that
+/// is the denoiser (the tracer's samples were taken at `camera`).
+pub fn filtered(
+    tracer: &dyn Progressive,
+    denoiser: Denoiser,
+    svgf: Option<&mut Svgf>,
+    camera: &Camera,
+) -> Result<Vec<glam::Vec3>> {
+    let boxed = anyhow::Error::from_boxed;
+    let (w, h) = tracer.size();
+    Ok(match denoiser {
         Denoiser::None => tracer.radiance().map_err(boxed)?,
         Denoiser::Atrous => tracer.atrous(&svo_core::AtrousParams::default()).map_err(boxed)?,
         Denoiser::Oidn => {
             let (r, f) = (tracer.radiance().map_err(boxed)?, tracer.features().map_err(boxed)?);
             svo_cpu::denoise(Denoiser::Oidn, &r, &f, w, h)?
         }
-    };
-    if config.denoiser != Denoiser::None {
-        println!("denoised ({:?}) in {:.1} ms", config.denoiser, t_denoise.elapsed().as_secs_f64() * 1e3);
+        Denoiser::Svgf => {
+            let svgf = svgf.context("internal: svgf without its state")?;
+            let (r, f) = (tracer.radiance().map_err(boxed)?, tracer.features().map_err(boxed)?);
+            let (out, stats) = svgf.filter(&camera.basis(w, h)?, &r, &f, tracer.spp());
+            if std::env::var_os("SVORAY_SVGF_TIMES").is_some() {
+                eprintln!("svgf: {stats:?}");
+            }
+            out
+        }
+    })
+}
+
+/// The camera of frame `k` of `--orbit-frames`: the orbit's yaw advanced by `k * step`
+/// degrees, about the point looked at, with the flags' up and field of view.
+pub fn orbit_camera(config: &Config, k: u32, step: f32) -> Camera {
+    let orbit = Orbit { yaw_deg: config.orbit.yaw_deg + k as f32 * step, ..config.orbit };
+    let centre = Camera::orbit(config.scene.extent, config.orbit).target;
+    let mut cam = Camera::orbit(config.scene.extent, orbit);
+    cam.eye += config.camera.target - centre;
+    Camera { target: config.camera.target, up: config.camera.up, fov_deg: config.camera.fov_deg, ..cam }
+}
+
+/// `path` numbered for frame `k`: `render.png` → `render-0007.png`.
+fn numbered(path: &Path, k: u32) -> std::path::PathBuf {
+    let stem = path.file_stem().map_or_else(|| "frame".into(), |s| s.to_string_lossy().into_owned());
+    let ext = path.extension().map_or_else(String::new, |e| format!(".{}", e.to_string_lossy()));
+    path.with_file_name(format!("{stem}-{k:04}{ext}"))
+}
+
+/// `--orbit-frames`: `frames` frames along the orbit, each written to the numbered outputs.
+fn orbit(backend: &dyn Backend, config: &Config, args: &RenderArgs, frames: u32, protect: Option<&Path>) -> Result<()> {
+    let boxed = anyhow::Error::from_boxed;
+    let ((w, h), settings, linear) = (config.size, config.gi, config.render.linear);
+    if config.denoiser == Denoiser::Oidn && !cfg!(feature = "oidn") {
+        return Err(svo_cpu::DenoiseError::OidnMissing.into());
     }
-    let scale = g.exposure.exp2();
-    let radiance: Vec<_> = radiance.into_iter().map(|l| l * scale).collect();
-    Ok(Frame::from_radiance(w, h, &radiance, linear))
+    let uploaded = backend.upload(config.scene.clone()).map_err(boxed)?;
+    let path_traced = config.technique == Technique::PathTrace;
+    if config.denoiser == Denoiser::Svgf && !path_traced {
+        anyhow::bail!("--denoise svgf filters path-traced frames: use it with --mode gi");
+    }
+    let mut tracer: Option<Box<dyn Progressive + '_>> = None;
+    let mut svgf = (config.denoiser == Denoiser::Svgf).then(|| Svgf::new(w, h, SvgfParams::default()));
+    let (mut trace_s, mut filter_s) = (0.0, 0.0);
+    let bar = ProgressBar::new(u64::from(frames));
+    bar.set_style(ProgressStyle::with_template(
+        "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} frames  eta {eta}",
+    )?);
+    for k in 0..frames {
+        let cam = orbit_camera(config, k, args.orbit_step);
+        let frame = if path_traced {
+            let t0 = Instant::now();
+            // A new seed each frame: the noise must change for frames to add up.
+            let seed = settings.seed.wrapping_add(u64::from(k));
+            let t = match tracer.as_mut() {
+                Some(t) => {
+                    t.restart(&cam, seed).map_err(boxed)?;
+                    t
+                }
+                None => tracer.insert(
+                    uploaded.path_tracer(&cam, w, h, svo_core::GiSettings { seed, ..settings }).map_err(boxed)?,
+                ),
+            };
+            for _ in 0..args.gi.spp {
+                t.add_sample().map_err(boxed)?;
+            }
+            let t1 = Instant::now();
+            let radiance = filtered(&**t, config.denoiser, svgf.as_mut(), &cam)?;
+            trace_s += (t1 - t0).as_secs_f64();
+            filter_s += t1.elapsed().as_secs_f64();
+            let scale = args.gi.exposure.exp2();
+            let radiance: Vec<_> = radiance.into_iter().map(|l| l * scale).collect();
+            Frame::from_radiance(w, h, &radiance, linear)
+        } else {
+            let t0 = Instant::now();
+            let f = uploaded.render(&cam, &config.render).map_err(boxed)?.frame;
+            trace_s += t0.elapsed().as_secs_f64();
+            f
+        };
+        for path in &args.output {
+            write_frame(&numbered(path, k), &frame, protect)?;
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let n = f64::from(frames);
+    println!(
+        "rendered {frames} frames of {w}x{h} along the orbit ({} degrees a frame) on {}: {:.1} ms a frame tracing{}",
+        args.orbit_step,
+        backend.label(),
+        trace_s / n * 1e3,
+        if config.denoiser != Denoiser::None && path_traced {
+            format!(", {:.1} ms filtering ({})", filter_s / n * 1e3, config.denoiser.name())
+        } else {
+            String::new()
+        }
+    );
+    for path in &args.output {
+        println!("wrote {} .. {}", display(&numbered(path, 0)), display(&numbered(path, frames - 1)));
+    }
+    Ok(())
 }
 
 fn display(p: &Path) -> String {

@@ -2,7 +2,13 @@
 //! camera flies (WASD, Q/E, right-drag to look, scroll for speed) or orbits (left-drag, scroll
 //! to zoom); keys switch modes, toggle denoising, reset accumulation, save screenshots and print
 //! the camera as `svoray render` flags. `--frames N --screenshot out.png` renders N frames and
-//! exits, for tests.
+//! exits, for tests; `--spin DEG` turns the orbit every frame.
+//!
+//! `gi` shows the spatiotemporal filter (SVGF, `svo_cpu::denoise::Svgf`) by default: one
+//! sample a frame while the camera moves, history reprojected from frame to frame; the tracer
+//! keeps accumulating while it stays, and the filtered image tends to the accumulated one. `T`
+//! toggles it, `N` toggles à-trous (without it), `-` and `=` change the exposure, `[` and `]`
+//! turn the sun. The title shows the frame time split into trace, filter and present.
 
 use crate::backend::Chosen;
 use crate::cli::ViewArgs;
@@ -13,9 +19,11 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 use svo_core::{
-    AtrousParams, Backend, Denoiser, Frame, GiSettings, Progressive, RenderOptions, Screen, Technique, Uploaded,
+    AtrousParams, Backend, Denoiser, Frame, GiSettings, Progressive, RenderOptions, Screen, SvgfParams, Technique,
+    Uploaded,
 };
 use svo_core::{Mode, Sky};
+use svo_cpu::denoise::Svgf;
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 use winit::application::ApplicationHandler;
 use winit::dpi::PhysicalSize;
@@ -98,6 +106,16 @@ struct Viewer<'b> {
     cam: CameraState,
     mode: Technique,
     denoise: bool,
+    /// Whether gi shows the spatiotemporal filter (key T).
+    temporal: bool,
+    /// Its state, for the screen's size.
+    svgf: Option<Svgf>,
+    /// Exposure of gi in stops (keys - and =).
+    exposure: f32,
+    /// Degrees of yaw the orbit turns every frame (`--spin`).
+    spin: f32,
+    /// The last gi frame's time in trace, filter and present, ms.
+    split: Option<(f64, f64, f64)>,
     /// The sun's azimuth from the default sun's, in degrees (`[` and `]` turn it).
     sun_turn: f32,
     /// The view changed since gi last accumulated.
@@ -191,7 +209,10 @@ impl Viewer<'_> {
                 match &mut self.tracer {
                     Some(t) if t.size() == size => {
                         if restart {
-                            t.restart(&cam, GiSettings::default().seed).map_err(boxed)?;
+                            // A new seed every frame: noise that changes is what the
+                            // spatiotemporal filter averages (the same as render --orbit-frames).
+                            let seed = GiSettings::default().seed.wrapping_add(u64::from(self.frames));
+                            t.restart(&cam, seed).map_err(boxed)?;
                         }
                     }
                     stale => {
@@ -200,9 +221,38 @@ impl Viewer<'_> {
                     }
                 }
                 let t = self.tracer.as_mut().expect("made above");
+                let t0 = Instant::now();
                 t.add_sample().map_err(boxed)?;
+                let traced = t0.elapsed().as_secs_f64() * 1e3;
                 let atrous = AtrousParams::default();
-                t.present(self.screen.as_mut(), self.denoise.then_some(&atrous), screenshot).map_err(boxed)?
+                if self.temporal || self.exposure != 0.0 {
+                    // Through pixels: filtered here, scaled by the exposure, tone mapped.
+                    let t1 = Instant::now();
+                    let radiance = if self.temporal {
+                        let svgf = match &mut self.svgf {
+                            Some(s) if s.size() == size => s,
+                            stale => stale.insert(Svgf::new(size.0, size.1, SvgfParams::default())),
+                        };
+                        crate::render::filtered(&**t, Denoiser::Svgf, Some(svgf), &cam)?
+                    } else if self.denoise {
+                        t.atrous(&atrous).map_err(boxed)?
+                    } else {
+                        t.radiance().map_err(boxed)?
+                    };
+                    let scale = self.exposure.exp2();
+                    let radiance: Vec<Vec3> = radiance.into_iter().map(|l| l * scale).collect();
+                    let rgb = Frame::from_radiance(size.0, size.1, &radiance, false).rgb;
+                    let t2 = Instant::now();
+                    let shot = self.screen.show(&rgb, screenshot).map_err(boxed)?;
+                    self.split = Some((traced, (t2 - t1).as_secs_f64() * 1e3, t2.elapsed().as_secs_f64() * 1e3));
+                    shot
+                } else {
+                    let t1 = Instant::now();
+                    let shot =
+                        t.present(self.screen.as_mut(), self.denoise.then_some(&atrous), screenshot).map_err(boxed)?;
+                    self.split = Some((traced, 0.0, t1.elapsed().as_secs_f64() * 1e3));
+                    shot
+                }
             }
         };
         self.frame_ms = start.elapsed().as_secs_f64() * 1e3;
@@ -212,10 +262,21 @@ impl Viewer<'_> {
             (Some(n), Technique::PathTrace) => format!(" — {n} spp"),
             _ => String::new(),
         };
-        let denoise = if self.mode == Technique::PathTrace && self.denoise { " denoised" } else { "" };
+        let gi = self.mode == Technique::PathTrace;
+        let denoise = match (gi, self.temporal, self.denoise) {
+            (true, true, _) => " + svgf",
+            (true, false, true) => " + à-trous",
+            _ => "",
+        };
+        let split = match self.split.filter(|_| gi) {
+            Some((t, f, p)) => format!(" (trace {t:.1}, filter {f:.1}, present {p:.1})"),
+            None => String::new(),
+        };
+        let exposure =
+            if gi && self.exposure != 0.0 { format!(" — {:+.1} EV", self.exposure) } else { String::new() };
         let msg = self.message.as_deref().map_or(String::new(), |m| format!(" — {m}"));
         self.window.set_title(&format!(
-            "svoray — {} — {}{denoise} — {:.1} ms ({:.0} fps){spp} — {}{msg}",
+            "svoray — {} — {}{denoise} — {:.1} ms{split} ({:.0} fps){spp}{exposure} — {}{msg}",
             self.scene.name,
             self.mode.name(),
             self.frame_ms,
@@ -233,11 +294,17 @@ impl Viewer<'_> {
         }
         match code {
             KeyCode::KeyN => self.denoise = !self.denoise,
+            KeyCode::KeyT => self.temporal = !self.temporal,
+            KeyCode::Minus => self.exposure -= 0.5,
+            KeyCode::Equal => self.exposure += 0.5,
             KeyCode::BracketLeft | KeyCode::BracketRight => {
                 // The sun turns about the vertical; gi starts again under the new sun, vct
                 // injects its light again.
                 self.sun_turn += if code == KeyCode::BracketLeft { -10.0 } else { 10.0 };
                 self.tracer = None;
+                if let Some(s) = &mut self.svgf {
+                    s.relit();
+                }
                 self.invalidate();
             }
             KeyCode::KeyR => self.invalidate(),
@@ -316,6 +383,10 @@ struct App<'b> {
     frames: Option<u32>,
     /// `--screenshot`.
     screenshot: Option<PathBuf>,
+    /// Whether gi starts with the spatiotemporal filter (not `--no-temporal`).
+    temporal: bool,
+    /// `--spin`.
+    spin: f32,
     budget: svo_scene::Budget,
     /// How dropped meshes are voxelized.
     mesh: crate::cli::MeshArgs,
@@ -347,7 +418,12 @@ impl App<'_> {
             cam: CameraState::new(&scene, self.config.orbit, self.config.camera.fov_deg),
             scene,
             mode,
-            denoise: self.config.denoiser != Denoiser::None,
+            denoise: self.config.denoiser == Denoiser::Atrous,
+            temporal: self.temporal,
+            svgf: None,
+            exposure: 0.0,
+            spin: self.spin,
+            split: None,
             sun_turn: 0.0,
             restart: false,
             keys: Default::default(),
@@ -436,6 +512,10 @@ impl ApplicationHandler for App<'_> {
             }
             WindowEvent::RedrawRequested => {
                 v.fly();
+                if v.spin != 0.0 && v.frames > 0 {
+                    v.cam.yaw += v.spin;
+                    v.invalidate();
+                }
                 let last = self.frames.is_some_and(|n| v.frames + 1 >= n);
                 let shot = last && self.screenshot.is_some();
                 match v.frame(shot) {
@@ -491,11 +571,13 @@ pub fn run(args: ViewArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshAr
     let event_loop =
         EventLoop::new().context("cannot open a window: no display (set DISPLAY, or run under xvfb-run)")?;
     event_loop.set_control_flow(ControlFlow::Poll);
-    let (frames, screenshot) = (args.frames, args.screenshot);
+    let (frames, screenshot, temporal, spin) = (args.frames, args.screenshot, !args.no_temporal, args.spin);
     let mut app = App {
         config,
         frames,
         screenshot,
+        temporal,
+        spin,
         budget: *budget,
         mesh: mesh.clone(),
         chosen: &chosen,
