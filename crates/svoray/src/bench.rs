@@ -226,6 +226,7 @@ fn table(args: &BenchArgs, scene: &Arc<Scene>, cam: &Camera, build_ms: f64) -> R
         ("CPU VCT".into(), Box::new(move |s| time_frames(cpu, cam, Timed::direct(Mode::Vct), s, n))),
         ("CPU GI 1 spp".into(), Box::new(move |s| time_frames(cpu, cam, Timed::gi(Denoiser::None), s, n))),
         ("CPU GI + à-trous".into(), Box::new(move |s| time_frames(cpu, cam, Timed::gi(Denoiser::Atrous), s, n))),
+        ("CPU GI + SVGF".into(), Box::new(move |s| time_frames(cpu, cam, Timed::gi(Denoiser::Svgf), s, n))),
     ];
     if cfg!(feature = "oidn") {
         columns

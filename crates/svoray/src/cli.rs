@@ -241,6 +241,11 @@ pub struct GiArgs {
     /// (spatiotemporal: across the frames of --orbit-frames; on one image its spatial half).
     #[arg(long, default_value = "none", value_parser = parse_denoiser)]
     pub denoise: svo_core::Denoiser,
+    /// With --denoise svgf: the newest frame's smallest weight in the running average while the
+    /// camera moves (SVGF's α; history counts as at most 1/α − 1 frames); 1 keeps no history,
+    /// leaving the spatial half.
+    #[arg(long, default_value_t = 0.2, value_parser = parse_alpha)]
+    pub svgf_alpha: f32,
     /// Most bounces per path.
     #[arg(long, allow_hyphen_values = true, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub bounces: u32,
@@ -337,6 +342,13 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h): (u32, u32) = (w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?);
     svo_core::check_size(w, h).map_err(|e| e.to_string())?;
     Ok((w, h))
+}
+
+fn parse_alpha(s: &str) -> Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(v) if v > 0.0 && v <= 1.0 => Ok(v),
+        _ => Err(format!("'{s}' is not a weight in (0, 1]")),
+    }
 }
 
 fn parse_orbit_step(s: &str) -> Result<f32, String> {

@@ -157,7 +157,7 @@ fn gi(backend: &dyn Backend, config: &Config, g: &GiArgs) -> Result<Frame> {
         ),
     }
     let t_denoise = Instant::now();
-    let mut svgf = (config.denoiser == Denoiser::Svgf).then(|| Svgf::new(w, h, SvgfParams::default()));
+    let mut svgf = (config.denoiser == Denoiser::Svgf).then(|| Svgf::new(w, h, svgf_params(g)));
     let radiance = filtered(&*tracer, config.denoiser, svgf.as_mut(), cam)?;
     if config.denoiser != Denoiser::None {
         println!("denoised ({}) in {:.1} ms", config.denoiser.name(), t_denoise.elapsed().as_secs_f64() * 1e3);
@@ -196,6 +196,11 @@ pub fn filtered(
     })
 }
 
+/// The spatiotemporal filter's settings from the flags.
+fn svgf_params(g: &GiArgs) -> SvgfParams {
+    SvgfParams { alpha: g.svgf_alpha, ..SvgfParams::default() }
+}
+
 /// The camera of frame `k` of `--orbit-frames`: the orbit's yaw advanced by `k * step`
 /// degrees, about the point looked at, with the flags' up and field of view.
 pub fn orbit_camera(config: &Config, k: u32, step: f32) -> Camera {
@@ -226,7 +231,7 @@ fn orbit(backend: &dyn Backend, config: &Config, args: &RenderArgs, frames: u32,
         anyhow::bail!("--denoise svgf filters path-traced frames: use it with --mode gi");
     }
     let mut tracer: Option<Box<dyn Progressive + '_>> = None;
-    let mut svgf = (config.denoiser == Denoiser::Svgf).then(|| Svgf::new(w, h, SvgfParams::default()));
+    let mut svgf = (config.denoiser == Denoiser::Svgf).then(|| Svgf::new(w, h, svgf_params(&args.gi)));
     let (mut trace_s, mut filter_s) = (0.0, 0.0);
     let bar = ProgressBar::new(u64::from(frames));
     bar.set_style(ProgressStyle::with_template(

@@ -352,6 +352,54 @@ fn gi_on_the_gpu_when_an_adapter_exists() {
     assert_eq!(image::open(&out).unwrap().to_rgb8().dimensions(), (32, 24));
 }
 
+/// `--orbit-frames` writes one numbered image per frame (and nothing else), SVGF along them;
+/// its flags and their misuse are refused with exit status 2 and nothing written.
+#[test]
+fn orbit_frames_write_numbered_frames_and_check_their_flags() {
+    let dir = scratch("orbit");
+    let out = dir.join("walk.png");
+    let o = svoray(&[
+        "render",
+        "perlin:24:3",
+        "--mode",
+        "gi",
+        "--spp",
+        "1",
+        "--size",
+        "40x30",
+        "--orbit-frames",
+        "3",
+        "--orbit-step",
+        "2",
+        "--denoise",
+        "svgf",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut names = leftovers(&dir);
+    names.sort();
+    assert_eq!(names, ["walk-0000.png", "walk-0001.png", "walk-0002.png"]);
+    let frames: Vec<Vec<u8>> = names.iter().map(|n| std::fs::read(dir.join(n)).unwrap()).collect();
+    assert!(frames[0] != frames[1] && frames[1] != frames[2], "the camera moves");
+    for (args, needle) in [
+        (vec!["--mode", "gi", "--orbit-frames", "0"], "0"),
+        (vec!["--mode", "gi", "--orbit-frames", "2", "--orbit-step", "nan"], "degrees"),
+        (vec!["--mode", "gi", "--orbit-frames", "2", "--eye", "1,2,3"], "--eye"),
+        (vec!["--mode", "gi", "--svgf-alpha", "0"], "weight"),
+        (vec!["--mode", "shaded", "--denoise", "svgf"], "gi"),
+        (vec!["--mode", "shaded", "--denoise", "svgf", "--orbit-frames", "2"], "gi"),
+    ] {
+        let bad = dir.join("bad.png");
+        let mut all = vec!["render", "perlin:16", "--size", "16x16", "-o", bad.to_str().unwrap()];
+        all.extend(args);
+        let o = svoray(&all);
+        assert_eq!(o.status.code(), Some(2), "{all:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{all:?}: {}", stderr(&o));
+    }
+    assert_eq!(leftovers(&dir).len(), 3, "nothing written by refused commands: {:?}", leftovers(&dir));
+}
+
 #[test]
 fn bench_prints_json_and_the_table_writes_its_figure() {
     let o = svoray(&["bench", "perlin:32", "--size", "64x48", "--frames", "3", "--threads", "2", "--json"]);
@@ -385,7 +433,11 @@ fn bench_prints_json_and_the_table_writes_its_figure() {
     assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(
-        text.contains("32x24") && text.contains("64x48") && text.contains("CPU GI 1 spp") && text.contains("CPU VCT"),
+        text.contains("32x24")
+            && text.contains("64x48")
+            && text.contains("CPU GI 1 spp")
+            && text.contains("CPU VCT")
+            && text.contains("CPU GI + SVGF"),
         "{text}"
     );
     assert!(std::fs::read_to_string(&fig).unwrap().starts_with("<svg"));
