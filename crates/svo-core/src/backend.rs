@@ -14,7 +14,7 @@
 //! leaving the device. Uploaded scenes and path tracers borrow only the backend (`'b`), never
 //! each other, so a viewer can hold a scene and its tracer side by side.
 
-use crate::{AtrousParams, Features, Frame, GiSettings, RenderOptions};
+use crate::{AtrousParams, Features, Frame, GiSettings, RenderOptions, SvgfParams};
 use glam::Vec3;
 use std::any::Any;
 use std::sync::Arc;
@@ -101,6 +101,11 @@ pub trait Progressive {
     fn features(&self) -> Result<Features, BackendError>;
     /// The mean radiance filtered by the à-trous denoiser, on this backend.
     fn atrous(&self, params: &AtrousParams) -> Result<Vec<Vec3>, BackendError>;
+    /// The image through the spatiotemporal filter (SVGF), on this backend. The filter's
+    /// history lives with the tracer and outlives [`Progressive::restart`]: a restart at
+    /// another camera takes the history of the last filtered frame (reprojected); samples
+    /// added at the same camera add up.
+    fn svgf(&mut self, params: &SvgfParams) -> Result<Vec<Vec3>, BackendError>;
     /// Shows the mean radiance, filtered with `denoise` where given, tone mapped, on a screen
     /// of the image's size; with `screenshot`, returns the pixels shown (RGB8).
     fn present(

@@ -150,8 +150,6 @@ pub struct SvgfParams {
     pub alpha: f32,
     /// History (in frames) below which a pixel's variance is estimated from its neighbours.
     pub min_history: f32,
-    /// History (in frames) kept where the lighting changed (the sun moved).
-    pub relit_history: f32,
     /// Passes and edge-stopping widths of the variance-guided à-trous filter (the albedo weight
     /// is not used: the filter works on demodulated light).
     pub atrous: AtrousParams,
@@ -164,7 +162,6 @@ impl Default for SvgfParams {
         SvgfParams {
             alpha: 0.2,
             min_history: 4.0,
-            relit_history: 1.0,
             atrous: AtrousParams {
                 passes: 5,
                 sigma_color: 4.0,

@@ -1,12 +1,14 @@
 //! [`CpuBackend`]: the CPU renderer behind `svo_core::Backend`, on a rayon pool of its own.
 
 use crate::cone::Radiance;
-use crate::{PathTracer, denoise::atrous, render_with};
+use crate::denoise::{Svgf, atrous};
+use crate::{PathTracer, render_with};
 use glam::Vec3;
 use std::sync::Arc;
 use svo::{Kernel, KernelTime};
 use svo_core::{
-    AtrousParams, Backend, BackendError, Features, GiSettings, Progressive, RenderOptions, Rendered, Uploaded,
+    AtrousParams, Backend, BackendError, Features, GiSettings, Progressive, RenderOptions, Rendered, SvgfParams,
+    Uploaded,
 };
 use svo_scene::{Camera, Scene};
 
@@ -117,7 +119,7 @@ impl<'b> Uploaded<'b> for CpuScene<'b> {
         settings: GiSettings,
     ) -> Result<Box<dyn Progressive + 'b>, BackendError> {
         let tracer = PathTracer::shared(self.scene.clone(), camera, width, height, settings)?;
-        Ok(Box::new(CpuTracer { backend: self.backend, scene: self.scene.clone(), tracer, settings }))
+        Ok(Box::new(CpuTracer { backend: self.backend, scene: self.scene.clone(), tracer, settings, svgf: None }))
     }
 }
 
@@ -127,6 +129,8 @@ struct CpuTracer<'b> {
     scene: Arc<Scene>,
     tracer: PathTracer<'static>,
     settings: GiSettings,
+    /// The spatiotemporal filter's state, kept across restarts.
+    svgf: Option<Svgf>,
 }
 
 impl Progressive for CpuTracer<'_> {
@@ -166,5 +170,15 @@ impl Progressive for CpuTracer<'_> {
     fn atrous(&self, params: &AtrousParams) -> Result<Vec<Vec3>, BackendError> {
         let (w, h) = (self.tracer.width(), self.tracer.height());
         Ok(self.backend.install(|| atrous(&self.tracer.radiance(), &self.tracer.features(), w, h, params)))
+    }
+
+    fn svgf(&mut self, params: &SvgfParams) -> Result<Vec<Vec3>, BackendError> {
+        let (w, h) = (self.tracer.width(), self.tracer.height());
+        let svgf = match &mut self.svgf {
+            Some(s) if s.params() == params => s,
+            stale => stale.insert(Svgf::new(w, h, *params)),
+        };
+        let tracer = &self.tracer;
+        Ok(self.backend.install(|| svgf.filter(tracer.basis(), &tracer.radiance(), &tracer.features(), tracer.spp()).0))
     }
 }

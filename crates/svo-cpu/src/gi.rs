@@ -168,6 +168,11 @@ impl<'a> PathTracer<'a> {
         self.basis.width()
     }
 
+    /// The camera the samples are taken at.
+    pub fn basis(&self) -> &CameraBasis {
+        &self.basis
+    }
+
     /// Image height.
     pub fn height(&self) -> u32 {
         self.basis.height()

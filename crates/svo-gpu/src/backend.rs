@@ -132,6 +132,10 @@ impl Progressive for GpuPathTracer<'_> {
         Ok(self.denoised(params)?)
     }
 
+    fn svgf(&mut self, params: &svo_core::SvgfParams) -> Result<Vec<Vec3>, BackendError> {
+        Ok(GpuPathTracer::svgf(self, params)?)
+    }
+
     /// Into a window surface of this device: filtered and tone mapped on the GPU into its
     /// pixels, never read back (only with `screenshot`).
     fn present(

@@ -6,8 +6,8 @@ use crate::device::{GpuDevice, GpuError};
 use crate::scene::GpuScene;
 use crate::window::WindowTarget;
 use crate::{
-    ATROUS_WGSL, COMMON_WGSL, GI_WGSL, TONEMAP_WGSL, TRAVERSE_WGSL, WORKGROUP, buffer_entry, compute_pipeline, shader,
-    source,
+    ATROUS_WGSL, Bind, COMMON_WGSL, GI_WGSL, TONEMAP_WGSL, TRAVERSE_WGSL, WORKGROUP, buffer_layout, compute_pipeline,
+    shader, source,
 };
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
@@ -80,6 +80,11 @@ pub struct GpuPathTracer<'a> {
     atrous: std::cell::OnceCell<AtrousKit>,
     /// The tone-mapping pass, made on the first [`GpuPathTracer::present_into`].
     tonemap: std::cell::OnceCell<TonemapKit>,
+    /// The camera the samples are taken at.
+    basis: svo_scene::CameraBasis,
+    /// The spatiotemporal filter and its history, made on the first [`GpuPathTracer::svgf`],
+    /// kept across restarts.
+    svgf: Option<crate::svgf::SvgfKit>,
 }
 
 /// What the à-trous passes need besides their uniforms: made once per tracer.
@@ -110,18 +115,11 @@ impl AtrousKit {
             usage: wgpu::BufferUsages::STORAGE,
             mapped_at_creation: false,
         });
-        use wgpu::BufferBindingType as B;
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("atrous"),
-            entries: &[
-                buffer_entry(0, B::Uniform),
-                buffer_entry(1, B::Storage { read_only: true }),
-                buffer_entry(2, B::Storage { read_only: true }),
-                buffer_entry(3, B::Storage { read_only: false }),
-                buffer_entry(4, B::Storage { read_only: false }),
-                buffer_entry(5, B::Storage { read_only: false }),
-            ],
-        });
+        let layout = buffer_layout(
+            device,
+            "atrous",
+            &[Bind::Uniform, Bind::Read, Bind::Read, Bind::ReadWrite, Bind::ReadWrite, Bind::ReadWrite],
+        );
         let module = shader(device, "atrous", ATROUS_WGSL);
         let prepare = compute_pipeline(device, "atrous prepare", &module, &layout, "prepare");
         let filter = compute_pipeline(device, "atrous filter", &module, &layout, "filter_pass");
@@ -180,17 +178,8 @@ impl<'a> GpuPathTracer<'a> {
         };
         let accum = zeroed("accumulation", pixels * 16);
         let feats = zeroed("guides", pixels * 32);
-        use wgpu::BufferBindingType as B;
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("gi"),
-            entries: &[
-                buffer_entry(0, B::Storage { read_only: true }),
-                buffer_entry(1, B::Uniform),
-                buffer_entry(2, B::Storage { read_only: true }),
-                buffer_entry(3, B::Storage { read_only: false }),
-                buffer_entry(4, B::Storage { read_only: false }),
-            ],
-        });
+        let layout =
+            buffer_layout(device, "gi", &[Bind::Read, Bind::Uniform, Bind::Read, Bind::ReadWrite, Bind::ReadWrite]);
         let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("gi"),
             layout: &layout,
@@ -218,6 +207,8 @@ impl<'a> GpuPathTracer<'a> {
             spp: 0,
             atrous: std::cell::OnceCell::new(),
             tonemap: std::cell::OnceCell::new(),
+            basis,
+            svgf: None,
         })
     }
 
@@ -227,6 +218,7 @@ impl<'a> GpuPathTracer<'a> {
         let basis =
             camera.basis(self.params.frame.width, self.params.frame.height).map_err(svo_core::RenderError::from)?;
         self.params.frame.set_camera(&basis);
+        self.basis = basis;
         self.params.seed = fold_seed(seed);
         let mut enc =
             self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gi restart") });
@@ -274,7 +266,31 @@ impl<'a> GpuPathTracer<'a> {
         self.spp += 1;
     }
 
-    fn read(&self, buf: &wgpu::Buffer) -> Result<Vec<[f32; 4]>, GpuError> {
+    /// The spatiotemporal filter (SVGF) of the image so far, as GPU passes: history from the
+    /// previous call's frame where the camera changed (a restart), the tracer's own samples
+    /// added up where it did not.
+    pub fn svgf(&mut self, p: &svo_core::SvgfParams) -> Result<Vec<Vec3>, GpuError> {
+        let pixels = u64::from(self.width()) * u64::from(self.height());
+        let mut kit = self.svgf.take().unwrap_or_else(|| crate::svgf::SvgfKit::new(&self.gpu.device, pixels));
+        let basis = self.basis;
+        let out = kit.run(self, &basis, p).and_then(|buf| crate::svgf::radiance_of(self, buf));
+        self.svgf = Some(kit);
+        out
+    }
+
+    pub(crate) fn gpu(&self) -> &GpuDevice {
+        self.gpu
+    }
+
+    pub(crate) fn accum(&self) -> &wgpu::Buffer {
+        &self.accum
+    }
+
+    pub(crate) fn feats(&self) -> &wgpu::Buffer {
+        &self.feats
+    }
+
+    pub(crate) fn read(&self, buf: &wgpu::Buffer) -> Result<Vec<[f32; 4]>, GpuError> {
         let device = &self.gpu.device;
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("gi readback"),
@@ -451,15 +467,7 @@ struct TonemapKit {
 
 impl TonemapKit {
     fn new(device: &wgpu::Device, pixels: u64) -> Self {
-        use wgpu::BufferBindingType as B;
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("tonemap"),
-            entries: &[
-                buffer_entry(0, B::Uniform),
-                buffer_entry(1, B::Storage { read_only: true }),
-                buffer_entry(2, B::Storage { read_only: false }),
-            ],
-        });
+        let layout = buffer_layout(device, "tonemap", &[Bind::Uniform, Bind::Read, Bind::ReadWrite]);
         let module = shader(device, "tonemap", &tonemap_body());
         let pipeline = compute_pipeline(device, "tonemap", &module, &layout, "tonemap");
         let pixels = device.create_buffer(&wgpu::BufferDescriptor {

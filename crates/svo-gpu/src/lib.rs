@@ -9,8 +9,8 @@
 //!   `depth`, `albedo`, `mask`, `steps`) as one compute pass, with GPU time from timestamp
 //!   queries where the adapter has them, reported apart from upload and readback.
 //! - [`GpuScene`]: a scene uploaded once (octree and material tables) for many frames.
-//! - [`GpuPathTracer`]: `--mode gi` on the GPU, progressive, with the à-trous denoiser as GPU
-//!   passes.
+//! - [`GpuPathTracer`]: `--mode gi` on the GPU, progressive, with the à-trous denoiser and the
+//!   spatiotemporal filter (SVGF, `svgf.rs`) as GPU passes.
 //! - [`WindowTarget`]: a window surface that shows frames and reads back what it showed.
 //! - Shaders: `shaders/traverse.wgsl` repeats `svo::traverse` step for step; `shaders/render.wgsl`
 //!   the shading of `svo-cpu`'s `shade` module; both read the packed format's constants from
@@ -21,6 +21,7 @@ mod device;
 mod gi;
 mod render;
 mod scene;
+mod svgf;
 mod window;
 
 pub use device::{AdapterSummary, GpuDevice, GpuError, list_adapters};
@@ -45,6 +46,8 @@ pub const CONE_WGSL: &str = include_str!("../shaders/cone.wgsl");
 pub const GI_WGSL: &str = include_str!("../shaders/gi.wgsl");
 /// The à-trous denoiser passes.
 pub const ATROUS_WGSL: &str = include_str!("../shaders/atrous.wgsl");
+/// The spatiotemporal filter's passes.
+pub const SVGF_WGSL: &str = include_str!("../shaders/svgf.wgsl");
 /// The path tracer's tone-mapping pass (for the viewer).
 pub const TONEMAP_WGSL: &str = include_str!("../shaders/tonemap.wgsl");
 
@@ -52,14 +55,35 @@ pub const TONEMAP_WGSL: &str = include_str!("../shaders/tonemap.wgsl");
 /// constants).
 pub const WORKGROUP: (u32, u32) = (8, 8);
 
-/// A compute-stage buffer binding of a bind group layout.
-pub(crate) fn buffer_entry(binding: u32, ty: wgpu::BufferBindingType) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
-        count: None,
-    }
+/// How a compute pass binds one buffer (see [`buffer_layout`]).
+#[derive(Clone, Copy)]
+pub(crate) enum Bind {
+    Uniform,
+    Read,
+    ReadWrite,
+}
+
+/// A bind group layout of compute-stage buffers, binding `i` bound as `kinds[i]`.
+pub(crate) fn buffer_layout(device: &wgpu::Device, label: &str, kinds: &[Bind]) -> wgpu::BindGroupLayout {
+    let entries: Vec<_> = kinds
+        .iter()
+        .enumerate()
+        .map(|(binding, kind)| wgpu::BindGroupLayoutEntry {
+            binding: binding as u32,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: match kind {
+                    Bind::Uniform => wgpu::BufferBindingType::Uniform,
+                    Bind::Read => wgpu::BufferBindingType::Storage { read_only: true },
+                    Bind::ReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
+                },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        })
+        .collect();
+    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries: &entries })
 }
 
 /// A shader's full source: the format constants, the workgroup size as constants, then `body`.
@@ -141,6 +165,7 @@ mod tests {
         validate(&render_shader_source());
         validate(&gi_shader_source());
         validate(&atrous_shader_source());
+        validate(&source(SVGF_WGSL));
         validate(&tonemap_shader_source());
         validate(&format!("{CONTRACT_WGSL}\n{BLIT_WGSL}"));
     }

@@ -3,13 +3,12 @@
 use crate::device::{GpuDevice, GpuError};
 use crate::scene::GpuScene;
 use crate::window::WindowTarget;
-use crate::{WORKGROUP, buffer_entry, compute_pipeline, render_body, shader};
+use crate::{Bind, WORKGROUP, buffer_layout, compute_pipeline, render_body, shader};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
 use svo_core::contract::FrameConstants;
 use svo_core::{Frame, FrameStats, RenderOptions, depth_range, steps_scale};
 use svo_scene::{Camera, Scene};
-use wgpu::BufferBindingType as B;
 use wgpu::util::DeviceExt;
 
 /// The shader's `Params` uniform (std140: each vec3 padded by the scalar after it; 144 bytes).
@@ -56,17 +55,11 @@ impl GpuRenderer {
         let device = &gpu.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = shader(device, "svoray render", &render_body());
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("svoray render"),
-            entries: &[
-                buffer_entry(0, B::Storage { read_only: true }),
-                buffer_entry(1, B::Uniform),
-                buffer_entry(2, B::Storage { read_only: true }),
-                buffer_entry(3, B::Storage { read_only: false }),
-                buffer_entry(4, B::Storage { read_only: false }),
-                buffer_entry(5, B::Storage { read_only: true }),
-            ],
-        });
+        let layout = buffer_layout(
+            device,
+            "svoray render",
+            &[Bind::Read, Bind::Uniform, Bind::Read, Bind::ReadWrite, Bind::ReadWrite, Bind::Read],
+        );
         let pipeline = compute_pipeline(device, "svoray render", &module, &layout, "main");
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason: e.to_string() });

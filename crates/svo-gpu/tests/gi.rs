@@ -1,10 +1,10 @@
 //! The GPU path tracer against the CPU one: mean radiance per image region within statistical
-//! error, and the GPU à-trous passes against the CPU filter on the same input.
+//! error, and the GPU à-trous and SVGF passes against the CPU filters on the same input.
 
 use svo::glam::Vec3;
 use svo_core::color::luminance;
-use svo_core::{AtrousParams, GiSettings};
-use svo_cpu::denoise::atrous;
+use svo_core::{AtrousParams, GiSettings, SvgfParams};
+use svo_cpu::denoise::{Svgf, atrous};
 use svo_cpu::gi::PathTracer;
 use svo_gpu::{GpuDevice, GpuPathTracer, GpuScene};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
@@ -95,6 +95,46 @@ fn gpu_atrous_matches_the_cpu_filter() {
     eprintln!("GPU vs CPU à-trous: mean difference {diff:.2e}; the filter changes pixels by {change:.2e} on average");
     assert!(change > 0.01, "the filter does something");
     assert!(diff < 0.01 * change, "GPU and CPU filters differ by {diff}");
+}
+
+/// The GPU's spatiotemporal filter against the CPU's on the same frames (the GPU tracer's,
+/// read back): a camera turning for four frames at 1 spp, then standing for three more
+/// samples. Both keep their own history; they agree to a small fraction of what they change.
+#[test]
+fn gpu_svgf_matches_the_cpu_filter() {
+    let Some(g) = gpu() else { return };
+    let (scene, cam0) = materials_room();
+    let (w, h) = (64, 48);
+    let up = GpuScene::upload(&g, &scene).unwrap();
+    let mut gt = GpuPathTracer::new(&g, &up, &cam0, w, h, GiSettings::default()).unwrap();
+    let p = SvgfParams::default();
+    let mut cpu = Svgf::new(w, h, p);
+    let mut cam = cam0;
+    for k in 0..7u32 {
+        if k < 4 {
+            let q = svo::glam::Quat::from_rotation_z((k as f32).to_radians());
+            cam = Camera { eye: cam0.target + q * (cam0.eye - cam0.target), ..cam0 };
+            if k > 0 {
+                gt.restart(&cam, u64::from(k) + 1).unwrap();
+            }
+        }
+        gt.add_sample();
+        let on_gpu = gt.svgf(&p).unwrap();
+        let (noisy, f) = (gt.radiance().unwrap(), gt.features().unwrap());
+        let (on_cpu, stats) = cpu.filter(&cam.basis(w, h).unwrap(), &noisy, &f, gt.spp());
+        let mean = |a: &[Vec3], b: &[Vec3]| {
+            a.iter().zip(b).map(|(x, y)| (*x - *y).abs().max_element()).sum::<f32>() / a.len() as f32
+        };
+        let (diff, change) = (mean(&on_gpu, &on_cpu), mean(&noisy, &on_cpu));
+        eprintln!(
+            "frame {k}, {} spp: GPU vs CPU svgf {diff:.2e}, the filter changes pixels by {change:.2e}; history on {} of {} pixels",
+            gt.spp(),
+            stats.history_pixels,
+            stats.surface_pixels
+        );
+        assert!(change > 0.01, "the filter does something");
+        assert!(diff < 0.01 * change, "frame {k}: GPU and CPU filters differ by {diff}");
+    }
 }
 
 /// Restarting from another camera gives exactly what a new tracer from that camera gives.

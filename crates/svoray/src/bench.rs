@@ -78,20 +78,18 @@ fn time_frames(
     let mut gpu_ms = Vec::new();
     let mut rays = 0.0;
     let mut tracer: Option<Box<dyn Progressive>> = None;
-    let mut svgf =
-        (config.denoiser == Denoiser::Svgf).then(|| svo_cpu::denoise::Svgf::new(w, h, svo_core::SvgfParams::default()));
+    let moving = config.denoiser == Denoiser::Svgf;
     let mut detail = String::new();
     for i in 0..=frames {
         // With svgf the camera turns half a degree a frame about the point looked at, so that
         // every frame reprojects its history (as in the viewer while it moves).
         let turned;
-        let cam = match svgf {
-            Some(_) => {
-                let turn = glam::Quat::from_axis_angle(cam.up.normalize(), (0.5 * i as f32).to_radians());
-                turned = Camera { eye: cam.target + turn * (cam.eye - cam.target), ..*cam };
-                &turned
-            }
-            None => cam,
+        let cam = if moving {
+            let turn = glam::Quat::from_axis_angle(cam.up.normalize(), (0.5 * i as f32).to_radians());
+            turned = Camera { eye: cam.target + turn * (cam.eye - cam.target), ..*cam };
+            &turned
+        } else {
+            cam
         };
         let start = Instant::now();
         let frame_rays = match config.technique {
@@ -120,7 +118,7 @@ fn time_frames(
                     ),
                 };
                 t.add_sample().map_err(boxed)?;
-                drop(crate::render::filtered(&**t, config.denoiser, svgf.as_mut(), cam)?);
+                drop(crate::render::filtered(&mut **t, config.denoiser, &svo_core::SvgfParams::default())?);
                 // The CPU counts every ray; on the GPU, one path per pixel.
                 t.rays().map_or(f64::from(w) * f64::from(h), |r| r as f64)
             }

@@ -4,13 +4,12 @@ use crate::backend::Device;
 use crate::cli::{GiArgs, RenderArgs};
 use crate::config::Config;
 use crate::output::{check_output, write_frame};
-use anyhow::{Context, Result};
+use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 use std::time::Instant;
 use svo_core::{Backend, Denoiser, Frame, Progressive, SvgfParams, Technique};
 use svo_cpu::CpuBackend;
-use svo_cpu::denoise::Svgf;
 use svo_scene::{Camera, Orbit};
 
 /// Runs `svoray render`.
@@ -157,8 +156,7 @@ fn gi(backend: &dyn Backend, config: &Config, g: &GiArgs) -> Result<Frame> {
         ),
     }
     let t_denoise = Instant::now();
-    let mut svgf = (config.denoiser == Denoiser::Svgf).then(|| Svgf::new(w, h, svgf_params(g)));
-    let radiance = filtered(&*tracer, config.denoiser, svgf.as_mut(), cam)?;
+    let radiance = filtered(&mut *tracer, config.denoiser, &svgf_params(g))?;
     if config.denoiser != Denoiser::None {
         println!("denoised ({}) in {:.1} ms", config.denoiser.name(), t_denoise.elapsed().as_secs_f64() * 1e3);
     }
@@ -167,14 +165,8 @@ fn gi(backend: &dyn Backend, config: &Config, g: &GiArgs) -> Result<Frame> {
     Ok(Frame::from_radiance(w, h, &radiance, linear))
 }
 
-/// The tracer's image through `denoiser`; `svgf` is the spatiotemporal filter's state when that
-/// is the denoiser (the tracer's samples were taken at `camera`).
-pub fn filtered(
-    tracer: &dyn Progressive,
-    denoiser: Denoiser,
-    svgf: Option<&mut Svgf>,
-    camera: &Camera,
-) -> Result<Vec<glam::Vec3>> {
+/// The tracer's image through `denoiser` (SVGF with `svgf`, keeping its history in the tracer).
+pub fn filtered(tracer: &mut dyn Progressive, denoiser: Denoiser, svgf: &SvgfParams) -> Result<Vec<glam::Vec3>> {
     let boxed = anyhow::Error::from_boxed;
     let (w, h) = tracer.size();
     Ok(match denoiser {
@@ -184,15 +176,7 @@ pub fn filtered(
             let (r, f) = (tracer.radiance().map_err(boxed)?, tracer.features().map_err(boxed)?);
             svo_cpu::denoise(Denoiser::Oidn, &r, &f, w, h)?
         }
-        Denoiser::Svgf => {
-            let svgf = svgf.context("internal: svgf without its state")?;
-            let (r, f) = (tracer.radiance().map_err(boxed)?, tracer.features().map_err(boxed)?);
-            let (out, stats) = svgf.filter(&camera.basis(w, h)?, &r, &f, tracer.spp());
-            if std::env::var_os("SVORAY_SVGF_TIMES").is_some() {
-                eprintln!("svgf: {stats:?}");
-            }
-            out
-        }
+        Denoiser::Svgf => tracer.svgf(svgf).map_err(boxed)?,
     })
 }
 
@@ -231,7 +215,7 @@ fn orbit(backend: &dyn Backend, config: &Config, args: &RenderArgs, frames: u32,
         anyhow::bail!("--denoise svgf filters path-traced frames: use it with --mode gi");
     }
     let mut tracer: Option<Box<dyn Progressive + '_>> = None;
-    let mut svgf = (config.denoiser == Denoiser::Svgf).then(|| Svgf::new(w, h, svgf_params(&args.gi)));
+    let params = svgf_params(&args.gi);
     let (mut trace_s, mut filter_s) = (0.0, 0.0);
     let bar = ProgressBar::new(u64::from(frames));
     bar.set_style(ProgressStyle::with_template(
@@ -256,7 +240,7 @@ fn orbit(backend: &dyn Backend, config: &Config, args: &RenderArgs, frames: u32,
                 t.add_sample().map_err(boxed)?;
             }
             let t1 = Instant::now();
-            let radiance = filtered(&**t, config.denoiser, svgf.as_mut(), &cam)?;
+            let radiance = filtered(&mut **t, config.denoiser, &params)?;
             trace_s += (t1 - t0).as_secs_f64();
             filter_s += t1.elapsed().as_secs_f64();
             let scale = args.gi.exposure.exp2();

@@ -23,7 +23,6 @@ use svo_core::{
     Uploaded,
 };
 use svo_core::{Mode, Sky};
-use svo_cpu::denoise::Svgf;
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
 use winit::application::ApplicationHandler;
 use winit::dpi::PhysicalSize;
@@ -106,10 +105,8 @@ struct Viewer<'b> {
     cam: CameraState,
     mode: Technique,
     denoise: bool,
-    /// Whether gi shows the spatiotemporal filter (key T).
+    /// Whether gi shows the spatiotemporal filter (key T); its history lives in the tracer.
     temporal: bool,
-    /// Its state, for the screen's size.
-    svgf: Option<Svgf>,
     /// Exposure of gi in stops (keys - and =).
     exposure: f32,
     /// Degrees of yaw the orbit turns every frame (`--spin`).
@@ -229,11 +226,7 @@ impl Viewer<'_> {
                     // Through pixels: filtered here, scaled by the exposure, tone mapped.
                     let t1 = Instant::now();
                     let radiance = if self.temporal {
-                        let svgf = match &mut self.svgf {
-                            Some(s) if s.size() == size => s,
-                            stale => stale.insert(Svgf::new(size.0, size.1, SvgfParams::default())),
-                        };
-                        crate::render::filtered(&**t, Denoiser::Svgf, Some(svgf), &cam)?
+                        t.svgf(&SvgfParams::default()).map_err(boxed)?
                     } else if self.denoise {
                         t.atrous(&atrous).map_err(boxed)?
                     } else {
@@ -301,10 +294,9 @@ impl Viewer<'_> {
                 // The sun turns about the vertical; gi starts again under the new sun, vct
                 // injects its light again.
                 self.sun_turn += if code == KeyCode::BracketLeft { -10.0 } else { 10.0 };
+                // A new tracer: the spatiotemporal filter's history goes with the old one (the
+                // lighting changed).
                 self.tracer = None;
-                if let Some(s) = &mut self.svgf {
-                    s.relit();
-                }
                 self.invalidate();
             }
             KeyCode::KeyR => self.invalidate(),
@@ -420,7 +412,6 @@ impl App<'_> {
             mode,
             denoise: self.config.denoiser == Denoiser::Atrous,
             temporal: self.temporal,
-            svgf: None,
             exposure: 0.0,
             spin: self.spin,
             split: None,

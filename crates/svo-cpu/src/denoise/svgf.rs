@@ -27,6 +27,9 @@
 //! Unlike Schied et al., the history is the integrated colour before the spatial filter, not
 //! the output of its first pass: that is what makes the still image converge to the
 //! accumulated one.
+//!
+//! `svo-gpu`'s `shaders/svgf.wgsl` runs the same passes on the GPU tracer's buffers (a test
+//! compares the two); each backend's `Progressive::svgf` keeps the history with its tracer.
 
 use super::atrous::{Guides, Layout, PAD, Plane, Signal, Stops, exp_neg, pass};
 use glam::Vec3;
@@ -88,7 +91,6 @@ pub struct Svgf {
     found: (usize, usize),
     last: Option<Last>,
     last_spp: u32,
-    relit: bool,
     /// The spatial filter's planes, made once.
     work: Option<Work>,
 }
@@ -111,9 +113,13 @@ impl Svgf {
             found: (0, 0),
             last: None,
             last_spp: 0,
-            relit: false,
             work: None,
         }
+    }
+
+    /// Its settings.
+    pub fn params(&self) -> &SvgfParams {
+        &self.params
     }
 
     /// The image size it filters.
@@ -131,12 +137,6 @@ impl Svgf {
     pub fn reset(&mut self) {
         self.last = None;
         self.last_spp = 0;
-    }
-
-    /// The lighting changed (the sun moved): at the next camera change or restart, history is
-    /// kept for at most `relit_history` frames.
-    pub fn relit(&mut self) {
-        self.relit = true;
     }
 
     /// Filters the tracer's image: `radiance` its mean over `spp` samples taken at camera
@@ -236,12 +236,7 @@ impl Svgf {
     /// The history at each pixel of a new camera, from the last frame.
     fn reproject(&mut self, basis: &CameraBasis, f: &Features) {
         let (w, h) = (self.l.w, self.l.h);
-        let cap = if self.relit {
-            self.params.relit_history
-        } else {
-            (1.0 / self.params.alpha.clamp(1e-3, 1.0) - 1.0).max(0.0)
-        };
-        self.relit = false;
+        let cap = (1.0 / self.params.alpha.clamp(1e-3, 1.0) - 1.0).max(0.0);
         let Some(last) = &self.last else {
             self.base.iter_mut().for_each(|b| *b = Integrated::default());
             self.found = (f.normal.iter().filter(|n| **n != Vec3::ZERO).count(), 0);
