@@ -3,7 +3,7 @@
 // history of the pixels that saw the same face plane, `integrate` weighs it against the
 // tracer's mean, `variance` estimates each pixel's noise, `filter_pass` runs one 3x3
 // variance-guided à-trous pass (steps 1, 2, 4, 8, 16, ping-ponging `a` and `b`), `finish`
-// multiplies the albedo back, and `keep` makes this frame the next one's history.
+// multiplies the albedo back; this frame's `now` is the next one's `hist`.
 
 struct SvgfParams {
     width: u32,
@@ -27,8 +27,9 @@ struct SvgfParams {
 // The tracer's sums: (radiance, luminance²) and (albedo, depth), (normal, plane).
 @group(0) @binding(1) var<storage, read> accum: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> feats: array<vec4<f32>>;
-// Per pixel, 3 vec4: (colour, length), (m1, m2, 0, 0), (normal, plane). `hist` is the last
-// frame's, `now` this frame's; `base` (2 vec4) the history reprojected at the camera change.
+// Per pixel, 3 vec4: (colour, length), (m1, m2, plane, 0), (normal, depth): the guides the
+// filter's taps read sit in one vec4 beside the colour. `hist` is the last frame's, `now` this
+// frame's (the host swaps the two buffers from frame to frame); `base` (2 vec4) the history reprojected at the camera change.
 @group(0) @binding(3) var<storage, read_write> hist: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> base: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read_write> now: array<vec4<f32>>;
@@ -120,12 +121,12 @@ fn reproject(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         let q = u32(qy) * sp.width + u32(qx);
         let h0 = hist[3u * q];
-        let h2 = hist[3u * q + 2u];
-        if dot(h2.xyz, n) < 0.9 || abs(h2.w - plane) > 0.1 || h0.w <= 0.0 {
+        let h1 = hist[3u * q + 1u];
+        if dot(hist[3u * q + 2u].xyz, n) < 0.9 || abs(h1.z - plane) > 0.1 || h0.w <= 0.0 {
             continue;
         }
         c += h0 * wt;
-        m += hist[3u * q + 1u] * wt;
+        m += vec4<f32>(h1.xy, 0.0, 0.0) * wt;
         wsum += wt;
     }
     if wsum < 1e-3 {
@@ -158,8 +159,9 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     let total = b0.w + n;
     let c = (b0.xyz * b0.w + color * n) / total;
     now[3u * i] = vec4<f32>(c, total);
-    now[3u * i + 1u] = vec4<f32>((b1.x * b0.w + m1 * n) / total, (b1.y * b0.w + (m1 * m1 + spread) * n) / total, 0.0, 0.0);
-    now[3u * i + 2u] = vec4<f32>(normal_of(i), plane_of(i));
+    now[3u * i + 1u] =
+        vec4<f32>((b1.x * b0.w + m1 * n) / total, (b1.y * b0.w + (m1 * m1 + spread) * n) / total, plane_of(i), 0.0);
+    now[3u * i + 2u] = vec4<f32>(normal_of(i), depth_of(i));
     a[i] = vec4<f32>(c, 0.0);
 }
 
@@ -174,10 +176,11 @@ fn variance(@builtin(global_invocation_id) gid: vec3<u32>) {
     let p1 = now[3u * i + 1u];
     let own = max(p1.y - p1.x * p1.x, 0.0);
     var spread = own;
-    let np = normal_of(i);
+    let gp = now[3u * i + 2u];
+    let np = gp.xyz;
     if p0.w < sp.min_history && any(np != vec3<f32>(0.0)) {
         // 5x5 around the pixel, on the same surface.
-        let zp = depth_of(i);
+        let zp = gp.w;
         let iz = 1.0 / (sp.sigma_depth * max(zp, 1e-3));
         let isn = 1.0 / (sp.sigma_normal * sp.sigma_normal);
         var s1 = 0.0;
@@ -186,8 +189,9 @@ fn variance(@builtin(global_invocation_id) gid: vec3<u32>) {
         for (var qy = max(i32(gid.y) - 2, 0); qy < min(i32(gid.y) + 3, i32(sp.height)); qy++) {
             for (var qx = max(i32(gid.x) - 2, 0); qx < min(i32(gid.x) + 3, i32(sp.width)); qx++) {
                 let q = u32(qy) * sp.width + u32(qx);
-                let dz = (depth_of(q) - zp) * iz;
-                let dn = normal_of(q) - np;
+                let g = now[3u * q + 2u];
+                let dz = (g.w - zp) * iz;
+                let dn = g.xyz - np;
                 let wt = exp(-(dot(dn, dn) * isn + dz * dz));
                 let m = now[3u * q + 1u];
                 s1 += wt * m.x;
@@ -201,7 +205,11 @@ fn variance(@builtin(global_invocation_id) gid: vec3<u32>) {
     a[i] = vec4<f32>(a[i].xyz, spread / max(p0.w, 1.0));
 }
 
-const K3 = array<f32, 3>(0.25, 0.5, 0.25);
+// The 3x3 B-spline kernel's weight at offset k in -1..=1 (a select: an indexed constant array
+// is slow on some drivers).
+fn k3(k: i32) -> f32 {
+    return select(0.25, 0.5, k == 0);
+}
 
 // One pass from `a` into `b`; the host swaps the two bindings between passes.
 @compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
@@ -224,7 +232,7 @@ fn filter_pass(@builtin(global_invocation_id) gid: vec3<u32>) {
             if qx < 0 || qy < 0 || qx >= i32(sp.width) || qy >= i32(sp.height) {
                 continue;
             }
-            let wt = K3[dx + 1] * K3[dy + 1];
+            let wt = k3(dx) * k3(dy);
             v += wt * a[u32(qy) * sp.width + u32(qx)].w;
             vw += wt;
         }
@@ -232,30 +240,32 @@ fn filter_pass(@builtin(global_invocation_id) gid: vec3<u32>) {
     let iw = 1.0 / (sp.sigma_color * sqrt(max(v / vw, 0.0)) + 1e-6);
     let cp = a[i];
     let lp = luminance(cp.xyz);
-    let np = normal_of(i);
-    let zp = depth_of(i);
+    let gp = now[3u * i + 2u];
+    let np = gp.xyz;
+    let zp = gp.w;
     let iz = 1.0 / (sp.sigma_depth * max(zp, 1e-3));
     let isn = 1.0 / (sp.sigma_normal * sp.sigma_normal);
     let step = i32(sp.step);
     var sum = vec3<f32>(0.0);
     var var_sum = 0.0;
     var wsum = 0.0;
-    for (var ky = 0; ky < 3; ky++) {
-        let qy = y + (ky - 1) * step;
+    for (var ky = -1; ky <= 1; ky++) {
+        let qy = y + ky * step;
         if qy < 0 || qy >= i32(sp.height) {
             continue;
         }
-        for (var kx = 0; kx < 3; kx++) {
-            let qx = x + (kx - 1) * step;
+        for (var kx = -1; kx <= 1; kx++) {
+            let qx = x + kx * step;
             if qx < 0 || qx >= i32(sp.width) {
                 continue;
             }
             let q = u32(qy) * sp.width + u32(qx);
             let cq = a[q];
             let dc = abs(luminance(cq.xyz) - lp) * iw;
-            let dn = normal_of(q) - np;
-            let dz = (depth_of(q) - zp) * iz;
-            let wt = K3[kx] * K3[ky] * exp(-(dc + dot(dn, dn) * isn + dz * dz));
+            let g = now[3u * q + 2u];
+            let dn = g.xyz - np;
+            let dz = (g.w - zp) * iz;
+            let wt = k3(kx) * k3(ky) * exp(-(dc + dot(dn, dn) * isn + dz * dz));
             sum += cq.xyz * wt;
             var_sum += wt * wt * cq.w;
             wsum += wt;
@@ -278,16 +288,4 @@ fn finish(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     b[i] = vec4<f32>(a[i].xyz * max(albedo_of(i), vec3<f32>(1e-3)), 0.0);
-}
-
-@compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
-fn keep(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let ii = pixel(gid);
-    if ii < 0 {
-        return;
-    }
-    let i = u32(ii);
-    for (var k = 0u; k < 3u; k++) {
-        hist[3u * i + k] = now[3u * i + k];
-    }
 }

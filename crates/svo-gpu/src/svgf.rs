@@ -46,10 +46,11 @@ pub(crate) struct SvgfKit {
     variance: wgpu::ComputePipeline,
     filter: wgpu::ComputePipeline,
     finish: wgpu::ComputePipeline,
-    keep: wgpu::ComputePipeline,
-    hist: wgpu::Buffer,
+    /// The integrated frames, this one's and the last one's: `integrated[now]` is written,
+    /// the other one read as history; they trade places each frame.
+    integrated: [wgpu::Buffer; 2],
+    now: usize,
     base: wgpu::Buffer,
-    now: wgpu::Buffer,
     a: wgpu::Buffer,
     b: wgpu::Buffer,
     /// The camera and sample count of the last filtered frame, when there was one.
@@ -88,11 +89,10 @@ impl SvgfKit {
             variance: pipe("variance"),
             filter: pipe("filter_pass"),
             finish: pipe("finish"),
-            keep: pipe("keep"),
             layout,
-            hist: buf("svgf history", 3),
+            integrated: [buf("svgf integrated 0", 3), buf("svgf integrated 1", 3)],
+            now: 0,
             base: buf("svgf reprojected history", 2),
-            now: buf("svgf integrated", 3),
             a: buf("svgf a", 1),
             b: buf("svgf b", 1),
             last: None,
@@ -136,7 +136,8 @@ impl SvgfKit {
                 usage: wgpu::BufferUsages::UNIFORM,
             });
             let (a, b) = if swapped { (&self.b, &self.a) } else { (&self.a, &self.b) };
-            let buffers = [tracer.accum(), tracer.feats(), &self.hist, &self.base, &self.now, a, b];
+            let (hist, now) = (&self.integrated[1 - self.now], &self.integrated[self.now]);
+            let buffers = [tracer.accum(), tracer.feats(), hist, &self.base, now, a, b];
             let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: ubuf.as_entire_binding() }];
             for (k, buf) in buffers.iter().enumerate() {
                 entries.push(wgpu::BindGroupEntry { binding: k as u32 + 1, resource: buf.as_entire_binding() });
@@ -172,8 +173,8 @@ impl SvgfKit {
         // The last output is in the second buffer after an odd number of passes.
         let last_in_b = passes % 2 == 1;
         dispatch(&mut enc, &self.finish, &bind(0, last_in_b));
-        dispatch(&mut enc, &self.keep, &plain);
         gpu.queue.submit([enc.finish()]);
+        self.now = 1 - self.now;
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason: e.to_string() });
         }

@@ -24,22 +24,27 @@ struct Timing {
     rays: f64,
     /// The GPU pass alone (timestamp queries), median, where measured.
     gpu_ms: Option<f64>,
+    /// For gi: the median time from the traced sample to the image in memory (the denoiser and
+    /// the readback; with `--denoise none` the readback alone).
+    filter_ms: Option<f64>,
     /// What the backend said of the last frame (the CPU: which batch kernel ran).
     detail: String,
 }
 
-fn summarize(mut ms: Vec<f64>, rays: f64, gpu: Vec<f64>) -> Timing {
-    ms.sort_by(f64::total_cmp);
-    let median =
-        |v: &[f64]| if v.len() % 2 == 1 { v[v.len() / 2] } else { (v[v.len() / 2 - 1] + v[v.len() / 2]) / 2.0 };
-    let mut gpu = gpu;
-    gpu.sort_by(f64::total_cmp);
+/// The median of `v` (not empty).
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.len() % 2 == 1 { v[v.len() / 2] } else { (v[v.len() / 2 - 1] + v[v.len() / 2]) / 2.0 }
+}
+
+fn summarize(mut ms: Vec<f64>, rays: f64, mut gpu: Vec<f64>, mut filter: Vec<f64>) -> Timing {
     Timing {
-        median_ms: median(&ms),
+        median_ms: median(&mut ms),
         min_ms: ms[0],
         max_ms: ms[ms.len() - 1],
         rays,
-        gpu_ms: (!gpu.is_empty()).then(|| median(&gpu)),
+        gpu_ms: (!gpu.is_empty()).then(|| median(&mut gpu)),
+        filter_ms: (!filter.is_empty()).then(|| median(&mut filter)),
         detail: String::new(),
     }
 }
@@ -76,6 +81,7 @@ fn time_frames(
     let boxed = anyhow::Error::from_boxed;
     let mut ms = Vec::new();
     let mut gpu_ms = Vec::new();
+    let mut filter_ms = Vec::new();
     let mut rays = 0.0;
     let mut tracer: Option<Box<dyn Progressive>> = None;
     let moving = config.denoiser == Denoiser::Svgf;
@@ -118,7 +124,11 @@ fn time_frames(
                     ),
                 };
                 t.add_sample().map_err(boxed)?;
+                let traced = Instant::now();
                 drop(crate::render::filtered(&mut **t, config.denoiser, &svo_core::SvgfParams::default())?);
+                if i > 0 {
+                    filter_ms.push(traced.elapsed().as_secs_f64() * 1e3);
+                }
                 // The CPU counts every ray; on the GPU, one path per pixel.
                 t.rays().map_or(f64::from(w) * f64::from(h), |r| r as f64)
             }
@@ -128,7 +138,7 @@ fn time_frames(
             rays = frame_rays;
         }
     }
-    Ok(Timing { detail, ..summarize(ms, rays, gpu_ms) })
+    Ok(Timing { detail, ..summarize(ms, rays, gpu_ms, filter_ms) })
 }
 
 /// Runs `svoray bench`.
@@ -166,6 +176,7 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshA
             "min_ms": t.min_ms,
             "max_ms": t.max_ms,
             "gpu_pass_ms": t.gpu_ms,
+            "filter_ms": t.filter_ms,
             "mrays_per_s": mrays,
             "build_ms": build_ms,
             "voxels": stats.voxels,
@@ -185,6 +196,9 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshA
             mrays,
             t.gpu_ms.map_or(String::new(), |g| format!("; GPU pass {g:.2} ms"))
         );
+        if let Some(f) = t.filter_ms {
+            println!("of which {f:.2} ms median after the sample was traced: the denoiser and the readback");
+        }
         if !t.detail.is_empty() && backend.is_cpu() {
             println!("{}", t.detail);
         }

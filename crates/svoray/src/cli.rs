@@ -136,7 +136,8 @@ pub struct BenchArgs {
     /// What to time: a single-hit mode (primary, shaded, ...) or gi (1 spp a frame).
     #[arg(long, default_value = "primary", value_parser = parse_mode)]
     pub mode: svo_core::Technique,
-    /// With --mode gi: the denoiser run on each frame (none, atrous, oidn).
+    /// With --mode gi: the denoiser run on each frame (none, atrous, oidn, or svgf, which turns
+    /// the camera half a degree a frame so that every frame reprojects its history).
     #[arg(long, default_value = "none", value_parser = parse_denoiser)]
     pub denoise: svo_core::Denoiser,
     /// Image size, WIDTHxHEIGHT.
