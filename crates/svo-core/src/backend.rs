@@ -144,6 +144,9 @@ pub trait Screen: Any {
     fn resize(&mut self, width: u32, height: u32);
     /// Shows an RGB8 frame of the screen's size; with `screenshot`, returns the pixels shown.
     fn show(&mut self, rgb: &[u8], screenshot: bool) -> Result<Option<Vec<u8>>, BackendError>;
+    /// The text drawn over every frame shown from now on (none when empty), laid out at
+    /// `pixels_per_point` (the window's scale factor). Screenshots are of the frame beneath it.
+    fn set_overlay(&mut self, lines: &[String], pixels_per_point: f32);
     /// The screen as `Any`, for a backend to recognise its own kind of screen.
     fn as_any_mut(&mut self) -> &mut dyn Any;
 }

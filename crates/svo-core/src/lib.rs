@@ -17,6 +17,7 @@
 //!
 //! - [`Backend`], [`Uploaded`], [`Progressive`]: what both renderers implement, so that the
 //!   command line and the bench choose one once and drive it the same way.
+//! - [`overlay`]: the viewer's on-screen text, laid out once for the GPU and the CPU screen.
 //!
 //! Data flows one way: scene source (`svo-scene`) → octree (`svo`) → renderer → [`Frame`].
 
@@ -26,6 +27,7 @@ pub mod contract;
 mod frame;
 mod light;
 mod options;
+pub mod overlay;
 mod technique;
 
 pub use backend::{Backend, BackendError, Progressive, Rendered, Screen, Uploaded, draw_as_pixels, present_as_pixels};

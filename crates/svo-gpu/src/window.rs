@@ -25,6 +25,11 @@ pub struct WindowTarget {
     layout: wgpu::BindGroupLayout,
     pipeline: wgpu::RenderPipeline,
     copy_src: bool,
+    /// The text over each frame (none when empty), its layout, and egui's renderer for it
+    /// (made with the first text).
+    lines: Vec<String>,
+    pixels_per_point: f32,
+    overlay: Option<(svo_core::overlay::Overlay, egui_wgpu::Renderer)>,
 }
 
 impl WindowTarget {
@@ -104,7 +109,17 @@ impl WindowTarget {
             multiview_mask: None,
             cache: None,
         });
-        Ok(WindowTarget { gpu: gpu.clone(), surface, config, layout, pipeline, copy_src })
+        Ok(WindowTarget {
+            gpu: gpu.clone(),
+            surface,
+            config,
+            layout,
+            pipeline,
+            copy_src,
+            lines: Vec::new(),
+            pixels_per_point: 1.0,
+            overlay: None,
+        })
     }
 
     /// The surface's size.
@@ -230,7 +245,44 @@ impl WindowTarget {
             );
             buf
         });
-        gpu.queue.submit([enc.finish()]);
+        // The overlay goes on after the screenshot's copy: screenshots are of the frame.
+        let mut buffers = Vec::new();
+        if !self.lines.is_empty() {
+            let format = self.config.format;
+            let (layout, renderer) = self.overlay.get_or_insert_with(|| {
+                (svo_core::overlay::Overlay::new(), egui_wgpu::Renderer::new(device, format, Default::default()))
+            });
+            let painted = layout.paint(&self.lines, (w, h), self.pixels_per_point);
+            for (id, deltas) in &painted.textures.set {
+                for delta in deltas {
+                    renderer.update_texture(device, &gpu.queue, *id, delta);
+                }
+            }
+            let screen =
+                egui_wgpu::ScreenDescriptor { size_in_pixels: [w, h], pixels_per_point: painted.pixels_per_point };
+            buffers = renderer.update_buffers(device, &gpu.queue, &mut enc, &painted.primitives, &screen);
+            {
+                let pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("overlay"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: &view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations { load: wgpu::LoadOp::Load, store: wgpu::StoreOp::Store },
+                    })],
+                    depth_stencil_attachment: None,
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                renderer.render(&mut pass.forget_lifetime(), &painted.primitives, &screen);
+            }
+            for id in &painted.textures.free {
+                renderer.free_texture(id);
+            }
+        }
+        buffers.push(enc.finish());
+        gpu.queue.submit(buffers);
         let shot = match readback {
             None if screenshot => return Err(err("this surface cannot be read back (no COPY_SRC)".into())),
             None => None,
@@ -267,6 +319,11 @@ impl svo_core::Screen for WindowTarget {
 
     fn show(&mut self, rgb: &[u8], screenshot: bool) -> Result<Option<Vec<u8>>, svo_core::BackendError> {
         Ok(self.present(rgb, screenshot)?)
+    }
+
+    fn set_overlay(&mut self, lines: &[String], pixels_per_point: f32) {
+        self.lines = lines.to_vec();
+        self.pixels_per_point = pixels_per_point;
     }
 
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any {

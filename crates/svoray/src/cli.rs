@@ -191,6 +191,10 @@ pub struct ViewArgs {
     /// toggles).
     #[arg(long)]
     pub no_temporal: bool,
+    /// Start without the on-screen overlay (frame times, samples, mode, adapter; key H
+    /// toggles). The title says the same.
+    #[arg(long)]
+    pub no_overlay: bool,
     /// Turn the orbit by this many degrees of yaw every frame (a moving camera without a
     /// mouse: demos, tests).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = parse_orbit_step)]

@@ -109,6 +109,8 @@ struct Viewer<'b> {
     temporal: bool,
     /// Exposure of gi in stops (keys - and =).
     exposure: f32,
+    /// Whether the on-screen overlay shows (key H).
+    overlay: bool,
     /// Degrees of yaw the orbit turns every frame (`--spin`).
     spin: f32,
     /// The last gi frame's time in trace, filter and present, ms.
@@ -251,32 +253,58 @@ impl Viewer<'_> {
         self.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         self.times.push(self.frame_ms);
         self.frames += 1;
-        let spp = match (self.tracer.as_ref().map(|t| t.spp()), self.mode) {
-            (Some(n), Technique::PathTrace) => format!(" — {n} spp"),
-            _ => String::new(),
-        };
+        let (title, lines) = self.status();
+        self.window.set_title(&title);
+        let shown: &[String] = if self.overlay { &lines } else { &[] };
+        self.screen.set_overlay(shown, self.window.scale_factor() as f32);
+        Ok(shot)
+    }
+
+    /// What the title and the overlay say of the last frame: the scene, the mode and its
+    /// filter, the frame time (for gi split into trace, filter and present), samples per pixel,
+    /// exposure, the adapter, and any message.
+    fn status(&self) -> (String, Vec<String>) {
         let gi = self.mode == Technique::PathTrace;
+        let spp = self.tracer.as_ref().map(|t| t.spp()).filter(|_| gi);
         let denoise = match (gi, self.temporal, self.denoise) {
             (true, true, _) => " + svgf",
             (true, false, true) => " + à-trous",
             _ => "",
         };
-        let split = match self.split.filter(|_| gi) {
-            Some((t, f, p)) => format!(" (trace {t:.1}, filter {f:.1}, present {p:.1})"),
-            None => String::new(),
-        };
-        let exposure =
-            if gi && self.exposure != 0.0 { format!(" — {:+.1} EV", self.exposure) } else { String::new() };
-        let msg = self.message.as_deref().map_or(String::new(), |m| format!(" — {m}"));
-        self.window.set_title(&format!(
-            "svoray — {} — {}{denoise} — {:.1} ms{split} ({:.0} fps){spp}{exposure} — {}{msg}",
-            self.scene.name,
-            self.mode.name(),
-            self.frame_ms,
-            1e3 / self.frame_ms.max(1e-3),
-            self.backend.label()
-        ));
-        Ok(shot)
+        let split = self.split.filter(|_| gi);
+        let fps = 1e3 / self.frame_ms.max(1e-3);
+        let exposure = (gi && self.exposure != 0.0).then(|| format!("{:+.1} EV", self.exposure));
+        let mut title =
+            format!("svoray — {} — {}{denoise} — {:.1} ms", self.scene.name, self.mode.name(), self.frame_ms);
+        if let Some((t, f, p)) = split {
+            title += &format!(" (trace {t:.1}, filter {f:.1}, present {p:.1})");
+        }
+        title += &format!(" ({fps:.0} fps)");
+        if let Some(n) = spp {
+            title += &format!(" — {n} spp");
+        }
+        if let Some(e) = &exposure {
+            title += &format!(" — {e}");
+        }
+        title += &format!(" — {}", self.backend.label());
+        let mut lines = vec![
+            format!("{} — {}{denoise}", self.scene.name, self.mode.name()),
+            format!("frame   {:7.1} ms  {fps:5.1} fps", self.frame_ms),
+        ];
+        if let Some((t, f, p)) = split {
+            lines.push(format!("trace   {t:7.1} ms"));
+            lines.push(format!("filter  {f:7.1} ms"));
+            lines.push(format!("present {p:7.1} ms"));
+        }
+        if let Some(n) = spp {
+            lines.push(format!("{n} spp{}", exposure.map_or(String::new(), |e| format!(", {e}"))));
+        }
+        lines.push(self.backend.label());
+        if let Some(m) = &self.message {
+            title += &format!(" — {m}");
+            lines.push(m.clone());
+        }
+        (title, lines)
     }
 
     fn key(&mut self, code: KeyCode) {
@@ -288,6 +316,7 @@ impl Viewer<'_> {
         match code {
             KeyCode::KeyN => self.denoise = !self.denoise,
             KeyCode::KeyT => self.temporal = !self.temporal,
+            KeyCode::KeyH => self.overlay = !self.overlay,
             KeyCode::Minus => self.exposure -= 0.5,
             KeyCode::Equal => self.exposure += 0.5,
             KeyCode::BracketLeft | KeyCode::BracketRight => {
@@ -377,6 +406,8 @@ struct App<'b> {
     screenshot: Option<PathBuf>,
     /// Whether gi starts with the spatiotemporal filter (not `--no-temporal`).
     temporal: bool,
+    /// Whether the overlay starts shown (not `--no-overlay`).
+    overlay: bool,
     /// `--spin`.
     spin: f32,
     budget: svo_scene::Budget,
@@ -412,6 +443,7 @@ impl App<'_> {
             mode,
             denoise: self.config.denoiser == Denoiser::Atrous,
             temporal: self.temporal,
+            overlay: self.overlay,
             exposure: 0.0,
             spin: self.spin,
             split: None,
@@ -568,6 +600,7 @@ pub fn run(args: ViewArgs, budget: &svo_scene::Budget, mesh: &crate::cli::MeshAr
         frames,
         screenshot,
         temporal,
+        overlay: !args.no_overlay,
         spin,
         budget: *budget,
         mesh: mesh.clone(),

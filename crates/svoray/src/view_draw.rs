@@ -24,6 +24,10 @@ pub fn open_screen(chosen: &Chosen, window: Arc<Window>) -> Result<Box<dyn Scree
 struct SoftScreen {
     surface: softbuffer::Surface<Arc<Window>, Arc<Window>>,
     size: (u32, u32),
+    /// The overlay's layout and the text it shows (none when empty).
+    overlay: svo_core::overlay::Overlay,
+    lines: Vec<String>,
+    pixels_per_point: f32,
 }
 
 impl SoftScreen {
@@ -33,7 +37,13 @@ impl SoftScreen {
             .map_err(|e| anyhow!("cannot draw into the window on the CPU: {e}"))?;
         let surface = softbuffer::Surface::new(&context, window)
             .map_err(|e| anyhow!("cannot draw into the window on the CPU: {e}"))?;
-        Ok(SoftScreen { surface, size: (size.width.max(1), size.height.max(1)) })
+        Ok(SoftScreen {
+            surface,
+            size: (size.width.max(1), size.height.max(1)),
+            overlay: svo_core::overlay::Overlay::new(),
+            lines: Vec::new(),
+            pixels_per_point: 1.0,
+        })
     }
 }
 
@@ -59,12 +69,27 @@ impl Screen for SoftScreen {
         );
         self.surface.resize(nw, nh).map_err(|e| format!("cannot resize the window's pixels: {e}"))?;
         let mut buffer = self.surface.buffer_mut().map_err(|e| format!("cannot draw into the window: {e}"))?;
-        for (dst, p) in buffer.iter_mut().zip(rgb.chunks_exact(3)) {
+        let with_overlay;
+        let shown = if self.lines.is_empty() {
+            rgb
+        } else {
+            let painted = self.overlay.paint(&self.lines, (w, h), self.pixels_per_point);
+            let mut frame = rgb.to_vec();
+            self.overlay.draw_rgb(&painted, &mut frame, w, h);
+            with_overlay = frame;
+            &with_overlay
+        };
+        for (dst, p) in buffer.iter_mut().zip(shown.chunks_exact(3)) {
             *dst = u32::from(p[0]) << 16 | u32::from(p[1]) << 8 | u32::from(p[2]);
         }
         buffer.present().map_err(|e| format!("cannot show the frame: {e}"))?;
-        // What was shown is exactly these pixels.
+        // What was shown is exactly these pixels, under the overlay.
         Ok(screenshot.then(|| rgb.to_vec()))
+    }
+
+    fn set_overlay(&mut self, lines: &[String], pixels_per_point: f32) {
+        self.lines = lines.to_vec();
+        self.pixels_per_point = pixels_per_point;
     }
 
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
