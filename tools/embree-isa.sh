@@ -11,11 +11,14 @@ embree=${3:-/tmp/embree_voxbench}
 vox=../shared/vox/magicavoxel-models
 tmp=$(mktemp -d)
 "$bin" convert perlin:256 "$tmp/perlin256.vox" >/dev/null
+# The AVX-512 walk only where the CPU has it (SVORAY_SIMD names a kernel the CPU lacks: ignored).
+kernels=(avx2 off)
+if grep -qw avx512f /proc/cpuinfo; then kernels=(avx512 "${kernels[@]}"); fi
 rows=("$vox/monu1.vox:1.6" "$vox/monu1.vox:0.7" "$vox/monu3.vox:0.9" "$vox/menger.vox:0.9" "$tmp/perlin256.vox:1.6" "terrain:512:0.8")
 for r in $(seq "$rounds"); do
   for row in "${rows[@]}"; do
     scene=${row%:*}; dist=${row##*:}; name=$(basename "$scene")
-    for simd in avx512 avx2 off; do
+    for simd in "${kernels[@]}"; do
       ms=$(SVORAY_SIMD=$simd "$bin" bench "$scene" --dist "$dist" --threads 2 --frames 10 --json 2>/dev/null | sed -E 's/.*"median_ms":([0-9.]+).*/\1/')
       echo "$r $name@$dist svoray-$simd $ms"
     done

@@ -101,8 +101,14 @@ impl Kernel {
                 "off" | "scalar" => Kernel::Scalar,
                 "avx2" => Kernel::Avx2,
                 "avx512" => Kernel::Avx512,
-                _ => return None,
+                _ => {
+                    eprintln!("SVORAY_SIMD={wish} names no kernel (off, scalar, avx2, avx512): ignored");
+                    return None;
+                }
             };
+            if !k.runs_here() {
+                eprintln!("SVORAY_SIMD={wish}: this CPU cannot run that kernel: ignored");
+            }
             k.runs_here().then_some(k)
         })
     }
