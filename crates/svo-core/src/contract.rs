@@ -106,6 +106,9 @@ pub const FRAME_FIELDS: [(&str, &str, usize); 16] = [
     ("pad2", "u32", offset_of!(FrameConstants, pad2)),
 ];
 
+/// The storage bindings a scene's cells are split over on the GPU (`cells.wgsl`): a scene may
+/// be this many times the device's largest binding.
+pub const CELL_BINDINGS: u32 = 4;
 /// How far new rays start off a surface, in voxels (shadow rays, scattered rays).
 pub const RAY_EPS: f32 = 1e-3;
 /// Rec. 709 luminance weights of linear RGB.
@@ -153,6 +156,7 @@ pub fn wgsl() -> String {
     for (id, name) in svo_scene::Surface::KINDS.iter().enumerate() {
         out += &format!("const MATERIAL_{name}: u32 = {id}u;\n");
     }
+    out += &format!("const CELL_BINDINGS: u32 = {CELL_BINDINGS}u;\n");
     out += &format!("const RAY_EPS: f32 = {:?};\n", RAY_EPS);
     out += &format!("const SKY_AMBIENT: f32 = {:?};\n", SKY_AMBIENT);
     for (name, v) in [

@@ -1,6 +1,6 @@
 // Voxel cone tracing over svo-light's entries: crates/svo-light/src/lib.rs (Radiance::cone,
 // indirect) and crates/svo-cpu/src/cone.rs (the pixel) on the GPU, step for step. Expects
-// `cells` and `radiance` (six floats per packed cell: radiance, then the opacity along x, y,
+// cells.wgsl and `radiance` (six floats per packed cell: radiance, then the opacity along x, y,
 // z; then the root's entry), `materials`, format.wgsl and traverse.wgsl.
 
 struct ConeEntry {
@@ -26,7 +26,7 @@ fn cone_zero() -> ConeEntry {
 }
 
 fn cone_root() -> ConeEntry {
-    return cone_entry(arrayLength(&cells));
+    return cone_entry(cell_layout.count);
 }
 
 fn octant_at(p: vec3<u32>, b: u32) -> u32 {
@@ -46,7 +46,7 @@ fn cone_lookup(p: vec3<u32>, j: u32, depth: u32) -> ConeEntry {
     var grid = 0u;
     for (var l = 0u; l < depth - 1u - j; l++) {
         let o = octant_at(p, depth - 1u - l);
-        let c = cells[grid * 9u + 1u + o];
+        let c = cell_at(grid * 9u + 1u + o);
         if !is_branch(c) {
             return cone_zero();
         }
@@ -63,7 +63,7 @@ fn cone_pair(p: vec3<u32>, j: u32, depth: u32) -> ConePair {
     var grid = 0u;
     for (var l = 0u; l < depth - 2u - j; l++) {
         let o = octant_at(p, depth - 1u - l);
-        let c = cells[grid * 9u + 1u + o];
+        let c = cell_at(grid * 9u + 1u + o);
         if !is_branch(c) {
             return ConePair(cone_zero(), cone_zero());
         }
@@ -71,7 +71,7 @@ fn cone_pair(p: vec3<u32>, j: u32, depth: u32) -> ConePair {
     }
     let o = octant_at(p, j + 1u);
     let index = grid * 9u + 1u + o;
-    let c = cells[index];
+    let c = cell_at(index);
     var fine = cone_zero();
     if is_branch(c) {
         fine = cone_entry(child_of(grid, o, c) * 9u + 1u + octant_at(p, j));

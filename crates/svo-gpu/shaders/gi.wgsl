@@ -18,15 +18,14 @@ struct GiParams {
     pad2: u32,
 }
 
-@group(0) @binding(0) var<storage, read> cells: array<u32>;
-@group(0) @binding(1) var<uniform> gp: GiParams;
+@group(0) @binding(0) var<uniform> gp: GiParams;
 // Two vec4 per material id: (kind, p0, p1, p2), (emission, 0, 0, 0). Kind 0 diffuse,
 // 1 metal (roughness, metalness), 2 glass (ior, roughness, transparency).
-@group(0) @binding(2) var<storage, read> materials: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read> materials: array<vec4<f32>>;
 // Per pixel: radiance sum (rgb) and squared-luminance sum (a).
-@group(0) @binding(3) var<storage, read_write> accum: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read_write> accum: array<vec4<f32>>;
 // Per pixel, two vec4: albedo sum (rgb) and depth sum (a); normal sum (rgb).
-@group(0) @binding(4) var<storage, read_write> feats: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> feats: array<vec4<f32>>;
 
 const PI: f32 = 3.14159265;
 const MAX_INTERNAL: u32 = 32u;

@@ -9,14 +9,13 @@ struct Params {
     mode: u32,
 }
 
-@group(0) @binding(0) var<storage, read> cells: array<u32>;
-@group(0) @binding(1) var<uniform> params: Params;
+@group(0) @binding(0) var<uniform> params: Params;
 // Two vec4 per material id, as the path tracer reads them: (kind, p0, p1, p2), (emission, ...).
-@group(0) @binding(2) var<storage, read> materials: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read_write> pixels: array<u32>;
-@group(0) @binding(4) var<storage, read_write> linear_out: array<f32>;
+@group(0) @binding(1) var<storage, read> materials: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read_write> pixels: array<u32>;
+@group(0) @binding(3) var<storage, read_write> linear_out: array<f32>;
 // The cone tracer's entries (svo-light): six floats per packed cell, then the root's.
-@group(0) @binding(5) var<storage, read> radiance: array<f32>;
+@group(0) @binding(4) var<storage, read> radiance: array<f32>;
 
 
 fn voxel_rgb(cell: u32) -> vec3<u32> {

@@ -1,7 +1,7 @@
 // Ray traversal of the packed octree in 32-bit fixed point: the same steps, in the same order and
 // with the same float formulas, as crates/svo/src/traverse.rs (setup, descend, stop?, advance,
-// pop). Expects the generated format constants (shaders/generated/format.wgsl) before it, and a
-// binding `cells: array<u32>` holding the packed octree.
+// pop). Expects the generated format constants (shaders/generated/format.wgsl) before it, and
+// cells.wgsl (`cell_at`, the packed octree).
 
 const BIG: f32 = 1e30;
 // The largest f32 below 2^32.
@@ -101,7 +101,7 @@ struct Outcome {
 fn child_of(grid: u32, octant: u32, cell: u32) -> u32 {
     let target_grid = grid + (cell & PAYLOAD_MASK);
     if (cell >> TYPE_SHIFT) == TYPE_FAR {
-        return cells[target_grid * CELLS_PER_GRID + 1u + octant];
+        return cell_at(target_grid * CELLS_PER_GRID + 1u + octant);
     }
     return target_grid;
 }
@@ -140,7 +140,7 @@ fn march(s: Setup, depth: u32, mode: u32, stay: u32) -> Outcome {
             let grid = stack[level];
             let b = 31u - level;
             let octant = (((pos.x >> b) & 1u) | (((pos.y >> b) & 1u) << 1u) | (((pos.z >> b) & 1u) << 2u)) ^ s.mirror;
-            cell = cells[grid * CELLS_PER_GRID + 1u + octant];
+            cell = cell_at(grid * CELLS_PER_GRID + 1u + octant);
             let ty = cell >> TYPE_SHIFT;
             if ty != TYPE_BRANCH && ty != TYPE_FAR {
                 break;

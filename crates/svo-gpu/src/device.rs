@@ -29,9 +29,9 @@ pub enum GpuError {
         /// Why.
         reason: String,
     },
-    /// The scene does not fit one storage binding.
+    /// The scene does not fit the storage bindings the device has for it.
     #[error(
-        "the packed octree is {bytes} bytes, more than this adapter's largest storage binding ({limit} bytes) on {adapter}"
+        "the scene needs {bytes} bytes of storage, more than {limit} bytes this adapter can bind for it ({adapter})"
     )]
     TooLarge {
         /// Buffer size.
@@ -118,6 +118,11 @@ pub struct GpuDevice {
     pub summary: AdapterSummary,
     /// Whether timestamp queries are enabled.
     pub timestamps: bool,
+    /// The layout of a scene's cells (bind group 1 of the passes that trace: `cells.wgsl`).
+    pub(crate) cells_layout: wgpu::BindGroupLayout,
+    /// A smaller largest storage binding than the device's, when set
+    /// ([`GpuDevice::with_binding_limit`]).
+    binding_limit: Option<u64>,
 }
 
 impl GpuDevice {
@@ -161,7 +166,10 @@ impl GpuDevice {
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device { adapter: summary.name.clone(), reason: e.to_string() })?;
-        Ok(GpuDevice { instance: inst, adapter, device, queue, summary, timestamps })
+        let mut kinds = vec![crate::Bind::Uniform];
+        kinds.extend([crate::Bind::Read; svo_core::contract::CELL_BINDINGS as usize]);
+        let cells_layout = crate::buffer_layout(&device, "cells", &kinds);
+        Ok(GpuDevice { instance: inst, adapter, device, queue, summary, timestamps, cells_layout, binding_limit: None })
     }
 
     /// Waits for the queue and reads a `MAP_READ` buffer's whole contents.
@@ -182,8 +190,17 @@ impl GpuDevice {
         Ok(data)
     }
 
-    /// The largest storage buffer binding, in bytes.
+    /// The largest storage buffer binding, in bytes (and in one buffer).
     pub fn max_binding(&self) -> u64 {
-        self.device.limits().max_storage_buffer_binding_size
+        let device = self.device.limits();
+        let own = device.max_storage_buffer_binding_size.min(device.max_buffer_size);
+        self.binding_limit.map_or(own, |l| l.min(own))
+    }
+
+    /// The same device, treating `bytes` as its largest storage binding (at least 4 KiB): how
+    /// tests split small scenes over several bindings, as large ones are on real devices.
+    pub fn with_binding_limit(mut self, bytes: u64) -> Self {
+        self.binding_limit = Some(bytes.max(4096));
+        self
     }
 }

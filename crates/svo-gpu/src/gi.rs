@@ -6,8 +6,8 @@ use crate::device::{GpuDevice, GpuError};
 use crate::scene::GpuScene;
 use crate::window::WindowTarget;
 use crate::{
-    ATROUS_WGSL, Bind, COMMON_WGSL, GI_WGSL, TONEMAP_WGSL, TRAVERSE_WGSL, WORKGROUP, buffer_layout, compute_pipeline,
-    shader, source,
+    ATROUS_WGSL, Bind, CELLS_WGSL, COMMON_WGSL, GI_WGSL, TONEMAP_WGSL, TRAVERSE_WGSL, WORKGROUP, buffer_layout,
+    compute_pipeline, compute_pipeline_of, shader, source,
 };
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
@@ -52,7 +52,7 @@ struct AtrousUniform {
 }
 
 fn gi_body() -> String {
-    format!("{COMMON_WGSL}\n{GI_WGSL}\n{TRAVERSE_WGSL}")
+    format!("{COMMON_WGSL}\n{GI_WGSL}\n{CELLS_WGSL}\n{TRAVERSE_WGSL}")
 }
 
 /// The WGSL source of the path tracer (for validation without a device).
@@ -74,6 +74,8 @@ pub struct GpuPathTracer<'a> {
     feats: wgpu::Buffer,
     bind: wgpu::BindGroup,
     pipeline: wgpu::ComputePipeline,
+    /// The scene's cells (bind group 1).
+    cells: wgpu::BindGroup,
     spp: u32,
     /// The denoiser's pipelines and buffers, made on the first [`GpuPathTracer::denoised`] and
     /// kept (they once were compiled again on every call).
@@ -178,21 +180,26 @@ impl<'a> GpuPathTracer<'a> {
         };
         let accum = zeroed("accumulation", pixels * 16);
         let feats = zeroed("guides", pixels * 32);
-        let layout =
-            buffer_layout(device, "gi", &[Bind::Read, Bind::Uniform, Bind::Read, Bind::ReadWrite, Bind::ReadWrite]);
+        let layout = buffer_layout(device, "gi", &[Bind::Uniform, Bind::Read, Bind::ReadWrite, Bind::ReadWrite]);
         let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("gi"),
             layout: &layout,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: scene.cells.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: params_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: scene.materials.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: accum.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 4, resource: feats.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 0, resource: params_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: scene.materials.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: accum.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: feats.as_entire_binding() },
             ],
         });
         let module = shader(device, "gi", &gi_body());
-        let pipeline = compute_pipeline(device, "gi", &module, &layout, "main");
+        let pipeline = compute_pipeline_of(
+            device,
+            "gi",
+            &module,
+            &[&layout, &gpu.cells_layout],
+            "main",
+            &crate::cell_constants(scene),
+        );
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(err(e.to_string()));
         }
@@ -204,6 +211,7 @@ impl<'a> GpuPathTracer<'a> {
             feats,
             bind,
             pipeline,
+            cells: scene.cell_group.clone(),
             spp: 0,
             atrous: std::cell::OnceCell::new(),
             tonemap: std::cell::OnceCell::new(),
@@ -254,6 +262,7 @@ impl<'a> GpuPathTracer<'a> {
                 enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("gi"), timestamp_writes: None });
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &self.bind, &[]);
+            pass.set_bind_group(1, &self.cells, &[]);
             pass.dispatch_workgroups(
                 self.params.frame.width.div_ceil(WORKGROUP.0),
                 self.params.frame.height.div_ceil(WORKGROUP.1),

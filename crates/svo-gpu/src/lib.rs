@@ -36,6 +36,8 @@ pub const FORMAT_WGSL: &str = include_str!("../shaders/generated/format.wgsl");
 pub const CONTRACT_WGSL: &str = include_str!("../shaders/generated/contract.wgsl");
 /// Helpers shared by the render and path-tracing shaders.
 pub const COMMON_WGSL: &str = include_str!("../shaders/common.wgsl");
+/// The packed octree's cells, over several bindings (bind group 1, the scene's).
+pub const CELLS_WGSL: &str = include_str!("../shaders/cells.wgsl");
 /// The traversal.
 pub const TRAVERSE_WGSL: &str = include_str!("../shaders/traverse.wgsl");
 /// The single-hit render modes.
@@ -110,9 +112,23 @@ pub(crate) fn compute_pipeline(
     layout: &wgpu::BindGroupLayout,
     entry: &str,
 ) -> wgpu::ComputePipeline {
+    compute_pipeline_of(device, label, module, &[layout], entry, &[])
+}
+
+/// A compute pipeline of bind groups `layouts` (group `i` is `layouts[i]`), with the shader's
+/// `override` constants set to `constants`.
+pub(crate) fn compute_pipeline_of(
+    device: &wgpu::Device,
+    label: &str,
+    module: &wgpu::ShaderModule,
+    layouts: &[&wgpu::BindGroupLayout],
+    entry: &str,
+    constants: &[(&str, f64)],
+) -> wgpu::ComputePipeline {
+    let layouts: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(|l| Some(*l)).collect();
     let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
         label: Some(label),
-        bind_group_layouts: &[Some(layout)],
+        bind_group_layouts: &layouts,
         immediate_size: 0,
     });
     device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -120,14 +136,19 @@ pub(crate) fn compute_pipeline(
         layout: Some(&pl),
         module,
         entry_point: Some(entry),
-        compilation_options: Default::default(),
+        compilation_options: wgpu::PipelineCompilationOptions { constants, ..Default::default() },
         cache: None,
     })
 }
 
+/// The pipeline constants of a tracing pass for `scene`'s cells (`cells.wgsl`).
+pub(crate) fn cell_constants(scene: &scene::GpuScene) -> [(&'static str, f64); 1] {
+    [("CELLS_SPLIT", if scene.cell_bindings() > 1 { 1.0 } else { 0.0 })]
+}
+
 /// The render shader after the constants: shared helpers, modes, traversal.
 pub(crate) fn render_body() -> String {
-    format!("{COMMON_WGSL}\n{RENDER_WGSL}\n{TRAVERSE_WGSL}\n{CONE_WGSL}")
+    format!("{COMMON_WGSL}\n{RENDER_WGSL}\n{CELLS_WGSL}\n{TRAVERSE_WGSL}\n{CONE_WGSL}")
 }
 
 /// The full source of the render shader (for validation without a device).

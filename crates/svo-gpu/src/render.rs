@@ -3,7 +3,7 @@
 use crate::device::{GpuDevice, GpuError};
 use crate::scene::GpuScene;
 use crate::window::WindowTarget;
-use crate::{Bind, WORKGROUP, buffer_layout, compute_pipeline, render_body, shader};
+use crate::{Bind, WORKGROUP, buffer_layout, compute_pipeline_of, render_body, shader};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
 use svo_core::contract::FrameConstants;
@@ -46,7 +46,10 @@ pub struct GpuFrame {
 pub struct GpuRenderer {
     gpu: GpuDevice,
     layout: wgpu::BindGroupLayout,
-    pipeline: wgpu::ComputePipeline,
+    /// The shader, and its pipelines for scenes in one binding and split over several
+    /// (`cells.wgsl`'s `CELLS_SPLIT`), each made when first needed.
+    module: wgpu::ShaderModule,
+    pipelines: [std::sync::OnceLock<wgpu::ComputePipeline>; 2],
 }
 
 impl GpuRenderer {
@@ -58,13 +61,24 @@ impl GpuRenderer {
         let layout = buffer_layout(
             device,
             "svoray render",
-            &[Bind::Read, Bind::Uniform, Bind::Read, Bind::ReadWrite, Bind::ReadWrite, Bind::Read],
+            &[Bind::Uniform, Bind::Read, Bind::ReadWrite, Bind::ReadWrite, Bind::Read],
         );
-        let pipeline = compute_pipeline(device, "svoray render", &module, &layout, "main");
+        let renderer = GpuRenderer { gpu: gpu.clone(), layout, module, pipelines: Default::default() };
+        // The common case now, so that shader errors surface here.
+        let _ = renderer.pipeline(false);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason: e.to_string() });
         }
-        Ok(GpuRenderer { gpu, layout, pipeline })
+        Ok(renderer)
+    }
+
+    /// The render pipeline for scenes whose cells are `split` over several bindings, or not.
+    fn pipeline(&self, split: bool) -> &wgpu::ComputePipeline {
+        self.pipelines[usize::from(split)].get_or_init(|| {
+            let constants = [("CELLS_SPLIT", if split { 1.0 } else { 0.0 })];
+            let layouts = [&self.layout, &self.gpu.cells_layout];
+            compute_pipeline_of(&self.gpu.device, "svoray render", &self.module, &layouts, "main", &constants)
+        })
     }
 
     /// The device in use.
@@ -234,12 +248,11 @@ impl GpuRenderer {
             label: Some("svoray render"),
             layout: &self.layout,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: uploaded.cells.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: params_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: uploaded.materials.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: pixel_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 4, resource: linear_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 5, resource: radiance.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 0, resource: params_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: uploaded.materials.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: pixel_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: linear_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: radiance.as_entire_binding() },
             ],
         });
         let queries = self.gpu.timestamps.then(|| {
@@ -268,8 +281,9 @@ impl GpuRenderer {
                     end_of_pass_write_index: Some(1),
                 }),
             });
-            pass.set_pipeline(&self.pipeline);
+            pass.set_pipeline(self.pipeline(uploaded.cell_bindings() > 1));
             pass.set_bind_group(0, &bind, &[]);
+            pass.set_bind_group(1, &uploaded.cell_group, &[]);
             pass.dispatch_workgroups(w.div_ceil(WORKGROUP.0), h.div_ceil(WORKGROUP.1), 1);
         }
         Ok(Recorded { enc, pixel_buf, linear_buf, queries, pixels, upload_ms, started })

@@ -1,16 +1,20 @@
-//! A scene on the GPU: the packed octree uploaded unchanged, and the material tables the
-//! shaders read, uploaded once for many frames.
+//! A scene on the GPU: the packed octree uploaded unchanged (over up to
+//! [`CELL_BINDINGS`] storage bindings where one is too small: `shaders/cells.wgsl`), and the
+//! material tables the shaders read, uploaded once for many frames.
 
 use crate::device::{GpuDevice, GpuError};
 use glam::UVec3;
 use svo::MAX_MATERIALS;
+use svo_core::contract::CELL_BINDINGS;
 use svo_scene::Scene;
 use wgpu::util::DeviceExt;
 
 /// A scene's buffers on the GPU.
 pub struct GpuScene {
-    /// The packed octree, as `array<u32>`.
-    pub(crate) cells: wgpu::Buffer,
+    /// The packed octree's cells and their layout, as bind group 1 of the passes that trace.
+    pub(crate) cell_group: wgpu::BindGroup,
+    /// How many bindings the cells took.
+    bindings: usize,
     /// Two `vec4` per material id, for every pass: (kind, p0, p1, p2), (emission, 0, 0, 0).
     pub(crate) materials: wgpu::Buffer,
     /// The octree's depth.
@@ -24,6 +28,11 @@ pub struct GpuScene {
 }
 
 impl GpuScene {
+    /// How many storage bindings the cells are split over (1 where they fit one).
+    pub fn cell_bindings(&self) -> usize {
+        self.bindings
+    }
+
     /// The sky the cone tracer's entries were uploaded for, if any.
     pub fn radiance_sky(&self) -> Option<svo_core::Sky> {
         self.radiance.lock().unwrap_or_else(|e| e.into_inner()).as_ref().map(|(s, _)| *s)
@@ -46,13 +55,20 @@ impl GpuScene {
         Ok(())
     }
 
-    /// Uploads a scene, refusing an octree larger than the adapter's largest storage binding.
+    /// Uploads a scene, refusing an octree larger than [`CELL_BINDINGS`] of the adapter's
+    /// largest storage bindings.
     pub fn upload(gpu: &GpuDevice, scene: &Scene) -> Result<Self, GpuError> {
         let device = &gpu.device;
         let cells = scene.octree.cells();
         let bytes = std::mem::size_of_val(cells) as u64;
-        let limit = gpu.max_binding().min(device.limits().max_buffer_size);
-        if bytes > limit {
+        // Cells per binding: the largest power of two that fits one (at most 2^30: four of them
+        // address every u32 cell index).
+        let per_binding = (gpu.max_binding() / 4).max(1);
+        let shift = (63 - per_binding.leading_zeros()).min(30);
+        let chunk = 1usize << shift;
+        let bindings = cells.len().div_ceil(chunk).max(1);
+        if bindings > CELL_BINDINGS as usize {
+            let limit = u64::from(CELL_BINDINGS) * (chunk as u64) * 4;
             return Err(GpuError::TooLarge { bytes, limit, adapter: gpu.summary.name.clone() });
         }
         let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
@@ -69,8 +85,32 @@ impl GpuScene {
                 usage: wgpu::BufferUsages::STORAGE,
             })
         };
+        let mut chunks: Vec<wgpu::Buffer> = if cells.is_empty() {
+            vec![init("octree", &[0u8; 4])]
+        } else {
+            cells.chunks(chunk).map(|c| init("octree", bytemuck::cast_slice(c))).collect()
+        };
+        let layout = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("cell layout"),
+            contents: bytemuck::cast_slice(&[shift, cells.len() as u32, 0, 0]),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        // Bindings past the scene's end repeat its first: never read, but every one is bound.
+        while chunks.len() < CELL_BINDINGS as usize {
+            chunks.push(chunks[0].clone());
+        }
+        let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: layout.as_entire_binding() }];
+        for (k, c) in chunks.iter().enumerate() {
+            entries.push(wgpu::BindGroupEntry { binding: k as u32 + 1, resource: c.as_entire_binding() });
+        }
+        let cell_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("cells"),
+            layout: &gpu.cells_layout,
+            entries: &entries,
+        });
         let uploaded = GpuScene {
-            cells: init("octree", bytemuck::cast_slice(cells)),
+            cell_group,
+            bindings,
             materials: init("materials", bytemuck::cast_slice(&materials)),
             depth: scene.octree.depth(),
             extent: scene.extent,

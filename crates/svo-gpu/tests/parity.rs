@@ -100,31 +100,70 @@ fn far_pointers_on_the_gpu() {
     assert_eq!(a, svo_cpu::render(&far, &cam, &opts).unwrap().rgb);
 }
 
-/// A scene larger than the adapter's largest storage binding is an error naming both sizes.
+/// A scene larger than one storage binding is split over several (`cells.wgsl`): with the
+/// device's largest binding made small, scenes of 2, 3 and 4 bindings render the very images
+/// they render in one, and one past four bindings is an error naming both sizes.
 #[test]
-fn too_large_scenes_fail_clearly() {
-    let Some(g) = gpu() else { return };
-    let limit = g.device().max_binding();
-    // Isolated voxels, one leaf grid each: 36 bytes per voxel and a bit more.
-    let n = (limit / 36 + 1).next_power_of_two().trailing_zeros();
-    let voxels = (0..1u64 << n).map(|m| {
-        let [x, y, z] = svo::morton::decode(m);
-        (svo::morton::encode(2 * x, 2 * y, 2 * z), svo::Voxel::rgb(200, 200, 200))
-    });
-    let octree = svo::PackedOctree::from_morton_sorted(n.div_ceil(3) + 1, voxels, PackOptions::default()).unwrap();
-    let bytes = octree.stats().bytes;
-    if bytes <= limit {
-        eprintln!("skipping: could not build a scene over the {limit}-byte binding");
-        return;
+fn scenes_split_over_bindings_agree() {
+    let Some(dev) = common::gpu_device() else { return };
+    let whole = GpuRenderer::new(dev.clone()).unwrap();
+    let perlin = svo_scene::load(&SceneSpec::Perlin { size: 64, seed: 3 }).unwrap();
+    let terrain = svo_scene::load(&SceneSpec::Terrain { size: 96, seed: 5 }).unwrap();
+    for (scene, limit, expected) in [(&terrain, 256 << 10, 4), (&perlin, 256 << 10, 3), (&terrain, 512 << 10, 2)] {
+        let bytes = scene.octree.stats().bytes;
+        assert!(bytes > limit, "{}: {bytes} bytes fit one binding of {limit}", scene.name);
+        let small = dev.clone().with_binding_limit(limit);
+        assert_eq!(svo_gpu::GpuScene::upload(&small, scene).unwrap().cell_bindings(), expected, "{}", scene.name);
+        let split = GpuRenderer::new(small.clone()).unwrap();
+        let cam = Camera::orbit(scene.extent, Orbit::default());
+        for mode in [Mode::Mask, Mode::Normals, Mode::Depth, Mode::Shaded] {
+            let opts = RenderOptions { width: 160, height: 100, mode, ..Default::default() };
+            let a = whole.render(scene, &cam, &opts).unwrap().frame.rgb;
+            let b = split.render(scene, &cam, &opts).unwrap().frame.rgb;
+            assert_eq!(a, b, "{} {} over {expected} bindings", scene.name, mode.name());
+            if mode != Mode::Shaded {
+                let c = svo_cpu::render(scene, &cam, &opts).unwrap().rgb;
+                let d = differing(&c, &b, u8::from(mode == Mode::Depth));
+                assert!(d <= 0.0005, "{} {}: {:.4}% differ from the CPU", scene.name, mode.name(), 100.0 * d);
+            }
+        }
+        // The path tracer reads the same cells.
+        let settings = svo_core::GiSettings { seed: 7, ..Default::default() };
+        let trace = |d: &svo_gpu::GpuDevice| {
+            let up = svo_gpu::GpuScene::upload(d, scene).unwrap();
+            let mut t = svo_gpu::GpuPathTracer::new(d, &up, &cam, 64, 40, settings).unwrap();
+            t.add_sample();
+            t.radiance().unwrap()
+        };
+        assert_eq!(trace(&dev), trace(&small), "{}: gi over {expected} bindings", scene.name);
     }
-    let extent = svo::glam::UVec3::splat(octree.side() as u32);
-    let scene = Scene { name: "big".into(), octree, extent, materials: Default::default() };
-    let cam = Camera::orbit(extent, Orbit::default());
-    let e =
-        g.render(&scene, &cam, &RenderOptions { width: 8, height: 8, ..Default::default() }).err().expect("too large");
+    // Past four bindings: refused, naming the scene's size and what the device can bind.
+    let tiny = dev.with_binding_limit(64 << 10);
+    let bytes = perlin.octree.stats().bytes;
+    let e = svo_gpu::GpuScene::upload(&tiny, &perlin).err().expect("too large for four bindings of 64 KiB");
+    assert!(matches!(e, svo_gpu::GpuError::TooLarge { .. }), "{e}");
     let msg = e.to_string();
-    eprintln!("{msg}");
-    assert!(msg.contains(&bytes.to_string()) && msg.contains(&limit.to_string()), "{msg}");
+    assert!(msg.contains(&bytes.to_string()) && msg.contains(&(4u64 * (64 << 10)).to_string()), "{msg}");
+}
+
+/// A scene of more than 300 MB of cells (perlin:640, about 340 MB: three of lavapipe's
+/// 128 MiB bindings) renders on the GPU with the CPU's mask, normals and depth.
+#[test]
+fn a_scene_of_300_mb_renders_as_on_the_cpu() {
+    let Some(dev) = common::gpu_device() else { return };
+    let scene = svo_scene::load(&SceneSpec::Perlin { size: 640, seed: 1 }).unwrap();
+    let bytes = scene.octree.stats().bytes;
+    assert!(bytes > 300_000_000, "{bytes} bytes");
+    let up = svo_gpu::GpuScene::upload(&dev, &scene).unwrap();
+    eprintln!("{} bytes of cells over {} bindings of at most {}", bytes, up.cell_bindings(), dev.max_binding());
+    drop(up);
+    let g = GpuRenderer::new(dev).unwrap();
+    let cam = Camera::orbit(scene.extent, Orbit { dist: 0.9, ..Orbit::default() });
+    for mode in [Mode::Mask, Mode::Normals, Mode::Depth] {
+        let (c, gp) = both(&g, &scene, &cam, mode, 320, 200);
+        let d = differing(&c, &gp, u8::from(mode == Mode::Depth));
+        assert!(d <= 0.0005, "{} {}: {:.4}% of pixels differ", scene.name, mode.name(), 100.0 * d);
+    }
 }
 
 /// A frame that cannot be rendered is refused with the CPU renderer's own error, not a wgpu one.

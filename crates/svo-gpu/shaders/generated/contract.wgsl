@@ -11,6 +11,7 @@ const MODE_VCT_INDIRECT: u32 = 8u;
 const MATERIAL_DIFFUSE: u32 = 0u;
 const MATERIAL_METAL: u32 = 1u;
 const MATERIAL_GLASS: u32 = 2u;
+const CELL_BINDINGS: u32 = 4u;
 const RAY_EPS: f32 = 0.001;
 const SKY_AMBIENT: f32 = 0.55;
 const CONE_OPAQUE: f32 = 0.97;
