@@ -5,8 +5,8 @@ For each scene, `svoray render --mode gi --orbit-frames N` renders the same came
 ways at 1 sample per pixel per frame (the same seeds, so the same noisy frames):
 
 - `raw`: the frame as traced;
-- `atrous`: the frame through `--denoise atrous` (the filter of one image, variance from the
-  tracer: at 1 spp it has none, so it barely filters);
+- `atrous`: the frame through `--denoise atrous` (the filter of one image; at 1 spp its noise
+  estimate comes from each pixel's neighbours on the same surface);
 - `spatial`: the frame through SVGF with no history (`--svgf-alpha 1`: its variance-guided
   à-trous with the spatial variance estimate, the strongest one-frame filter svoray has);
 - `svgf`: the spatiotemporal filter along the sequence;

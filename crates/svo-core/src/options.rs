@@ -115,6 +115,10 @@ pub struct Features {
     /// Variance of the pixel's mean luminance (sample variance over the sample count): how
     /// noisy it still is.
     pub variance: Vec<f32>,
+    /// Samples per pixel behind these buffers. Below 2 the variance is unknown (one sample has
+    /// no spread; `variance` is 0): filters estimate the noise from each pixel's neighbours on
+    /// the same surface instead.
+    pub samples: u32,
 }
 
 /// Depth recorded for sky pixels.

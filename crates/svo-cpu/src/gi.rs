@@ -233,6 +233,7 @@ impl<'a> PathTracer<'a> {
             depth: self.sums.par_iter().map(|p| p.depth * k).collect(),
             plane: self.sums.par_iter().map(|p| p.plane * k).collect(),
             variance,
+            samples: self.spp,
         }
     }
 

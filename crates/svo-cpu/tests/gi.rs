@@ -180,6 +180,7 @@ fn oidn_without_the_feature_says_how_to_get_it() {
         depth: vec![1.0],
         plane: vec![1.0],
         variance: vec![0.0],
+        samples: 1,
     };
     let e = denoise(Denoiser::Oidn, &[Vec3::ONE], &f, 1, 1).unwrap_err().to_string();
     assert!(e.contains("--features oidn") && e.contains("pyoidn"), "{e}");

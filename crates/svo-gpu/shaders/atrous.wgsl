@@ -48,8 +48,38 @@ fn prepare(@builtin(global_invocation_id) gid: vec3<u32>) {
     let f0 = feats[2u * i] * k;
     let f1 = feats[2u * i + 1u] * k;
     let albedo = max(f0.xyz, vec3<f32>(1e-3));
+    var noise = sqrt(variance) / max(luminance(f0.xyz), 1e-3);
+    if ap.spp < 2.0 {
+        // One sample has no spread: the demodulated luminance's spread over the 5x5 pixels
+        // around, weighted by normal and depth (svo-cpu's neighbourhood_variance).
+        noise = 0.0;
+        if any(f1.xyz != vec3<f32>(0.0)) {
+            let x = i32(gid.x);
+            let y = i32(gid.y);
+            let iz = 1.0 / (ap.sigma_depth * max(f0.w, 1e-3));
+            let isn = 1.0 / (ap.sigma_normal * ap.sigma_normal);
+            var s1 = 0.0;
+            var s2 = 0.0;
+            var ws = 0.0;
+            for (var qy = max(y - 2, 0); qy < min(y + 3, i32(ap.height)); qy++) {
+                for (var qx = max(x - 2, 0); qx < min(x + 3, i32(ap.width)); qx++) {
+                    let q = u32(qy) * ap.width + u32(qx);
+                    let g0 = feats[2u * q] * k;
+                    let dn = feats[2u * q + 1u].xyz * k - f1.xyz;
+                    let dz = (g0.w - f0.w) * iz;
+                    let wt = exp(-(dot(dn, dn) * isn + dz * dz));
+                    let l = luminance(accum[q].xyz * k / max(g0.xyz, vec3<f32>(1e-3)));
+                    s1 += wt * l;
+                    s2 += wt * l * l;
+                    ws += wt;
+                }
+            }
+            let m1 = s1 / ws;
+            noise = sqrt(max(s2 / ws - m1 * m1, 0.0));
+        }
+    }
     guide[2u * i] = f0;
-    guide[2u * i + 1u] = vec4<f32>(f1.xyz, sqrt(variance) / max(luminance(f0.xyz), 1e-3));
+    guide[2u * i + 1u] = vec4<f32>(f1.xyz, noise);
     src[i] = vec4<f32>(mean / albedo, 0.0);
 }
 

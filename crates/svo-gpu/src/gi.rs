@@ -338,6 +338,7 @@ impl<'a> GpuPathTracer<'a> {
                     (a[3] * k - m * m).max(0.0) / (n - 1.0).max(1.0)
                 })
                 .collect(),
+            samples: self.spp,
         })
     }
 

@@ -81,20 +81,23 @@ fn gpu_atrous_matches_the_cpu_filter() {
     let (w, h) = (64, 48);
     let up = GpuScene::upload(&g, &scene).unwrap();
     let mut gt = GpuPathTracer::new(&g, &up, &cam, w, h, GiSettings::default()).unwrap();
-    for _ in 0..4 {
-        gt.add_sample();
+    // At 1 spp (noise from the neighbourhood) and at 4 (the tracer's own variance).
+    for spp in [1, 4] {
+        while gt.spp() < spp {
+            gt.add_sample();
+        }
+        let p = AtrousParams::default();
+        let on_gpu = gt.denoised(&p).unwrap();
+        let on_cpu = atrous(&gt.radiance().unwrap(), &gt.features().unwrap(), w, h, &p);
+        let noisy = gt.radiance().unwrap();
+        let diff: f32 =
+            on_gpu.iter().zip(&on_cpu).map(|(a, b)| (*a - *b).abs().max_element()).sum::<f32>() / on_gpu.len() as f32;
+        let change: f32 =
+            noisy.iter().zip(&on_cpu).map(|(a, b)| (*a - *b).abs().max_element()).sum::<f32>() / noisy.len() as f32;
+        eprintln!("{spp} spp: GPU vs CPU à-trous differ by {diff:.2e}; the filter changes pixels by {change:.2e}");
+        assert!(change > 0.01, "{spp} spp: the filter does something");
+        assert!(diff < 0.01 * change, "{spp} spp: GPU and CPU filters differ by {diff}");
     }
-    let p = AtrousParams::default();
-    let on_gpu = gt.denoised(&p).unwrap();
-    let on_cpu = atrous(&gt.radiance().unwrap(), &gt.features().unwrap(), w, h, &p);
-    let noisy = gt.radiance().unwrap();
-    let diff: f32 =
-        on_gpu.iter().zip(&on_cpu).map(|(a, b)| (*a - *b).abs().max_element()).sum::<f32>() / on_gpu.len() as f32;
-    let change: f32 =
-        noisy.iter().zip(&on_cpu).map(|(a, b)| (*a - *b).abs().max_element()).sum::<f32>() / noisy.len() as f32;
-    eprintln!("GPU vs CPU à-trous: mean difference {diff:.2e}; the filter changes pixels by {change:.2e} on average");
-    assert!(change > 0.01, "the filter does something");
-    assert!(diff < 0.01 * change, "GPU and CPU filters differ by {diff}");
 }
 
 /// The GPU's spatiotemporal filter against the CPU's on the same frames (the GPU tracer's,

@@ -365,6 +365,37 @@ fn chunk<const F: bool, const A: bool, const N: usize>(
     out
 }
 
+/// The spread `E[m2] − E[m1]²` of a quantity with first and second moments `m1`, `m2` over the
+/// 5x5 pixels around pixel `i`, weighted by how alike their normal and depth are to `i`'s
+/// (the same surface): the noise estimate of a pixel with too few samples of its own (the
+/// one-frame filter at 1 spp, SVGF where history is short; Schied et al. 2017, 4.2).
+pub(super) fn neighbourhood_variance(
+    l: Layout,
+    i: usize,
+    m1: impl Fn(usize) -> f32,
+    m2: impl Fn(usize) -> f32,
+    f: &Features,
+    stops: &Stops,
+) -> f32 {
+    let (w, h) = (l.w, l.h);
+    let (x, y) = ((i % w) as i64, (i / w) as i64);
+    let (np, zp) = (f.normal[i], f.depth[i]);
+    let iz = stops.depth / zp.max(1e-3);
+    let (mut s1, mut s2, mut ws) = (0.0, 0.0, 0.0);
+    for qy in (y - 2).max(0)..(y + 3).min(h as i64) {
+        for qx in (x - 2).max(0)..(x + 3).min(w as i64) {
+            let q = qy as usize * w + qx as usize;
+            let dz = (f.depth[q] - zp) * iz;
+            let wt = exp_neg(-(f.normal[q].distance_squared(np) * stops.normal + dz * dz));
+            s1 += wt * m1(q);
+            s2 += wt * m2(q);
+            ws += wt;
+        }
+    }
+    let mean = s1 / ws;
+    (s2 / ws - mean * mean).max(0.0)
+}
+
 /// Filters `radiance` guided by `features`.
 pub fn atrous(radiance: &[Vec3], f: &Features, width: u32, height: u32, p: &AtrousParams) -> Vec<Vec3> {
     let l = Layout { w: width as usize, h: height as usize };
@@ -374,8 +405,20 @@ pub fn atrous(radiance: &[Vec3], f: &Features, width: u32, height: u32, p: &Atro
         c: [l.plane_of(|i| demod(i).x), l.plane_of(|i| demod(i).y), l.plane_of(|i| demod(i).z), l.plane(0.0)],
     };
     let guides = Guides::of(l, &f.normal, &f.depth, &f.albedo);
-    // Standard deviation of each pixel's demodulated luminance.
-    let std = l.plane_of(|i| f.variance.get(i).map_or(0.0, |v| v.sqrt()) / luminance(f.albedo[i]).max(1e-3));
+    // Standard deviation of each pixel's demodulated luminance: the tracer's, or where one
+    // sample gives none, its neighbours' spread on the same surface.
+    let std = if f.samples < 2 {
+        let lum: Vec<f32> = (0..l.w * l.h).into_par_iter().map(|i| luminance(demod(i))).collect();
+        let stops = Stops::of(p);
+        l.plane_of(|i| {
+            if f.normal[i] == Vec3::ZERO {
+                return 0.0;
+            }
+            neighbourhood_variance(l, i, |q| lum[q], |q| lum[q] * lum[q], f, &stops).sqrt()
+        })
+    } else {
+        l.plane_of(|i| f.variance.get(i).map_or(0.0, |v| v.sqrt()) / luminance(f.albedo[i]).max(1e-3))
+    };
     let mut next = Signal::zeros(l);
     let mut inv_width = l.plane(0.0);
     for pass_index in 0..p.passes.min(5) {

@@ -31,7 +31,7 @@
 //! `svo-gpu`'s `shaders/svgf.wgsl` runs the same passes on the GPU tracer's buffers (a test
 //! compares the two); each backend's `Progressive::svgf` keeps the history with its tracer.
 
-use super::atrous::{Guides, Layout, PAD, Plane, Signal, Stops, exp_neg, pass};
+use super::atrous::{Guides, Layout, PAD, Plane, Signal, Stops, neighbourhood_variance, pass};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -313,22 +313,7 @@ impl Svgf {
                     own
                 } else {
                     // 5x5 around the pixel, on the same surface.
-                    let (x, y) = ((i % w) as i64, (i / w) as i64);
-                    let (np, zp) = (f.normal[i], f.depth[i]);
-                    let iz = stops.depth / zp.max(1e-3);
-                    let (mut s1, mut s2, mut ws) = (0.0, 0.0, 0.0);
-                    for qy in (y - 2).max(0)..(y + 3).min(h as i64) {
-                        for qx in (x - 2).max(0)..(x + 3).min(w as i64) {
-                            let q = qy as usize * w + qx as usize;
-                            let dz = (f.depth[q] - zp) * iz;
-                            let wt = exp_neg(-(f.normal[q].distance_squared(np) * stops.normal + dz * dz));
-                            s1 += wt * now[q].m1;
-                            s2 += wt * now[q].m2;
-                            ws += wt;
-                        }
-                    }
-                    let (m1, m2) = (s1 / ws, s2 / ws);
-                    (m2 - m1 * m1).max(own)
+                    neighbourhood_variance(self.l, i, |q| now[q].m1, |q| now[q].m2, f, &stops).max(own)
                 };
                 spread / p.length.max(1.0)
             })
