@@ -106,34 +106,67 @@ pub trait Progressive {
     /// another camera takes the history of the last filtered frame (reprojected); samples
     /// added at the same camera add up.
     fn svgf(&mut self, params: &SvgfParams) -> Result<Vec<Vec3>, BackendError>;
-    /// Shows the mean radiance, filtered with `denoise` where given, tone mapped, on a screen
-    /// of the image's size; with `screenshot`, returns the pixels shown (RGB8).
-    fn present(
-        &self,
-        screen: &mut dyn Screen,
-        denoise: Option<&AtrousParams>,
-        screenshot: bool,
-    ) -> Result<Option<Vec<u8>>, BackendError> {
-        present_as_pixels(self, screen, denoise, screenshot)
+    /// Shows the image as `look` says (its filter, then its exposure), tone mapped, on a screen
+    /// of the image's size; with `screenshot`, the pixels shown (RGB8) come back.
+    fn present(&mut self, screen: &mut dyn Screen, look: &Look, screenshot: bool) -> Result<Presented, BackendError> {
+        present_as_pixels(self, screen, look, screenshot)
     }
 }
 
-/// [`Progressive::present`] through 8-bit pixels, tone mapped on the CPU.
+/// What [`Progressive::present`] shows of a path tracer's image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shown {
+    /// The mean radiance as it is.
+    Plain,
+    /// Through the à-trous filter.
+    Atrous(AtrousParams),
+    /// Through the spatiotemporal filter ([`Progressive::svgf`]).
+    Svgf(SvgfParams),
+}
+
+/// How a path tracer's image is shown: a filter and an exposure.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Look {
+    /// The filter.
+    pub filter: Shown,
+    /// Exposure in stops: the radiance is scaled by `2^exposure` before tone mapping.
+    pub exposure: f32,
+}
+
+/// What showing a frame gave back.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Presented {
+    /// The pixels shown (RGB8), when asked for.
+    pub screenshot: Option<Vec<u8>>,
+    /// The time the filter took, ms (with the image's readback, where it is read back).
+    pub filter_ms: f64,
+}
+
+/// [`Progressive::present`] through 8-bit pixels, filtered where the tracer runs and tone
+/// mapped on the CPU.
 pub fn present_as_pixels<P: Progressive + ?Sized>(
-    tracer: &P,
+    tracer: &mut P,
     screen: &mut dyn Screen,
-    denoise: Option<&AtrousParams>,
+    look: &Look,
     screenshot: bool,
-) -> Result<Option<Vec<u8>>, BackendError> {
+) -> Result<Presented, BackendError> {
     let (w, h) = tracer.size();
     if screen.size() != (w, h) {
         return Err(format!("a {w}x{h} image for a {}x{} screen", screen.size().0, screen.size().1).into());
     }
-    let radiance = match denoise {
-        Some(params) => tracer.atrous(params)?,
-        None => tracer.radiance()?,
+    let start = std::time::Instant::now();
+    let mut radiance = match &look.filter {
+        Shown::Plain => tracer.radiance()?,
+        Shown::Atrous(params) => tracer.atrous(params)?,
+        Shown::Svgf(params) => tracer.svgf(params)?,
     };
-    screen.show(&Frame::from_radiance(w, h, &radiance, false).rgb, screenshot)
+    let filter_ms = start.elapsed().as_secs_f64() * 1e3;
+    if look.exposure != 0.0 {
+        let scale = look.exposure.exp2();
+        radiance.iter_mut().for_each(|l| *l *= scale);
+    }
+    let screenshot = screen.show(&Frame::from_radiance(w, h, &radiance, false).rgb, screenshot)?;
+    Ok(Presented { screenshot, filter_ms })
 }
 
 /// A window's pixels that frames are shown on.

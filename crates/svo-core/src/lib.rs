@@ -30,7 +30,10 @@ mod options;
 pub mod overlay;
 mod technique;
 
-pub use backend::{Backend, BackendError, Progressive, Rendered, Screen, Uploaded, draw_as_pixels, present_as_pixels};
+pub use backend::{
+    Backend, BackendError, Look, Presented, Progressive, Rendered, Screen, Shown, Uploaded, draw_as_pixels,
+    present_as_pixels,
+};
 pub use frame::{Frame, FrameStats};
 pub use light::{SUN_COS, Sky, depth_range, steps_scale};
 pub use options::{

@@ -5,8 +5,8 @@ use crate::{GpuPathTracer, GpuRenderer, GpuScene, WindowTarget};
 use glam::Vec3;
 use std::sync::Arc;
 use svo_core::{
-    AtrousParams, Backend, BackendError, Features, GiSettings, Progressive, RenderOptions, Rendered, Screen, Uploaded,
-    draw_as_pixels, present_as_pixels,
+    AtrousParams, Backend, BackendError, Features, GiSettings, Look, Presented, Progressive, RenderOptions, Rendered,
+    Screen, Uploaded, draw_as_pixels, present_as_pixels,
 };
 use svo_scene::{Camera, Scene};
 
@@ -138,15 +138,10 @@ impl Progressive for GpuPathTracer<'_> {
 
     /// Into a window surface of this device: filtered and tone mapped on the GPU into its
     /// pixels, never read back (only with `screenshot`).
-    fn present(
-        &self,
-        screen: &mut dyn Screen,
-        denoise: Option<&AtrousParams>,
-        screenshot: bool,
-    ) -> Result<Option<Vec<u8>>, BackendError> {
+    fn present(&mut self, screen: &mut dyn Screen, look: &Look, screenshot: bool) -> Result<Presented, BackendError> {
         match screen.as_any_mut().downcast_mut::<WindowTarget>() {
-            Some(target) => Ok(self.present_into(target, denoise, screenshot)?),
-            None => present_as_pixels(self, screen, denoise, screenshot),
+            Some(target) => Ok(self.present_into(target, look, screenshot)?),
+            None => present_as_pixels(self, screen, look, screenshot),
         }
     }
 }

@@ -348,21 +348,59 @@ impl<'a> GpuPathTracer<'a> {
         Ok(self.read(out)?.iter().map(|c| Vec3::new(c[0], c[1], c[2])).collect())
     }
 
-    /// Shows the image in a window: the mean radiance (or, with `denoise`, its à-trous
-    /// filtering) tone mapped on the GPU as `Frame::from_radiance` does on the CPU, into the
-    /// window's pixel buffer, with no readback. With `screenshot`, returns the presented pixels.
+    /// Shows the image in a window as `look` says: the mean radiance, its à-trous filtering or
+    /// the spatiotemporal filter, each run on the GPU, then scaled by the exposure and tone
+    /// mapped on the GPU as `Frame::from_radiance` does on the CPU, into the window's pixel
+    /// buffer, with no readback (only with `screenshot`, of the presented pixels).
     pub fn present_into(
+        &mut self,
+        target: &mut WindowTarget,
+        look: &svo_core::Look,
+        screenshot: bool,
+    ) -> Result<svo_core::Presented, GpuError> {
+        let start = std::time::Instant::now();
+        let exposure = look.exposure.exp2();
+        let filter_ms = |gpu: &GpuDevice| {
+            // Wait for the filter, so that its time is its own.
+            let _ = gpu.device.poll(wgpu::PollType::wait_indefinitely());
+            start.elapsed().as_secs_f64() * 1e3
+        };
+        let (screenshot, filter_ms) = match &look.filter {
+            svo_core::Shown::Plain => {
+                let scale = exposure / self.spp.max(1) as f32;
+                (self.tonemap_into(target, &self.accum, scale, screenshot)?, 0.0)
+            }
+            svo_core::Shown::Atrous(p) => {
+                let src = self.run_atrous(p)?;
+                let ms = filter_ms(self.gpu);
+                (self.tonemap_into(target, src, exposure, screenshot)?, ms)
+            }
+            svo_core::Shown::Svgf(p) => {
+                let pixels = u64::from(self.width()) * u64::from(self.height());
+                let mut kit = self.svgf.take().unwrap_or_else(|| crate::svgf::SvgfKit::new(&self.gpu.device, pixels));
+                let basis = self.basis;
+                let shown = kit.run(self, &basis, p).and_then(|src| {
+                    let ms = filter_ms(self.gpu);
+                    Ok((self.tonemap_into(target, src, exposure, screenshot)?, ms))
+                });
+                self.svgf = Some(kit);
+                shown?
+            }
+        };
+        Ok(svo_core::Presented { screenshot, filter_ms })
+    }
+
+    /// Tone maps `src` (vec4 radiance per pixel, times `scale`) into the window's pixels and
+    /// presents them.
+    fn tonemap_into(
         &self,
         target: &mut WindowTarget,
-        denoise: Option<&AtrousParams>,
+        src: &wgpu::Buffer,
+        scale: f32,
         screenshot: bool,
     ) -> Result<Option<Vec<u8>>, GpuError> {
         let device = &self.gpu.device;
         let (w, h) = (self.params.frame.width, self.params.frame.height);
-        let (src, scale) = match denoise {
-            Some(p) => (self.run_atrous(p)?, 1.0),
-            None => (&self.accum, 1.0 / self.spp.max(1) as f32),
-        };
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let kit = self.tonemap.get_or_init(|| TonemapKit::new(device, u64::from(w) * u64::from(h)));
         let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {

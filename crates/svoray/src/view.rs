@@ -19,8 +19,8 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 use svo_core::{
-    AtrousParams, Backend, Denoiser, Frame, GiSettings, Progressive, RenderOptions, Screen, SvgfParams, Technique,
-    Uploaded,
+    AtrousParams, Backend, Denoiser, Frame, GiSettings, Look, Progressive, RenderOptions, Screen, Shown, SvgfParams,
+    Technique, Uploaded,
 };
 use svo_core::{Mode, Sky};
 use svo_scene::{Camera, Orbit, Scene, SceneSpec};
@@ -223,31 +223,21 @@ impl Viewer<'_> {
                 let t0 = Instant::now();
                 t.add_sample().map_err(boxed)?;
                 let traced = t0.elapsed().as_secs_f64() * 1e3;
-                let atrous = AtrousParams::default();
-                if self.temporal || self.exposure != 0.0 {
-                    // Through pixels: filtered here, scaled by the exposure, tone mapped.
-                    let t1 = Instant::now();
-                    let radiance = if self.temporal {
-                        t.svgf(&SvgfParams::default()).map_err(boxed)?
-                    } else if self.denoise {
-                        t.atrous(&atrous).map_err(boxed)?
-                    } else {
-                        t.radiance().map_err(boxed)?
-                    };
-                    let scale = self.exposure.exp2();
-                    let radiance: Vec<Vec3> = radiance.into_iter().map(|l| l * scale).collect();
-                    let rgb = Frame::from_radiance(size.0, size.1, &radiance, false).rgb;
-                    let t2 = Instant::now();
-                    let shot = self.screen.show(&rgb, screenshot).map_err(boxed)?;
-                    self.split = Some((traced, (t2 - t1).as_secs_f64() * 1e3, t2.elapsed().as_secs_f64() * 1e3));
-                    shot
+                let filter = if self.temporal {
+                    Shown::Svgf(SvgfParams::default())
+                } else if self.denoise {
+                    Shown::Atrous(AtrousParams::default())
                 } else {
-                    let t1 = Instant::now();
-                    let shot =
-                        t.present(self.screen.as_mut(), self.denoise.then_some(&atrous), screenshot).map_err(boxed)?;
-                    self.split = Some((traced, 0.0, t1.elapsed().as_secs_f64() * 1e3));
-                    shot
-                }
+                    Shown::Plain
+                };
+                // Filtered, exposed and tone mapped where the tracer runs (on the GPU, into the
+                // window's pixels without leaving the device).
+                let t1 = Instant::now();
+                let shown = t.present(self.screen.as_mut(), &Look { filter, exposure: self.exposure }, screenshot);
+                let shown = shown.map_err(boxed)?;
+                let rest = t1.elapsed().as_secs_f64() * 1e3 - shown.filter_ms;
+                self.split = Some((traced, shown.filter_ms, rest.max(0.0)));
+                shown.screenshot
             }
         };
         self.frame_ms = start.elapsed().as_secs_f64() * 1e3;
