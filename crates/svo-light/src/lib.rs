@@ -43,7 +43,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use std::f32::consts::PI;
 use svo::format::{CELLS_PER_GRID, Cell, decode, octant_cell, octant_of};
-use svo::{PackedOctree, Ray, Span};
+use svo::{GridCursor, PackedOctree, Ray, Span};
 use svo_core::color::rgb_to_linear;
 use svo_core::contract::RAY_EPS;
 use svo_core::{RenderError, Sky};
@@ -207,8 +207,9 @@ impl Radiance {
         }
     }
 
-    /// [`Radiance::lookup`] at sizes `2^j` and `2^(j+1)` together, in one descent.
-    fn lookup_pair(&self, octree: &PackedOctree, p: Vec3, j: u32) -> (Entry, Entry) {
+    /// [`Radiance::lookup`] at sizes `2^j` and `2^(j+1)` together, in one descent, resumed from
+    /// the last one in `cursor`.
+    fn lookup_pair(&self, octree: &PackedOctree, cursor: &mut GridCursor, p: Vec3, j: u32) -> (Entry, Entry) {
         let depth = octree.depth();
         if j + 1 >= depth {
             return (self.lookup(octree, p, j), self.root);
@@ -216,7 +217,7 @@ impl Radiance {
         let cells = octree.cells();
         let [x, y, z] = p.to_array().map(|c| c as u32);
         // Down to the grid whose octants are of size 2^(j+1), then one more step.
-        let Some(grid) = octree.grid_at(x, y, z, depth - 2 - j) else {
+        let Some(grid) = octree.grid_at_from(cursor, x, y, z, depth - 2 - j) else {
             return (Entry::ZERO, Entry::ZERO);
         };
         let o = octant_of(x, y, z, j + 1);
@@ -245,6 +246,9 @@ impl Radiance {
         // diameter) by `growth`: its log2 grows by a constant, with no log per step.
         let growth = (1.0 + 2.0 * tan_half * STEP).log2();
         let mut log_diameter: Option<f32> = None;
+        // Consecutive samples are near each other: each descent starts where the last one's
+        // path and its own part.
+        let mut cursor = GridCursor::default();
         while alpha < OPAQUE {
             let p = origin + dir * t;
             if p.min_element() < 0.0 || p.max_element() >= side {
@@ -260,7 +264,7 @@ impl Radiance {
             // k >= 0: truncation is the floor.
             let j0 = k as u32;
             let f = k - j0 as f32;
-            let (fine, coarse) = self.lookup_pair(octree, p, j0);
+            let (fine, coarse) = self.lookup_pair(octree, &mut cursor, p, j0);
             let s = fine.lerp(coarse, f);
             let opacity = s.opacity_along(dir);
             if opacity > 0.0 {
@@ -440,15 +444,17 @@ mod tests {
         table
     }
 
-    /// One descent for two levels finds what two descents find.
+    /// One descent for two levels, resumed from the last, finds what two descents from the
+    /// root find.
     #[test]
     fn paired_lookups_match_single_ones() {
         let scene = svo_scene::load(&svo_scene::SceneSpec::Perlin { size: 32, seed: 4 }).unwrap();
         let r = Radiance::inject(&scene, &Sky::default(), 1).unwrap();
+        let mut cursor = GridCursor::default();
         for i in 0..200u32 {
             let p = Vec3::new((i * 7 % 32) as f32 + 0.3, (i * 13 % 32) as f32 + 0.6, (i * 29 % 32) as f32 + 0.1);
             for j in 0..5 {
-                let (fine, coarse) = r.lookup_pair(&scene.octree, p, j);
+                let (fine, coarse) = r.lookup_pair(&scene.octree, &mut cursor, p, j);
                 assert_eq!(fine, r.lookup(&scene.octree, p, j), "{p} {j}");
                 assert_eq!(coarse, r.lookup(&scene.octree, p, j + 1), "{p} {j}");
             }

@@ -43,7 +43,7 @@ pub use format::{MAX_DEPTH, MAX_MATERIALS, Mip};
 pub use glam;
 pub use mip::ColorSum;
 pub use octree::Octree;
-pub use packed::{PackStats, PackedOctree};
+pub use packed::{GridCursor, PackStats, PackedOctree};
 pub use ray::{Exit, Hit, Ray, Span};
 pub use traverse_batch::{Kernel, KernelTime};
 pub use voxel::Voxel;

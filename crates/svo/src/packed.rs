@@ -93,6 +93,21 @@ pub struct PackStats {
 /// The magic number that opens a serialized octree (`"SVO1"`, little-endian).
 const MAGIC: u32 = u32::from_le_bytes(*b"SVO1");
 
+/// The grids of the last [`PackedOctree::grid_at_from`] descent, from the root down.
+#[derive(Clone, Debug)]
+pub struct GridCursor {
+    at: [u32; 3],
+    /// `grids[l]` is the grid at level `l` holding `at`, for `l <= valid`.
+    grids: [u32; MAX_DEPTH as usize + 1],
+    valid: u32,
+}
+
+impl Default for GridCursor {
+    fn default() -> Self {
+        GridCursor { at: [0; 3], grids: [0; MAX_DEPTH as usize + 1], valid: 0 }
+    }
+}
+
 impl PackedOctree {
     pub(crate) fn from_parts(depth: u32, cells: Vec<u32>, voxels: u64, far_pointers: u64) -> Self {
         PackedOctree { depth, cells: Cells::Owned(cells), voxels, far_pointers, far_blocks: None }
@@ -213,6 +228,41 @@ impl PackedOctree {
             }
         }
         Some(grid)
+    }
+
+    /// [`PackedOctree::grid_at`] resuming from `cursor`'s last descent: only the levels below the
+    /// deepest grid that holds both its last voxel and this one are walked (queries that move a
+    /// little at a time, as a cone's samples, skip most of the descent). The same answers.
+    pub fn grid_at_from(&self, cursor: &mut GridCursor, x: u32, y: u32, z: u32, level: u32) -> Option<u32> {
+        if u64::from(x.max(y).max(z)) >= self.side() {
+            return None;
+        }
+        let [cx, cy, cz] = cursor.at;
+        let diff = (x ^ cx) | (y ^ cy) | (z ^ cz);
+        // The grids of levels 0..=shared hold both voxels: level l's grid is fixed by the
+        // coordinates' bits above depth - l.
+        let shared = if diff == 0 { self.depth } else { (self.depth - 1).saturating_sub(31 - diff.leading_zeros()) };
+        let known = shared.min(cursor.valid);
+        let mut l = known.min(level);
+        let mut grid = cursor.grids[l as usize];
+        let found = loop {
+            if l == level {
+                break Some(grid);
+            }
+            let o = octant_of(x, y, z, self.depth - 1 - l);
+            let c = self.cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
+            match decode(c) {
+                Cell::Branch { .. } | Cell::Far { .. } => {
+                    grid = self.child_grid(grid, o, c);
+                    l += 1;
+                    cursor.grids[l as usize] = grid;
+                }
+                _ => break None,
+            }
+        };
+        cursor.at = [x, y, z];
+        cursor.valid = l.max(known);
+        found
     }
 
     /// Every voxel with its coordinates, in octant order (depth first from the root).
@@ -380,4 +430,53 @@ fn validate(depth: u32, cells: &[u32]) -> Result<(u64, u64, u64), SvoError> {
     far.sort_unstable();
     far.dedup();
     Ok((voxels, far_pointers, far.len() as u64))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::PackOptions;
+
+    /// Resumed descents give what descents from the root give, along walks of small steps and
+    /// jumps, at every level, through far pointers too.
+    #[test]
+    fn resumed_descents_match_descents_from_the_root() {
+        let depth = 6u32;
+        let side = 1u32 << depth;
+        let mut h = 0x9e37_79b9u32;
+        let mut next = move || {
+            h ^= h << 13;
+            h ^= h >> 17;
+            h ^= h << 5;
+            h
+        };
+        let mut voxels = Vec::new();
+        for _ in 0..3000 {
+            let (x, y, z) = (next() % side, next() % (side / 2), next() % side);
+            voxels.push(([x, y, z], Voxel::rgb(1, 2, 3)));
+        }
+        for far in [false, true] {
+            let near = PackOptions::default().max_near_offset;
+            let options = PackOptions { max_near_offset: if far { 2 } else { near }, ..Default::default() };
+            let oct = PackedOctree::from_voxels(depth, voxels.clone(), options).unwrap();
+            assert_eq!(oct.stats().far_pointers > 0, far);
+            let mut cursor = GridCursor::default();
+            let mut p = [0u32; 3];
+            let mut found = 0;
+            for step in 0..20_000 {
+                if step % 97 == 0 {
+                    p = [next() % side, next() % side, next() % side];
+                } else {
+                    let a = (next() % 3) as usize;
+                    p[a] = (p[a] + next() % 3).min(side - 1).saturating_sub(next() % 2);
+                }
+                let level = next() % depth;
+                let want = oct.grid_at(p[0], p[1], p[2], level);
+                found += usize::from(want.is_some() && level > 2);
+                assert_eq!(oct.grid_at_from(&mut cursor, p[0], p[1], p[2], level), want, "{p:?} level {level}");
+            }
+            assert!(found > 1000, "the walk goes deep ({found} deep grids found)");
+            assert_eq!(oct.grid_at_from(&mut cursor, side, 0, 0, 1), None, "outside the cube");
+        }
+    }
 }
