@@ -109,6 +109,8 @@ pub const FRAME_FIELDS: [(&str, &str, usize); 16] = [
 /// The storage bindings a scene's cells are split over on the GPU (`cells.wgsl`): a scene may
 /// be this many times the device's largest binding.
 pub const CELL_BINDINGS: u32 = 4;
+/// Internal reflections the cone tracer's refracted rays may take inside glass.
+pub const VCT_MAX_INTERNAL: u32 = 8;
 /// How far new rays start off a surface, in voxels (shadow rays, scattered rays).
 pub const RAY_EPS: f32 = 1e-3;
 /// Rec. 709 luminance weights of linear RGB.
@@ -158,6 +160,8 @@ pub fn wgsl() -> String {
     }
     out += &format!("const CELL_BINDINGS: u32 = {CELL_BINDINGS}u;\n");
     out += &format!("const RAY_EPS: f32 = {:?};\n", RAY_EPS);
+    out += &format!("const ABSORPTION_LENGTH: f32 = {:?};\n", crate::ABSORPTION_LENGTH);
+    out += &format!("const VCT_MAX_INTERNAL: u32 = {VCT_MAX_INTERNAL}u;\n");
     out += &format!("const SKY_AMBIENT: f32 = {:?};\n", SKY_AMBIENT);
     for (name, v) in [
         ("CONE_OPAQUE", CONE_OPAQUE),

@@ -358,50 +358,71 @@ impl<'a> PathTracer<'a> {
     #[allow(clippy::too_many_arguments)]
     fn through_glass(
         &self,
-        mut origin: Vec3,
-        mut dir: Vec3,
+        origin: Vec3,
+        dir: Vec3,
         id: u8,
         ior: f32,
         albedo: Vec3,
         rng: &mut Pcg32,
         out: &mut Sample,
     ) -> Option<(Ray, Vec3, Option<Hit>)> {
-        let mut tint = Vec3::ONE;
-        for _ in 0..MAX_INTERNAL {
-            out.rays += 1;
-            let ray = Ray::new(origin, dir);
-            let exit = self.scene.octree.trace_exit(&ray, Span::default(), |v| v.material == id)?;
-            let q = ray.at(exit.t);
-            tint *= albedo.powf(exit.t / ABSORPTION_LENGTH);
-            let n_out = exit.normal.as_vec3();
-            if n_out == Vec3::ZERO {
-                // Not inside after all (a grazing start): continue outside.
-                return Some((Ray::new(q, dir), tint, None));
-            }
-            // Snap the exit point onto the face plane.
-            let mut q = q;
-            for a in 0..3 {
-                if n_out[a] != 0.0 {
-                    q[a] = q[a].round();
-                }
-            }
-            let cos = dir.dot(n_out);
-            let leave = rng.next_f32() >= fresnel(cos, ior, 1.0);
-            match refract(dir, -n_out, ior).filter(|_| leave) {
-                Some(t) => {
-                    let next =
-                        exit.entered.map(|(voxel, coord)| Hit { t: 0.0, voxel, coord, normal: -exit.normal, steps: 0 });
-                    // A directly entered voxel is hit at the new ray's start (t = 0), on the face.
-                    return Some((Ray::new(q + n_out * EPS, t), tint, next));
-                }
-                None => {
-                    dir = reflect(dir, n_out);
-                    origin = q - n_out * EPS;
-                }
+        // Fresnel decides at each exit whether the ray leaves or reflects inside.
+        let leave = |cos: f32| rng.next_f32() >= fresnel(cos, ior, 1.0);
+        walk_out_of_glass(&self.scene, origin, dir, id, ior, albedo, MAX_INTERNAL, &mut out.rays, leave)
+    }
+}
+
+/// Walks a refracted ray from `origin` along `dir` inside glass of material `id` until it
+/// leaves: at each exit face it leaves where refraction allows and `leave(cos)` says so (the
+/// path tracer's Fresnel choice; the cone tracer always), else reflects inside; at most
+/// `bounces` segments. Returns the ray out, the transmittance on the way (Beer–Lambert with
+/// the glass's colour) and the voxel it enters directly, if any; `segments` counts the rays.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn walk_out_of_glass(
+    scene: &Scene,
+    mut origin: Vec3,
+    mut dir: Vec3,
+    id: u8,
+    ior: f32,
+    albedo: Vec3,
+    bounces: u32,
+    segments: &mut u32,
+    mut leave: impl FnMut(f32) -> bool,
+) -> Option<(Ray, Vec3, Option<Hit>)> {
+    let mut tint = Vec3::ONE;
+    for _ in 0..bounces {
+        *segments += 1;
+        let ray = Ray::new(origin, dir);
+        let exit = scene.octree.trace_exit(&ray, Span::default(), |v| v.material == id)?;
+        let q = ray.at(exit.t);
+        tint *= albedo.powf(exit.t / ABSORPTION_LENGTH);
+        let n_out = exit.normal.as_vec3();
+        if n_out == Vec3::ZERO {
+            // Not inside after all (a grazing start): continue outside.
+            return Some((Ray::new(q, dir), tint, None));
+        }
+        // Snap the exit point onto the face plane.
+        let mut q = q;
+        for a in 0..3 {
+            if n_out[a] != 0.0 {
+                q[a] = q[a].round();
             }
         }
-        None
+        let leaves = leave(dir.dot(n_out));
+        match refract(dir, -n_out, ior).filter(|_| leaves) {
+            Some(t) => {
+                let next =
+                    exit.entered.map(|(voxel, coord)| Hit { t: 0.0, voxel, coord, normal: -exit.normal, steps: 0 });
+                // A directly entered voxel is hit at the new ray's start (t = 0), on the face.
+                return Some((Ray::new(q + n_out * EPS, t), tint, next));
+            }
+            None => {
+                dir = reflect(dir, n_out);
+                origin = q - n_out * EPS;
+            }
+        }
     }
+    None
 }
 
 #[cfg(test)]

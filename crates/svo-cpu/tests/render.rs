@@ -102,3 +102,36 @@ fn the_fastest_timed_kernel_is_chosen() {
     let float = svo_core::RenderOptions { float_traversal: true, ..opts };
     assert!(svo_cpu::choose_kernel(&scene, &cam, &float).unwrap().is_empty());
 }
+
+/// `vct` through clear glass: the refracted ray is traced through the slab to the red wall
+/// behind it, so the pixel is red; as diffuse (the slab opaque) it would be the slab's white.
+#[test]
+fn vct_sees_through_glass() {
+    use svo::{PackOptions, PackedOctree, Voxel};
+    use svo_scene::{Material, MaterialTable, Scene, Surface};
+    let mut materials = MaterialTable::default();
+    let glass = Material { surface: Surface::Glass { ior: 1.5, roughness: 0.0, transparency: 1.0 }, emission: 0.0 };
+    let glass = materials.intern(glass).unwrap();
+    let mut voxels = Vec::new();
+    for z in 0..32 {
+        for y in 0..32 {
+            for x in 12..16 {
+                voxels.push(([x, y, z], Voxel { color: [255, 255, 255], material: glass }));
+            }
+            voxels.push(([24, y, z], Voxel::rgb(230, 20, 20)));
+        }
+    }
+    let octree = PackedOctree::from_voxels(5, voxels, PackOptions::default()).unwrap();
+    let scene = Scene { name: "glass".into(), octree, extent: svo::glam::UVec3::splat(32), materials };
+    let cam = Camera {
+        eye: svo::glam::Vec3::new(2.0, 16.0, 16.0),
+        target: svo::glam::Vec3::new(30.0, 16.0, 16.0),
+        up: svo::glam::Vec3::Z,
+        fov_deg: 20.0,
+    };
+    let opts = RenderOptions { width: 16, height: 16, mode: Mode::Vct, ..Default::default() };
+    let frame = render(&scene, &cam, &opts).unwrap();
+    let centre = &frame.rgb[(8 * 16 + 8) * 3..][..3];
+    let [r, g, b] = [0, 1, 2].map(|c| u32::from(centre[c]));
+    assert!(r > 2 * g.max(b).max(8), "the red wall through the glass: {centre:?}");
+}

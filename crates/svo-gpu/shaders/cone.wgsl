@@ -143,9 +143,88 @@ fn cone_indirect(p: vec3<f32>, n: vec3<f32>, depth: u32) -> vec3<f32> {
     return sum;
 }
 
-// The vct radiance of a primary hit: emission, the sun with a shadow ray, the diffuse cones,
-// and for metal a specular cone along the mirror direction (svo_cpu::cone::shade).
-fn vct_radiance(o: vec3<f32>, dir: vec3<f32>, h: Hit, indirect_only: bool) -> vec3<f32> {
+// The vct radiance of a primary hit (svo_cpu::cone::shade): an opaque surface's, or through
+// glass a Fresnel-weighted reflection cone and the refracted ray traced exactly out of the
+// glass to the surface behind it (glass behind glass as diffuse); the opaque share diffuse.
+fn vct_radiance(o: vec3<f32>, dir0: vec3<f32>, h: Hit, indirect_only: bool) -> vec3<f32> {
+    let id = (h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE;
+    let m0 = materials[2u * id];
+    let n = h.normal;
+    let transparency = m0.w;
+    if u32(m0.x) != MATERIAL_GLASS || all(n == vec3<f32>(0.0)) || transparency <= 0.0 {
+        return vct_surface(o, dir0, h, indirect_only);
+    }
+    var opaque = vec3<f32>(0.0);
+    if transparency < 1.0 {
+        opaque = vct_surface(o, dir0, h, indirect_only);
+    }
+    let depth = params.frame.depth;
+    let ior = m0.y;
+    let d = normalize(dir0);
+    let p = hit_point(o, dir0, h);
+    let f = fresnel(-dot(d, n), 1.0, ior);
+    let reflected = cone_march(p + n * 0.5, reflect_about(d, n), max(m0.z, 0.05), depth);
+    let albedo = voxel_albedo(h.cell);
+    var inside = reflect_about(d, n);
+    let r0 = refract_through(d, n, 1.0 / ior);
+    if r0.ok {
+        inside = r0.dir;
+    }
+    // The walk out (svo_cpu::cone::through_glass).
+    var origin = p - n * RAY_EPS;
+    var tint = vec3<f32>(1.0);
+    var transmitted = vec3<f32>(0.0);
+    for (var k = 0u; k < VCT_MAX_INTERNAL; k++) {
+        let e = trace_exit(origin, inside, id, depth);
+        if !e.ok {
+            break;
+        }
+        var q = origin + inside * e.t;
+        tint *= pow(albedo, vec3<f32>(e.t / ABSORPTION_LENGTH));
+        if all(e.normal == vec3<f32>(0.0)) {
+            transmitted = tint * vct_behind(q, inside, depth, indirect_only);
+            break;
+        }
+        for (var a = 0; a < 3; a++) {
+            if e.normal[a] != 0.0 {
+                q[a] = round(q[a]);
+            }
+        }
+        let out = refract_through(inside, -e.normal, ior);
+        if out.ok {
+            let o2 = q + e.normal * RAY_EPS;
+            if e.entered {
+                var next: Hit;
+                next.hit = true;
+                next.t = 0.0;
+                next.cell = e.cell;
+                next.coord = e.coord;
+                next.normal = -e.normal;
+                next.steps = 0u;
+                transmitted = tint * vct_surface(o2, out.dir, next, indirect_only);
+            } else {
+                transmitted = tint * vct_behind(o2, out.dir, depth, indirect_only);
+            }
+            break;
+        }
+        inside = reflect_about(inside, e.normal);
+        origin = q - e.normal * RAY_EPS;
+    }
+    return opaque * (1.0 - transparency) + (reflected * f + transmitted * (1.0 - f)) * transparency;
+}
+
+// What a ray leaving glass sees: the surface it hits, or the sky's background.
+fn vct_behind(o: vec3<f32>, d: vec3<f32>, depth: u32, indirect_only: bool) -> vec3<f32> {
+    let h = trace(o, d, 0.0, BIG, depth);
+    if h.hit {
+        return vct_surface(o, d, h, indirect_only);
+    }
+    return background(d);
+}
+
+// The vct radiance of an opaque surface: emission, the sun with a shadow ray, the diffuse cones,
+// and for metal a specular cone along the mirror direction (glass as diffuse).
+fn vct_surface(o: vec3<f32>, dir: vec3<f32>, h: Hit, indirect_only: bool) -> vec3<f32> {
     let albedo = voxel_albedo(h.cell);
     let id = (h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE;
     let m0 = materials[2u * id];

@@ -6,8 +6,8 @@ use crate::device::{GpuDevice, GpuError};
 use crate::scene::GpuScene;
 use crate::window::WindowTarget;
 use crate::{
-    ATROUS_WGSL, Bind, CELLS_WGSL, COMMON_WGSL, GI_WGSL, TONEMAP_WGSL, TRAVERSE_WGSL, WORKGROUP, buffer_layout,
-    compute_pipeline, compute_pipeline_of, shader, source,
+    ATROUS_WGSL, Bind, CELLS_WGSL, COMMON_WGSL, GI_WGSL, OPTICS_WGSL, TONEMAP_WGSL, TRAVERSE_WGSL, WORKGROUP,
+    buffer_layout, compute_pipeline, compute_pipeline_of, shader, source,
 };
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
@@ -52,7 +52,7 @@ struct AtrousUniform {
 }
 
 fn gi_body() -> String {
-    format!("{COMMON_WGSL}\n{GI_WGSL}\n{CELLS_WGSL}\n{TRAVERSE_WGSL}")
+    format!("{COMMON_WGSL}\n{GI_WGSL}\n{CELLS_WGSL}\n{TRAVERSE_WGSL}\n{OPTICS_WGSL}")
 }
 
 /// The WGSL source of the path tracer (for validation without a device).

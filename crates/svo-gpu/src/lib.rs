@@ -38,6 +38,8 @@ pub const CONTRACT_WGSL: &str = include_str!("../shaders/generated/contract.wgsl
 pub const COMMON_WGSL: &str = include_str!("../shaders/common.wgsl");
 /// The packed octree's cells, over several bindings (bind group 1, the scene's).
 pub const CELLS_WGSL: &str = include_str!("../shaders/cells.wgsl");
+/// Reflection, refraction, Fresnel and the walk out of glass (after the traversal).
+pub const OPTICS_WGSL: &str = include_str!("../shaders/optics.wgsl");
 /// The traversal.
 pub const TRAVERSE_WGSL: &str = include_str!("../shaders/traverse.wgsl");
 /// The single-hit render modes.
@@ -148,7 +150,7 @@ pub(crate) fn cell_constants(scene: &scene::GpuScene) -> [(&'static str, f64); 1
 
 /// The render shader after the constants: shared helpers, modes, traversal.
 pub(crate) fn render_body() -> String {
-    format!("{COMMON_WGSL}\n{RENDER_WGSL}\n{CELLS_WGSL}\n{TRAVERSE_WGSL}\n{CONE_WGSL}")
+    format!("{COMMON_WGSL}\n{RENDER_WGSL}\n{CELLS_WGSL}\n{TRAVERSE_WGSL}\n{OPTICS_WGSL}\n{CONE_WGSL}")
 }
 
 /// The full source of the render shader (for validation without a device).
