@@ -161,6 +161,7 @@ pub fn wgsl() -> String {
     out += &format!("const CELL_BINDINGS: u32 = {CELL_BINDINGS}u;\n");
     out += &format!("const RAY_EPS: f32 = {:?};\n", RAY_EPS);
     out += &format!("const ABSORPTION_LENGTH: f32 = {:?};\n", crate::ABSORPTION_LENGTH);
+    out += &format!("const SKY_DEPTH: f32 = {:?};\n", crate::SKY_DEPTH);
     out += &format!("const VCT_MAX_INTERNAL: u32 = {VCT_MAX_INTERNAL}u;\n");
     out += &format!("const SKY_AMBIENT: f32 = {:?};\n", SKY_AMBIENT);
     for (name, v) in [
@@ -182,6 +183,14 @@ pub fn wgsl() -> String {
     for (name, ty, _) in FRAME_FIELDS {
         out += &format!("    {name}: {ty},\n");
     }
+    out += "}\n";
+    // The camera ray of CameraBasis::ray_at, from the block's camera fields.
+    out += "// The unit direction of the camera ray through image point (px, py), in pixels (svo_scene::CameraBasis::ray_at).\n";
+    out += "fn frame_ray_dir(f: FrameConstants, px: f32, py: f32) -> vec3<f32> {\n";
+    out += "    let sx = (2.0 * px / f32(f.width) - 1.0) * f.tan_half * f.aspect;\n";
+    out += "    let sy = (1.0 - 2.0 * py / f32(f.height)) * f.tan_half;\n";
+    out += "    let d0 = f.forward + f.right * sx + f.up * sy;\n";
+    out += "    return d0 * (1.0 / length(d0));\n";
     out += "}\n";
     out
 }

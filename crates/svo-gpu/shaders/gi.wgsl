@@ -29,7 +29,6 @@ struct GiParams {
 
 const PI: f32 = 3.14159265;
 const MAX_INTERNAL: u32 = 32u;
-const SKY_DEPTH: f32 = 1e6;
 
 var<private> rng_state: u32;
 
@@ -99,11 +98,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     rng_state = pcg(i ^ pcg(gp.sample_index ^ pcg(gp.seed)));
     let px = f32(gid.x) + rand();
     let py = f32(gid.y) + rand();
-    let sx = (2.0 * px / f32(gp.frame.width) - 1.0) * gp.frame.tan_half * gp.frame.aspect;
-    let sy = (1.0 - 2.0 * py / f32(gp.frame.height)) * gp.frame.tan_half;
-    let d0 = gp.frame.forward + gp.frame.right * sx + gp.frame.up * sy;
     var ro = gp.frame.eye;
-    var rd = d0 * (1.0 / length(d0));
+    var rd = frame_ray_dir(gp.frame, px, py);
 
     var radiance = vec3<f32>(0.0);
     var first_albedo = vec3<f32>(1.0);

@@ -41,10 +41,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let i = gid.y * params.frame.width + gid.x;
-    let sx = (2.0 * (f32(gid.x) + 0.5) / f32(params.frame.width) - 1.0) * params.frame.tan_half * params.frame.aspect;
-    let sy = (1.0 - 2.0 * (f32(gid.y) + 0.5) / f32(params.frame.height)) * params.frame.tan_half;
-    let d0 = params.frame.forward + params.frame.right * sx + params.frame.up * sy;
-    let dir = d0 * (1.0 / length(d0));
+    let dir = frame_ray_dir(params.frame, f32(gid.x) + 0.5, f32(gid.y) + 0.5);
     let o = params.frame.eye;
     let h = trace(o, dir, 0.0, BIG, params.frame.depth);
     var rgb = vec3<u32>(0u);

@@ -37,8 +37,6 @@ struct SvgfParams {
 @group(0) @binding(6) var<storage, read_write> a: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read_write> b: array<vec4<f32>>;
 
-const SKY_DEPTH: f32 = 1e6;
-
 fn pixel(gid: vec3<u32>) -> i32 {
     if gid.x >= sp.width || gid.y >= sp.height {
         return -1;
@@ -80,10 +78,7 @@ fn reproject(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     // The pixel centre's ray meets the face plane it saw (its depth where grazing).
-    let sx = (2.0 * (f32(gid.x) + 0.5) / f32(sp.width) - 1.0) * sp.cur.tan_half * sp.cur.aspect;
-    let sy = (1.0 - 2.0 * (f32(gid.y) + 0.5) / f32(sp.height)) * sp.cur.tan_half;
-    let d0 = sp.cur.forward + sp.cur.right * sx + sp.cur.up * sy;
-    let dir = d0 * (1.0 / length(d0));
+    let dir = frame_ray_dir(sp.cur, f32(gid.x) + 0.5, f32(gid.y) + 0.5);
     let plane = plane_of(i);
     let dn = dot(n, dir);
     var t = depth_of(i);

@@ -14,6 +14,7 @@ const MATERIAL_GLASS: u32 = 2u;
 const CELL_BINDINGS: u32 = 4u;
 const RAY_EPS: f32 = 0.001;
 const ABSORPTION_LENGTH: f32 = 8.0;
+const SKY_DEPTH: f32 = 1000000.0;
 const VCT_MAX_INTERNAL: u32 = 8u;
 const SKY_AMBIENT: f32 = 0.55;
 const CONE_OPAQUE: f32 = 0.97;
@@ -48,4 +49,11 @@ struct FrameConstants {
     pad1: u32,
     horizon: vec3<f32>,
     pad2: u32,
+}
+// The unit direction of the camera ray through image point (px, py), in pixels (svo_scene::CameraBasis::ray_at).
+fn frame_ray_dir(f: FrameConstants, px: f32, py: f32) -> vec3<f32> {
+    let sx = (2.0 * px / f32(f.width) - 1.0) * f.tan_half * f.aspect;
+    let sy = (1.0 - 2.0 * py / f32(f.height)) * f.tan_half;
+    let d0 = f.forward + f.right * sx + f.up * sy;
+    return d0 * (1.0 / length(d0));
 }
