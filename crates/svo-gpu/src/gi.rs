@@ -198,7 +198,7 @@ impl<'a> GpuPathTracer<'a> {
             &module,
             &[&layout, &gpu.cells_layout],
             "main",
-            &crate::cell_constants(scene),
+            &crate::cell_constants(scene.cell_bindings() > 1),
         );
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(err(e.to_string()));
@@ -279,10 +279,20 @@ impl<'a> GpuPathTracer<'a> {
     /// previous call's frame where the camera changed (a restart), the tracer's own samples
     /// added up where it did not.
     pub fn svgf(&mut self, p: &svo_core::SvgfParams) -> Result<Vec<Vec3>, GpuError> {
+        self.with_svgf(p, |tracer, buf| crate::svgf::radiance_of(tracer, buf))
+    }
+
+    /// Runs the spatiotemporal filter (its kit made on the first call) and hands `then` the
+    /// buffer holding the result.
+    fn with_svgf<R>(
+        &mut self,
+        p: &svo_core::SvgfParams,
+        then: impl FnOnce(&Self, &wgpu::Buffer) -> Result<R, GpuError>,
+    ) -> Result<R, GpuError> {
         let pixels = u64::from(self.width()) * u64::from(self.height());
         let mut kit = self.svgf.take().unwrap_or_else(|| crate::svgf::SvgfKit::new(&self.gpu.device, pixels));
         let basis = self.basis;
-        let out = kit.run(self, &basis, p).and_then(|buf| crate::svgf::radiance_of(self, buf));
+        let out = kit.run(self, &basis, p).and_then(|buf| then(self, buf));
         self.svgf = Some(kit);
         out
     }
@@ -375,17 +385,10 @@ impl<'a> GpuPathTracer<'a> {
                 let ms = filter_ms(self.gpu);
                 (self.tonemap_into(target, src, exposure, screenshot)?, ms)
             }
-            svo_core::Shown::Svgf(p) => {
-                let pixels = u64::from(self.width()) * u64::from(self.height());
-                let mut kit = self.svgf.take().unwrap_or_else(|| crate::svgf::SvgfKit::new(&self.gpu.device, pixels));
-                let basis = self.basis;
-                let shown = kit.run(self, &basis, p).and_then(|src| {
-                    let ms = filter_ms(self.gpu);
-                    Ok((self.tonemap_into(target, src, exposure, screenshot)?, ms))
-                });
-                self.svgf = Some(kit);
-                shown?
-            }
+            svo_core::Shown::Svgf(p) => self.with_svgf(p, |tracer, src| {
+                let ms = filter_ms(tracer.gpu);
+                Ok((tracer.tonemap_into(target, src, exposure, screenshot)?, ms))
+            })?,
         };
         Ok(svo_core::Presented { screenshot, filter_ms })
     }

@@ -143,9 +143,10 @@ pub(crate) fn compute_pipeline_of(
     })
 }
 
-/// The pipeline constants of a tracing pass for `scene`'s cells (`cells.wgsl`).
-pub(crate) fn cell_constants(scene: &scene::GpuScene) -> [(&'static str, f64); 1] {
-    [("CELLS_SPLIT", if scene.cell_bindings() > 1 { 1.0 } else { 0.0 })]
+/// The pipeline constants of a tracing pass for a scene whose cells are `split` over several
+/// bindings, or not (`cells.wgsl`).
+pub(crate) fn cell_constants(split: bool) -> [(&'static str, f64); 1] {
+    [("CELLS_SPLIT", if split { 1.0 } else { 0.0 })]
 }
 
 /// The render shader after the constants: shared helpers, modes, traversal.

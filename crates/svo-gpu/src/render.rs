@@ -75,8 +75,8 @@ impl GpuRenderer {
     /// The render pipeline for scenes whose cells are `split` over several bindings, or not.
     fn pipeline(&self, split: bool) -> &wgpu::ComputePipeline {
         self.pipelines[usize::from(split)].get_or_init(|| {
-            let constants = [("CELLS_SPLIT", if split { 1.0 } else { 0.0 })];
             let layouts = [&self.layout, &self.gpu.cells_layout];
+            let constants = crate::cell_constants(split);
             compute_pipeline_of(&self.gpu.device, "svoray render", &self.module, &layouts, "main", &constants)
         })
     }

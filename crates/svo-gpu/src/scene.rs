@@ -42,7 +42,7 @@ impl GpuScene {
     /// `sky`, refusing more than the adapter's largest storage binding.
     pub fn set_radiance(&self, gpu: &GpuDevice, sky: svo_core::Sky, entries: &[f32]) -> Result<(), GpuError> {
         let bytes = std::mem::size_of_val(entries) as u64;
-        let limit = gpu.max_binding().min(gpu.device.limits().max_buffer_size);
+        let limit = gpu.max_binding();
         if bytes > limit {
             return Err(GpuError::TooLarge { bytes, limit, adapter: gpu.summary.name.clone() });
         }
