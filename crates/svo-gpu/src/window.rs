@@ -25,11 +25,17 @@ pub struct WindowTarget {
     layout: wgpu::BindGroupLayout,
     pipeline: wgpu::RenderPipeline,
     copy_src: bool,
-    /// The text over each frame (none when empty), its layout, and egui's renderer for it
-    /// (made with the first text).
+    /// The text over each frame.
+    overlay: OverlayKit,
+}
+
+/// The text over each frame (none when empty), its layout, and egui's renderer for it (made
+/// with the first text).
+#[derive(Default)]
+struct OverlayKit {
     lines: Vec<String>,
     pixels_per_point: f32,
-    overlay: Option<(svo_core::overlay::Overlay, egui_wgpu::Renderer)>,
+    drawn: Option<(svo_core::overlay::Overlay, egui_wgpu::Renderer)>,
 }
 
 impl WindowTarget {
@@ -116,9 +122,7 @@ impl WindowTarget {
             layout,
             pipeline,
             copy_src,
-            lines: Vec::new(),
-            pixels_per_point: 1.0,
-            overlay: None,
+            overlay: OverlayKit { pixels_per_point: 1.0, ..Default::default() },
         })
     }
 
@@ -198,22 +202,7 @@ impl WindowTarget {
         });
         let view = frame.texture.create_view(&wgpu::TextureViewDescriptor::default());
         {
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("blit"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
+            let mut pass = colour_pass(&mut enc, &view, "blit", wgpu::LoadOp::Clear(wgpu::Color::BLACK));
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &bind, &[]);
             pass.draw(0..3, 0..1);
@@ -246,41 +235,7 @@ impl WindowTarget {
             buf
         });
         // The overlay goes on after the screenshot's copy: screenshots are of the frame.
-        let mut buffers = Vec::new();
-        if !self.lines.is_empty() {
-            let format = self.config.format;
-            let (layout, renderer) = self.overlay.get_or_insert_with(|| {
-                (svo_core::overlay::Overlay::new(), egui_wgpu::Renderer::new(device, format, Default::default()))
-            });
-            let painted = layout.paint(&self.lines, (w, h), self.pixels_per_point);
-            for (id, deltas) in &painted.textures.set {
-                for delta in deltas {
-                    renderer.update_texture(device, &gpu.queue, *id, delta);
-                }
-            }
-            let screen =
-                egui_wgpu::ScreenDescriptor { size_in_pixels: [w, h], pixels_per_point: painted.pixels_per_point };
-            buffers = renderer.update_buffers(device, &gpu.queue, &mut enc, &painted.primitives, &screen);
-            {
-                let pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("overlay"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &view,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations { load: wgpu::LoadOp::Load, store: wgpu::StoreOp::Store },
-                    })],
-                    depth_stencil_attachment: None,
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                });
-                renderer.render(&mut pass.forget_lifetime(), &painted.primitives, &screen);
-            }
-            for id in &painted.textures.free {
-                renderer.free_texture(id);
-            }
-        }
+        let mut buffers = self.overlay.draw(gpu, self.config.format, (w, h), &mut enc, &view);
         buffers.push(enc.finish());
         gpu.queue.submit(buffers);
         let shot = match readback {
@@ -308,6 +263,65 @@ impl WindowTarget {
     }
 }
 
+impl OverlayKit {
+    /// Records the text (if any) over `view`, a `w x h` surface texture of `format`, in `enc`;
+    /// returns the command buffers egui's renderer needs submitted first.
+    fn draw(
+        &mut self,
+        gpu: &GpuDevice,
+        format: wgpu::TextureFormat,
+        (w, h): (u32, u32),
+        enc: &mut wgpu::CommandEncoder,
+        view: &wgpu::TextureView,
+    ) -> Vec<wgpu::CommandBuffer> {
+        if self.lines.is_empty() {
+            return Vec::new();
+        }
+        let (device, queue) = (&gpu.device, &gpu.queue);
+        let (layout, renderer) = self.drawn.get_or_insert_with(|| {
+            (svo_core::overlay::Overlay::new(), egui_wgpu::Renderer::new(device, format, Default::default()))
+        });
+        let painted = layout.paint(&self.lines, (w, h), self.pixels_per_point);
+        for (id, deltas) in &painted.textures.set {
+            for delta in deltas {
+                renderer.update_texture(device, queue, *id, delta);
+            }
+        }
+        let screen = egui_wgpu::ScreenDescriptor { size_in_pixels: [w, h], pixels_per_point: painted.pixels_per_point };
+        let buffers = renderer.update_buffers(device, queue, enc, &painted.primitives, &screen);
+        {
+            let pass = colour_pass(enc, view, "overlay", wgpu::LoadOp::Load);
+            renderer.render(&mut pass.forget_lifetime(), &painted.primitives, &screen);
+        }
+        for id in &painted.textures.free {
+            renderer.free_texture(id);
+        }
+        buffers
+    }
+}
+
+/// A render pass drawing into `view` alone, its colour first loaded as `load`.
+fn colour_pass<'e>(
+    enc: &'e mut wgpu::CommandEncoder,
+    view: &wgpu::TextureView,
+    label: &str,
+    load: wgpu::LoadOp<wgpu::Color>,
+) -> wgpu::RenderPass<'e> {
+    enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some(label),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations { load, store: wgpu::StoreOp::Store },
+        })],
+        depth_stencil_attachment: None,
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    })
+}
+
 impl svo_core::Screen for WindowTarget {
     fn size(&self) -> (u32, u32) {
         WindowTarget::size(self)
@@ -322,8 +336,8 @@ impl svo_core::Screen for WindowTarget {
     }
 
     fn set_overlay(&mut self, lines: &[String], pixels_per_point: f32) {
-        self.lines = lines.to_vec();
-        self.pixels_per_point = pixels_per_point;
+        self.overlay.lines = lines.to_vec();
+        self.overlay.pixels_per_point = pixels_per_point;
     }
 
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
