@@ -175,40 +175,27 @@ fn vct_radiance(o: vec3<f32>, dir0: vec3<f32>, h: Hit, indirect_only: bool) -> v
     var tint = vec3<f32>(1.0);
     var transmitted = vec3<f32>(0.0);
     for (var k = 0u; k < VCT_MAX_INTERNAL; k++) {
-        let e = trace_exit(origin, inside, id, depth);
-        if !e.ok {
+        let g = glass_segment(origin, inside, id, ior, albedo, depth);
+        if !g.ok {
             break;
         }
-        var q = origin + inside * e.t;
-        tint *= pow(albedo, vec3<f32>(e.t / ABSORPTION_LENGTH));
-        if all(e.normal == vec3<f32>(0.0)) {
-            transmitted = tint * vct_behind(q, inside, depth, indirect_only);
+        tint *= g.tint;
+        if all(g.normal == vec3<f32>(0.0)) {
+            transmitted = tint * vct_behind(g.q, inside, depth, indirect_only);
             break;
         }
-        for (var a = 0; a < 3; a++) {
-            if e.normal[a] != 0.0 {
-                q[a] = round(q[a]);
-            }
-        }
-        let out = refract_through(inside, -e.normal, ior);
-        if out.ok {
-            let o2 = q + e.normal * RAY_EPS;
-            if e.entered {
-                var next: Hit;
-                next.hit = true;
-                next.t = 0.0;
-                next.cell = e.cell;
-                next.coord = e.coord;
-                next.normal = -e.normal;
-                next.steps = 0u;
-                transmitted = tint * vct_surface(o2, out.dir, next, indirect_only);
+        // It leaves wherever refraction allows.
+        if g.refracts {
+            let o2 = g.q + g.normal * RAY_EPS;
+            if g.entered {
+                transmitted = tint * vct_surface(o2, g.out_dir, g.hit, indirect_only);
             } else {
-                transmitted = tint * vct_behind(o2, out.dir, depth, indirect_only);
+                transmitted = tint * vct_behind(o2, g.out_dir, depth, indirect_only);
             }
             break;
         }
-        inside = reflect_about(inside, e.normal);
-        origin = q - e.normal * RAY_EPS;
+        inside = reflect_about(inside, g.normal);
+        origin = g.q - g.normal * RAY_EPS;
     }
     return opaque * (1.0 - transparency) + (reflected * f + transmitted * (1.0 - f)) * transparency;
 }

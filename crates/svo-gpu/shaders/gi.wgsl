@@ -8,7 +8,7 @@ struct GiParams {
     frame: FrameConstants,
     sun_radiance: vec3<f32>,
     sun_cos: f32,
-    absorption_length: f32,
+    pad_a: f32,
     seed: u32,
     max_bounces: u32,
     russian_roulette: u32,
@@ -162,43 +162,31 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                 var tint = vec3<f32>(1.0);
                 var left = false;
                 for (var k = 0u; k < MAX_INTERNAL; k++) {
-                    let e = trace_exit(o2, d2, id, gp.frame.depth);
-                    if !e.ok {
+                    let g = glass_segment(o2, d2, id, ior, albedo, gp.frame.depth);
+                    if !g.ok {
                         break;
                     }
-                    var q = o2 + d2 * e.t;
-                    tint *= pow(albedo, vec3<f32>(e.t / gp.absorption_length));
-                    let n_out = e.normal;
-                    if all(n_out == vec3<f32>(0.0)) {
-                        ro = q;
+                    tint *= g.tint;
+                    if all(g.normal == vec3<f32>(0.0)) {
+                        ro = g.q;
                         rd = d2;
                         left = true;
                         break;
                     }
-                    for (var a = 0; a < 3; a++) {
-                        if n_out[a] != 0.0 {
-                            q[a] = round(q[a]);
-                        }
-                    }
-                    let leave = rand() >= fresnel(dot(d2, n_out), ior, 1.0);
-                    let out_dir = refract_through(d2, -n_out, ior);
-                    if leave && out_dir.ok {
-                        ro = q + n_out * RAY_EPS;
-                        rd = out_dir.dir;
-                        if e.entered {
-                            ph.hit = true;
-                            ph.t = 0.0;
-                            ph.cell = e.cell;
-                            ph.coord = e.coord;
-                            ph.normal = -n_out;
-                            ph.steps = 0u;
+                    // Fresnel decides whether it leaves or reflects inside.
+                    let leave = rand() >= fresnel(dot(d2, g.normal), ior, 1.0);
+                    if leave && g.refracts {
+                        ro = g.q + g.normal * RAY_EPS;
+                        rd = g.out_dir;
+                        if g.entered {
+                            ph = g.hit;
                             pending = true;
                         }
                         left = true;
                         break;
                     }
-                    d2 = reflect_about(d2, n_out);
-                    o2 = q - n_out * RAY_EPS;
+                    d2 = reflect_about(d2, g.normal);
+                    o2 = g.q - g.normal * RAY_EPS;
                 }
                 if !left {
                     break;

@@ -72,3 +72,57 @@ fn trace_exit(o: vec3<f32>, d: vec3<f32>, id: u32, depth: u32) -> Exit {
     return e;
 }
 
+
+// One segment of a refracted ray walking out of glass of material `id` (the loop body of
+// svo_cpu::gi::walk_out_of_glass): where it meets the glass's boundary, the transmittance on
+// the way, and the ray that leaves there if refraction allows. The caller decides whether it
+// leaves (the path tracer by Fresnel, the cone tracer always) or reflects inside.
+struct GlassSegment {
+    // An exit was found (false: the walk left the cube inside the glass).
+    ok: bool,
+    // The exit point, on the face plane where there is a face.
+    q: vec3<f32>,
+    // The exit face's outward normal; zero where the ray was not inside after all.
+    normal: vec3<f32>,
+    tint: vec3<f32>,
+    // The refracted direction out, when there is one (no total internal reflection).
+    refracts: bool,
+    out_dir: vec3<f32>,
+    // The voxel entered directly through the face, hit at the out ray's start.
+    entered: bool,
+    hit: Hit,
+}
+
+fn glass_segment(o: vec3<f32>, d: vec3<f32>, id: u32, ior: f32, albedo: vec3<f32>, depth: u32) -> GlassSegment {
+    var g: GlassSegment;
+    let e = trace_exit(o, d, id, depth);
+    g.ok = e.ok;
+    if !e.ok {
+        return g;
+    }
+    g.q = o + d * e.t;
+    g.tint = pow(albedo, vec3<f32>(e.t / ABSORPTION_LENGTH));
+    g.normal = e.normal;
+    if all(e.normal == vec3<f32>(0.0)) {
+        return g;
+    }
+    // Snap the exit point onto the face plane.
+    for (var a = 0; a < 3; a++) {
+        if e.normal[a] != 0.0 {
+            g.q[a] = round(g.q[a]);
+        }
+    }
+    let r = refract_through(d, -e.normal, ior);
+    g.refracts = r.ok;
+    g.out_dir = r.dir;
+    g.entered = e.entered;
+    if e.entered {
+        g.hit.hit = true;
+        g.hit.t = 0.0;
+        g.hit.cell = e.cell;
+        g.hit.coord = e.coord;
+        g.hit.normal = -e.normal;
+        g.hit.steps = 0u;
+    }
+    return g;
+}

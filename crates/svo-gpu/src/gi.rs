@@ -12,7 +12,7 @@ use crate::{
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 use svo_core::contract::FrameConstants;
-use svo_core::{ABSORPTION_LENGTH, AtrousParams, Features, GiSettings, SUN_COS};
+use svo_core::{AtrousParams, Features, GiSettings, SUN_COS};
 use svo_scene::Camera;
 use wgpu::util::DeviceExt;
 
@@ -22,7 +22,8 @@ struct GiParams {
     frame: FrameConstants,
     sun_radiance: [f32; 3],
     sun_cos: f32,
-    absorption_length: f32,
+    /// Unused (the absorption length is the contract's `ABSORPTION_LENGTH`).
+    pad_a: f32,
     seed: u32,
     max_bounces: u32,
     russian_roulette: u32,
@@ -158,7 +159,7 @@ impl<'a> GpuPathTracer<'a> {
             frame: FrameConstants::new(&basis, &sky, scene.depth),
             sun_radiance: sky.sun_radiance().to_array(),
             sun_cos: SUN_COS,
-            absorption_length: ABSORPTION_LENGTH,
+            pad_a: 0.0,
             seed: fold_seed(settings.seed),
             max_bounces: settings.max_bounces,
             russian_roulette: u32::from(settings.russian_roulette),
