@@ -124,6 +124,17 @@ pub enum Shown {
     Svgf(SvgfParams),
 }
 
+impl Shown {
+    /// The tracer's image through this filter, run where the tracer runs.
+    pub fn image<P: Progressive + ?Sized>(&self, tracer: &mut P) -> Result<Vec<Vec3>, BackendError> {
+        match self {
+            Shown::Plain => tracer.radiance(),
+            Shown::Atrous(params) => tracer.atrous(params),
+            Shown::Svgf(params) => tracer.svgf(params),
+        }
+    }
+}
+
 /// How a path tracer's image is shown: a filter and an exposure.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Look {
@@ -155,11 +166,7 @@ pub fn present_as_pixels<P: Progressive + ?Sized>(
         return Err(format!("a {w}x{h} image for a {}x{} screen", screen.size().0, screen.size().1).into());
     }
     let start = std::time::Instant::now();
-    let mut radiance = match &look.filter {
-        Shown::Plain => tracer.radiance()?,
-        Shown::Atrous(params) => tracer.atrous(params)?,
-        Shown::Svgf(params) => tracer.svgf(params)?,
-    };
+    let mut radiance = look.filter.image(tracer)?;
     let filter_ms = start.elapsed().as_secs_f64() * 1e3;
     if look.exposure != 0.0 {
         let scale = look.exposure.exp2();

@@ -8,7 +8,7 @@ use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 use std::time::Instant;
-use svo_core::{Backend, Denoiser, Frame, Progressive, SvgfParams, Technique};
+use svo_core::{Backend, Denoiser, Frame, Progressive, Shown, SvgfParams, Technique};
 use svo_cpu::CpuBackend;
 use svo_scene::{Camera, Orbit};
 
@@ -169,15 +169,17 @@ fn gi(backend: &dyn Backend, config: &Config, g: &GiArgs) -> Result<Frame> {
 pub fn filtered(tracer: &mut dyn Progressive, denoiser: Denoiser, svgf: &SvgfParams) -> Result<Vec<glam::Vec3>> {
     let boxed = anyhow::Error::from_boxed;
     let (w, h) = tracer.size();
-    Ok(match denoiser {
-        Denoiser::None => tracer.radiance().map_err(boxed)?,
-        Denoiser::Atrous => tracer.atrous(&svo_core::AtrousParams::default()).map_err(boxed)?,
+    let shown = match denoiser {
+        Denoiser::None => Shown::Plain,
+        Denoiser::Atrous => Shown::Atrous(svo_core::AtrousParams::default()),
+        Denoiser::Svgf => Shown::Svgf(*svgf),
+        // Open Image Denoise runs on the CPU, on any tracer's image and guides.
         Denoiser::Oidn => {
             let (r, f) = (tracer.radiance().map_err(boxed)?, tracer.features().map_err(boxed)?);
-            svo_cpu::denoise(Denoiser::Oidn, &r, &f, w, h)?
+            return Ok(svo_cpu::denoise(Denoiser::Oidn, &r, &f, w, h)?);
         }
-        Denoiser::Svgf => tracer.svgf(svgf).map_err(boxed)?,
-    })
+    };
+    shown.image(tracer).map_err(boxed)
 }
 
 /// The spatiotemporal filter's settings from the flags.
