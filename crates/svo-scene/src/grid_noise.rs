@@ -38,6 +38,27 @@ impl Axis {
     }
 }
 
+/// The crate's gradient of each hash (its low four bits) along a row: whether it uses x, x's
+/// sign, and which of `[y, -y, z, -z, y + z, -y + z, y - z, -y - z]` is its constant part.
+const GRADIENTS: [(bool, f64, u8); 16] = [
+    (true, 1.0, 0),
+    (true, -1.0, 0),
+    (true, 1.0, 1),
+    (true, -1.0, 1),
+    (true, 1.0, 2),
+    (true, -1.0, 2),
+    (true, 1.0, 3),
+    (true, -1.0, 3),
+    (false, 0.0, 4),
+    (false, 0.0, 5),
+    (false, 0.0, 6),
+    (false, 0.0, 7),
+    (true, 1.0, 0),
+    (true, -1.0, 0),
+    (false, 0.0, 5),
+    (false, 0.0, 7),
+];
+
 /// One row's corner constants (see [`GridPerlin::grid`]) and its y and z curves.
 struct Row {
     uses: [bool; 8],
@@ -59,7 +80,8 @@ struct RowX<'a> {
 }
 
 /// [`GridPerlin::grid`]'s row loop four points at a time: the same multiplications and
-/// additions in the same order, so the same bits. Returns where the scalar loop goes on.
+/// additions in the same order, so the same bits. Returns where the scalar loop goes on: `b`
+/// when the run has four points or more, else `a`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
 unsafe fn row_avx(row: &Row, xs: &RowX, a: usize, b: usize, out: &mut [f64]) -> usize {
@@ -74,8 +96,7 @@ unsafe fn row_avx(row: &Row, xs: &RowX, a: usize, b: usize, out: &mut [f64]) -> 
     let sign: [__m256d; 8] = std::array::from_fn(|i| _mm256_set1_pd(row.sign[i]));
     let c: [__m256d; 8] = std::array::from_fn(|i| _mm256_set1_pd(row.c[i]));
     let (scale, lo, hi) = (_mm256_set1_pd(SCALE_FACTOR), _mm256_set1_pd(-1.0), _mm256_set1_pd(1.0));
-    let mut k = a;
-    while k + 4 <= b {
+    let at = |k: usize, out: &mut [f64]| {
         // SAFETY: k + 4 <= b <= every slice's length (asserted above).
         let (xn, xf, cx, ox) = unsafe {
             (
@@ -101,9 +122,20 @@ unsafe fn row_avx(row: &Row, xs: &RowX, a: usize, b: usize, out: &mut [f64]) -> 
         let clamped = _mm256_max_pd(_mm256_min_pd(result, hi), lo);
         // SAFETY: as the loads.
         unsafe { _mm256_storeu_pd(out.as_mut_ptr().add(k), clamped) };
+    };
+    if b - a < 4 {
+        return a;
+    }
+    let mut k = a;
+    while k + 4 <= b {
+        at(k, out);
         k += 4;
     }
-    k
+    // The last points again with the three before them, which get the same values.
+    if k < b {
+        at(b - 4, out);
+    }
+    b
 }
 
 /// `linear` of the crate: `b * alpha + a * (1 - alpha)`, with `1 - alpha` given.
@@ -174,27 +206,18 @@ impl GridPerlin {
                         cell = (corner, y.corner, z.corner);
                         h = self.corners(corner, y.corner, z.corner);
                     }
-                    // Corner i: (uses x, its sign, the constant part).
+                    // Corner i: (uses x, its sign, the constant part), picked without a
+                    // branch on the hash: the constant is one of eight sums of the corner's
+                    // y and z offsets.
                     let mut uses = [true; 8];
                     let mut sign = [0.0f64; 8];
                     let mut c = [0.0f64; 8];
                     for i in 0..8 {
                         let yv = if i & 2 == 0 { y.near } else { y.far };
                         let zv = if i & 4 == 0 { z.near } else { z.far };
-                        (uses[i], sign[i], c[i]) = match h[i] & 0b1111 {
-                            0 | 12 => (true, 1.0, yv),
-                            1 | 13 => (true, -1.0, yv),
-                            2 => (true, 1.0, -yv),
-                            3 => (true, -1.0, -yv),
-                            4 => (true, 1.0, zv),
-                            5 => (true, -1.0, zv),
-                            6 => (true, 1.0, -zv),
-                            7 => (true, -1.0, -zv),
-                            8 => (false, 0.0, yv + zv),
-                            9 | 14 => (false, 0.0, -yv + zv),
-                            10 => (false, 0.0, yv - zv),
-                            _ => (false, 0.0, -yv - zv),
-                        };
+                        let sums = [yv, -yv, zv, -zv, yv + zv, -yv + zv, yv - zv, -yv - zv];
+                        let (u, s, k) = GRADIENTS[usize::from(h[i] & 0b1111)];
+                        (uses[i], sign[i], c[i]) = (u, s, sums[usize::from(k)]);
                     }
                     let (cz, oz) = (z.curve, z.one_minus);
                     let (cy, oy) = (y.curve, y.one_minus);
