@@ -20,31 +20,28 @@ use svo::{PackedOctree, Voxel, morton};
 /// Largest side a procedural scene may have (2048^3 is already billions of voxel slots).
 pub const MAX_PROCEDURAL_SIZE: u32 = 2048;
 /// Side of a generation brick.
-const BRICK: u32 = 32;
-/// A brick's slot codes must fit the two 9-bit lookups of [`DECODE_9`].
-const _: () = assert!(BRICK <= 64);
-/// `morton::decode` of every 9-bit code: a brick walks its slots in Morton order and decodes
-/// each slot's code from two entries.
-static DECODE_9: std::sync::LazyLock<[[u8; 3]; 512]> =
-    std::sync::LazyLock::new(|| std::array::from_fn(|c| morton::decode(c as u64).map(|v| v as u8)));
+const BRICK: u32 = 64;
+/// `morton::encode(x, 0, 0)` of every coordinate in a brick: a slot's code within its brick
+/// is `SPREAD[x] | SPREAD[y] << 1 | SPREAD[z] << 2`.
+static SPREAD: std::sync::LazyLock<[usize; BRICK as usize]> =
+    std::sync::LazyLock::new(|| std::array::from_fn(|x| morton::encode(x as u32, 0, 0) as usize));
 
 /// Bricks evaluated per parallel batch.
 const BATCH: usize = 64;
 
 /// Generates and packs a scene of the given extent: a voxel wherever `field` (sampled at voxel
-/// centres) is positive, coloured by `color` from the brick's sampled field, the voxel's index in
-/// the brick and its position.
-fn generate<F, C>(
+/// centres) is positive, coloured by `paint` from the brick's sampled field a row at a time.
+fn generate<F, P>(
     name: String,
     extent: UVec3,
     budget: &Budget,
     form: Form,
     field: F,
-    color: C,
+    paint: P,
 ) -> Result<Scene, SceneError>
 where
     F: Field,
-    C: Fn(&Apron, [usize; 3], UVec3) -> Vec3 + Sync,
+    P: Paint,
 {
     let depth = crate::depth_for(extent).ok_or_else(|| SceneError::BadSpec(format!("{name} is too large")))?;
     let side = 1u32 << depth;
@@ -57,23 +54,43 @@ where
         })
         .collect();
     let shift = 3 * b.trailing_zeros();
-    // A brick's voxels, Morton-sorted within it (codes relative to the brick).
-    let voxels_of = |c: u64| -> Vec<(u64, Voxel)> {
+    // A brick's slots in Morton order (codes relative to the brick) into `scratch.cells`, each
+    // a colour with the SOLID flag or 0; returns how many are solid. The brick's colours are
+    // painted row by row (x fastest, as the field is sampled and as rows vectorise), each
+    // written to its slot's place in Morton order.
+    let fill = |c: u64, scratch: &mut Scratch| -> usize {
         let origin = UVec3::from(morton::decode(c)) * b;
-        let sampled = Apron::sample(origin, b, &field);
-        let mut out = Vec::new();
-        let decode = &*DECODE_9;
-        for local in 0..u64::from(b).pow(3) {
-            // morton::decode for codes below 2^15, from two table entries.
-            let (lo, hi) = (decode[(local & 511) as usize], decode[(local >> 9 & 511) as usize]);
-            let [x, y, z] = [0, 1, 2].map(|a| usize::from(lo[a]) | usize::from(hi[a]) << 3);
-            let p = origin + UVec3::new(x as u32, y as u32, z as u32);
-            if p.cmpge(extent).any() || sampled.at(x + 1, y + 1, z + 1) <= 0.0 {
-                continue;
+        let sampled = Apron::sample(origin, b, &field, std::mem::take(&mut scratch.apron));
+        let n = b as usize;
+        let spread = &*SPREAD;
+        // The row's length inside the extent.
+        let inside = (extent.x - origin.x).min(b) as usize;
+        let cells = &mut scratch.cells;
+        cells.clear();
+        cells.resize(n * n * n, 0);
+        let mut solid = vec![false; n];
+        let mut colours = vec![0u32; n];
+        let mut count = 0;
+        for z in 0..n.min((extent.z - origin.z) as usize) {
+            for y in 0..n.min((extent.y - origin.y) as usize) {
+                let mut any = false;
+                for (x, s) in solid.iter_mut().enumerate() {
+                    *s = x < inside && sampled.at(x + 1, y + 1, z + 1) > 0.0;
+                    any |= *s;
+                }
+                if !any {
+                    continue;
+                }
+                paint.row(&sampled, origin, [y, z], &solid, &mut colours);
+                let row = spread[y] << 1 | spread[z] << 2;
+                for ((&colour, &s), &at) in colours.iter().zip(&solid).zip(spread) {
+                    cells[row | at] = if s { colour | SOLID } else { 0 };
+                    count += usize::from(s);
+                }
             }
-            out.push((local, to_voxel(color(&sampled, [x, y, z], p), 0)));
         }
-        out
+        scratch.apron = sampled.v;
+        count
     };
     let opts = budget.pack_options();
     let k = b.trailing_zeros();
@@ -91,7 +108,12 @@ where
                     for batch in batches {
                         let packed: Vec<Result<Option<(u64, svo::Subtree)>, svo::SvoError>> = batch
                             .par_iter()
-                            .map(|&c| Ok(PackedOctree::subtree(k, voxels_of(c), opts)?.map(|t| (c, t))))
+                            .map_init(Scratch::default, |scratch, &c| {
+                                if fill(c, scratch) == 0 {
+                                    return Ok(None);
+                                }
+                                Ok(PackedOctree::subtree(k, solid_voxels(&scratch.cells), opts)?.map(|t| (c, t)))
+                            })
                             .collect();
                         if send.send(packed).is_err() {
                             break;
@@ -112,9 +134,16 @@ where
                 let (send, receive) = std::sync::mpsc::sync_channel(2);
                 s.spawn(move || {
                     for batch in batches {
-                        let voxels: Vec<(u64, Vec<(u64, Voxel)>)> =
-                            batch.par_iter().map(|&c| (c, voxels_of(c))).collect();
-                        if send.send(voxels).is_err() {
+                        let batch: Vec<(u64, Vec<(u64, Voxel)>)> = batch
+                            .par_iter()
+                            .map_init(Scratch::default, |scratch, &c| {
+                                let count = fill(c, scratch);
+                                let mut out = Vec::with_capacity(count);
+                                out.extend(solid_voxels(&scratch.cells));
+                                (c, out)
+                            })
+                            .collect();
+                        if send.send(batch).is_err() {
                             break;
                         }
                     }
@@ -134,6 +163,97 @@ where
         e => e.into(),
     })?;
     Ok(Scene { name, octree, extent, materials: crate::MaterialTable::default() })
+}
+
+/// The solid slots of a brick's cells (see [`SOLID`]), as (code in the brick, voxel).
+fn solid_voxels(cells: &[u32]) -> impl Iterator<Item = (u64, Voxel)> + '_ {
+    cells.iter().enumerate().filter(|&(_, &cell)| cell & SOLID != 0).map(|(local, &cell)| {
+        let [r, g, b, _] = cell.to_le_bytes();
+        (local as u64, Voxel { color: [r, g, b], material: 0 })
+    })
+}
+
+/// A brick's working space, kept from brick to brick on a thread.
+#[derive(Default)]
+struct Scratch {
+    /// The sampled field's values ([`Apron`]).
+    apron: Vec<f32>,
+    /// The brick's slots in Morton order.
+    cells: Vec<u32>,
+}
+
+/// The flag of a solid cell in a brick's colour array, above its colour's three bytes.
+const SOLID: u32 = 1 << 24;
+
+/// How a generator colours its voxels, a row of a brick at a time.
+trait Paint: Sync {
+    /// Colours of the voxels `origin + (x, y, z)` (`[y, z]` given) into `out[x]` as
+    /// `r | g << 8 | b << 16`, wherever `solid[x]`; the other entries are left to be cleared.
+    fn row(&self, field: &Apron, origin: UVec3, yz: [usize; 2], solid: &[bool], out: &mut [u32]);
+}
+
+/// Paint given voxel by voxel: the brick's field, the voxel's index in the brick, its position.
+struct PerVoxel<C>(C);
+
+impl<C: Fn(&Apron, [usize; 3], UVec3) -> Vec3 + Sync> Paint for PerVoxel<C> {
+    fn row(&self, field: &Apron, origin: UVec3, [y, z]: [usize; 2], solid: &[bool], out: &mut [u32]) {
+        for (x, (o, &s)) in out.iter_mut().zip(solid).enumerate() {
+            if s {
+                let p = origin + UVec3::new(x as u32, y as u32, z as u32);
+                *o = pack(to_voxel((self.0)(field, [x, y, z], p), 0).color);
+            }
+        }
+    }
+}
+
+/// The Perlin scene's paint: by height and slope (the density's gradient), with a per-voxel
+/// jitter; every voxel of a row at once, branch-free, so the row vectorises.
+struct PerlinPaint {
+    size: u32,
+}
+
+impl Paint for PerlinPaint {
+    fn row(&self, field: &Apron, origin: UVec3, yz: [usize; 2], _: &[bool], out: &mut [u32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked above).
+            return unsafe { self.row_avx2(field, origin, yz, out) };
+        }
+        self.row_of(field, origin, yz, out)
+    }
+}
+
+impl PerlinPaint {
+    /// [`Self::row_of`] compiled for AVX2: the same operations, eight voxels at a time.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn row_avx2(&self, field: &Apron, origin: UVec3, yz: [usize; 2], out: &mut [u32]) {
+        self.row_of(field, origin, yz, out)
+    }
+
+    #[inline(always)]
+    fn row_of(&self, field: &Apron, origin: UVec3, [y, z]: [usize; 2], out: &mut [u32]) {
+        let (n, len) = (field.n, out.len());
+        let row = |dy: usize, dz: usize| &field.v[((z + dz) * n + y + dy) * n..][..len + 2];
+        let (mid, south, north, below, above) = (row(1, 1), row(0, 1), row(2, 1), row(1, 0), row(1, 2));
+        let height = (origin.z + z as u32) as f32 / self.size as f32;
+        let (py, pz) = (origin.y + y as u32, origin.z + z as u32);
+        for (x, o) in out.iter_mut().enumerate() {
+            // Apron::gradient, negated and normalised as `normalize_or(Vec3::Z)` does, of
+            // which the slope needs z alone.
+            let g = Vec3::new(mid[x + 2] - mid[x], north[x + 1] - south[x + 1], above[x + 1] - below[x + 1]) * 0.5;
+            let d = -g;
+            let rcp = 1.0 / d.dot(d).sqrt();
+            let nz = if rcp.is_finite() && rcp > 0.0 { d.z * rcp } else { 1.0 };
+            let c = landscape_color(height, 1.0 - nz.abs(), jitter(UVec3::new(origin.x + x as u32, py, pz)));
+            *o = pack(to_voxel(c, 0).color);
+        }
+    }
+}
+
+/// A colour's bytes as [`SOLID`]'s array holds them.
+fn pack([r, g, b]: [u8; 3]) -> u32 {
+    u32::from_le_bytes([r, g, b, 0])
 }
 
 /// A scalar field sampled over grids of points (per-axis coordinates), as a brick samples it.
@@ -180,13 +300,20 @@ impl Field for PerlinDensity {
         let q = |v: &[f32]| -> Vec<f64> { v.iter().map(|&c| c as f64 * self.freq).collect() };
         let (qx, qy, qz) = (q(xs), q(ys), q(zs));
         let q2 = |v: &[f64]| -> Vec<f64> { v.iter().map(|&c| c * 2.13 + 17.0).collect() };
-        let mut first = vec![0.0; out.len()];
-        let mut second = vec![0.0; out.len()];
-        self.noise.grid(&qx, &qy, &qz, &mut first);
-        self.noise.grid(&q2(&qx), &q2(&qy), &q2(&qz), &mut second);
-        for ((o, a), b) in out.iter_mut().zip(first).zip(second) {
-            *o = (a + 0.5 * b) as f32 - 0.18;
+        thread_local! {
+            /// The two octaves' values, kept from grid to grid on a thread (every one is
+            /// written before it is read).
+            static OCTAVES: std::cell::RefCell<[Vec<f64>; 2]> = const { std::cell::RefCell::new([Vec::new(), Vec::new()]) };
         }
+        OCTAVES.with_borrow_mut(|[first, second]| {
+            first.resize(out.len(), 0.0);
+            second.resize(out.len(), 0.0);
+            self.noise.grid(&qx, &qy, &qz, first);
+            self.noise.grid(&q2(&qx), &q2(&qy), &q2(&qz), second);
+            for ((o, &a), &b) in out.iter_mut().zip(first.iter()).zip(second.iter()) {
+                *o = (a + 0.5 * b) as f32 - 0.18;
+            }
+        });
     }
 }
 
@@ -198,26 +325,18 @@ struct Apron {
 }
 
 impl Apron {
-    fn sample(origin: UVec3, side: u32, f: &impl Field) -> Self {
+    /// Samples into `v` (its contents are dropped, its allocation kept).
+    fn sample(origin: UVec3, side: u32, f: &impl Field, mut v: Vec<f32>) -> Self {
         let n = side as usize + 2;
         let axis = |o: u32| -> Vec<f32> { (0..n).map(|i| (o as f32 + i as f32) - 0.5).collect() };
-        let mut v = vec![0.0; n * n * n];
+        // Every value is written by the field.
+        v.resize(n * n * n, 0.0);
         f.grid(&axis(origin.x), &axis(origin.y), &axis(origin.z), &mut v);
         Apron { n, v }
     }
 
     fn at(&self, x: usize, y: usize, z: usize) -> f32 {
         self.v[(z * self.n + y) * self.n + x]
-    }
-
-    /// Central-difference gradient at local voxel `l` (0-based, inside the apron).
-    fn gradient(&self, l: [usize; 3]) -> Vec3 {
-        let [x, y, z] = l.map(|c| c + 1);
-        Vec3::new(
-            self.at(x + 1, y, z) - self.at(x - 1, y, z),
-            self.at(x, y + 1, z) - self.at(x, y - 1, z),
-            self.at(x, y, z + 1) - self.at(x, y, z - 1),
-        ) * 0.5
     }
 }
 
@@ -240,10 +359,12 @@ fn to_voxel(c: Vec3, material: u8) -> Voxel {
 }
 
 /// `x.round() as u8` for `x` in `[0, 255]` (or NaN, which gives 0 as the cast does), without
-/// the library call `round` is on x86-64 without SSE4.1: `x - trunc(x)` is exact there.
+/// the library call `round` is on x86-64 without SSE4.1: `x - trunc(x)` is exact there. The
+/// truncation goes through `i32`, which is the same there and one instruction (also in a
+/// vector), where a saturating cast to `u8` is several.
 fn round_byte(x: f32) -> u8 {
-    let t = x as u8;
-    if x - f32::from(t) >= 0.5 { t + 1 } else { t }
+    let t = x as i32;
+    (t + i32::from(x - t as f32 >= 0.5)) as u8
 }
 
 /// Colour by height (0 bottom .. 1 top) and slope (0 flat .. 1 vertical): sand, grass, rock, snow.
@@ -281,11 +402,8 @@ pub fn perlin_in_form(size: u32, seed: u32, budget: &Budget, form: Form) -> Resu
 /// The Perlin scene of `density`.
 fn perlin_of(size: u32, seed: u32, budget: &Budget, form: Form, density: impl Field) -> Result<Scene, SceneError> {
     let extent = UVec3::splat(size);
-    generate(format!("perlin:{size}:{seed}"), extent, budget, form, density, |field, local, p| {
-        // The surface normal points down the density gradient.
-        let n = (-field.gradient(local)).normalize_or(Vec3::Z);
-        landscape_color(p.z as f32 / size as f32, 1.0 - n.z.abs(), jitter(p))
-    })
+    // The surface normal points down the density gradient.
+    generate(format!("perlin:{size}:{seed}"), extent, budget, form, density, PerlinPaint { size })
 }
 
 /// Largest side of [`room`].
@@ -384,7 +502,7 @@ pub fn terrain_in_form(size: u32, seed: u32, budget: &Budget, form: Form) -> Res
         let h = height(p.x, p.y) - p.z;
         if h > 3.0 && p.z > 1.0 && cave(p) < 0.07 { -1.0 } else { h }
     };
-    generate(format!("terrain:{size}:{seed}"), extent, budget, form, Pointwise(solid), |_, _, p| {
+    let paint = PerVoxel(move |_: &Apron, _, p: UVec3| {
         let c = p.as_vec3() + Vec3::splat(0.5);
         let h = height(c.x, c.y);
         let depth_below = h - c.z;
@@ -399,7 +517,8 @@ pub fn terrain_in_form(size: u32, seed: u32, budget: &Budget, form: Form) -> Res
         } else {
             Vec3::new(0.42, 0.41, 0.43) * (1.0 + 0.2 * j)
         }
-    })
+    });
+    generate(format!("terrain:{size}:{seed}"), extent, budget, form, Pointwise(solid), paint)
 }
 
 #[cfg(test)]
@@ -426,6 +545,20 @@ mod tests {
             let b = perlin(size, seed).unwrap();
             assert_eq!(a.octree, b.octree, "perlin:{size}:{seed}");
         }
+    }
+
+    /// Every float from 0 to 255 (and NaN) rounds as `round` does.
+    #[test]
+    fn round_byte_is_round() {
+        let mut x = 0.0f32;
+        while x <= 255.0 {
+            assert_eq!(round_byte(x), x.round() as u8, "{x}");
+            x = f32::from_bits(x.to_bits() + 1).max(x + 1e-4);
+        }
+        for x in [0.5, 1.5, 254.5, 255.0, 0.499_999_97, 127.499_99, 127.5] {
+            assert_eq!(round_byte(x), x.round() as u8, "{x}");
+        }
+        assert_eq!(round_byte(f32::NAN), 0);
     }
 
     #[test]
