@@ -17,8 +17,23 @@ static TO_LINEAR: LazyLock<[u32; 256]> = LazyLock::new(|| {
     t
 });
 
+/// [`nearest_srgb`] of every linear value 0..=65535, looked up where a mip cell is made (once
+/// per grid a builder writes, so the search's branches were a tenth of a build).
+static TO_SRGB: LazyLock<Box<[u8; 65536]>> = LazyLock::new(|| {
+    let mut t = Box::new([0u8; 65536]);
+    for (l, v) in t.iter_mut().enumerate() {
+        *v = nearest_srgb(l as u32);
+    }
+    t
+});
+
 /// The sRGB byte whose linear value is nearest to `l` (0..=65535).
 fn to_srgb(l: u32) -> u8 {
+    TO_SRGB.get(l as usize).copied().unwrap_or(255)
+}
+
+/// The sRGB byte whose linear value is nearest to `l`, by search.
+fn nearest_srgb(l: u32) -> u8 {
     let t = &*TO_LINEAR;
     let i = t.partition_point(|&v| v < l);
     if i == 0 {
@@ -63,7 +78,15 @@ impl ColorSum {
             return 0;
         }
         let n = u128::from(self.count);
-        let avg = |k: usize| to_srgb(((self.linear[k] + n / 2) / n) as u32);
+        // The rounded average, in 64 bits wherever the sum fits (every grid below 2^47
+        // voxels), as a 128-bit division is a library call.
+        let avg = |k: usize| {
+            let l = match u64::try_from(self.linear[k] + n / 2) {
+                Ok(s) => s / self.count,
+                Err(_) => ((self.linear[k] + n / 2) / n) as u64,
+            };
+            to_srgb(l as u32)
+        };
         let shift = 3 * log8_volume;
         let coverage = ((n * 255 + (1u128 << shift) - 1) >> shift).min(255) as u8;
         encode_mip(Mip { color: [avg(0), avg(1), avg(2)], coverage })
@@ -74,6 +97,14 @@ impl ColorSum {
 mod tests {
     use super::*;
     use crate::format::decode_mip;
+
+    #[test]
+    fn srgb_table_is_the_search() {
+        for l in 0..=65535u32 {
+            assert_eq!(to_srgb(l), nearest_srgb(l), "{l}");
+        }
+        assert_eq!(to_srgb(70000), nearest_srgb(70000));
+    }
 
     #[test]
     fn srgb_round_trips() {
