@@ -17,7 +17,7 @@ pub struct Budget {
 
 /// Bytes a `.vox` build holds per listed voxel at its peak, as estimated before building: the
 /// listed voxel (16) and its Morton-coded copy (16), plus a margin for the packed output (5 to
-/// 14 bytes per voxel on real scenes) and its final copy. Measured: a dense 512^3 model peaks at
+/// 14 bytes per voxel on real scenes). Measured: a dense 512^3 model peaks at
 /// 4.4 GB resident, 33 bytes per voxel. The packer enforces the budget itself as it writes, so
 /// sparser scenes whose output costs more per voxel are still held to it.
 pub const BUILD_BYTES_PER_VOXEL: u64 = 48;

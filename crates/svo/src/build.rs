@@ -413,8 +413,8 @@ mod tests {
     fn packing_stops_at_its_memory_budget() {
         let voxels: Vec<_> = (0..4096u64).map(|m| (crate::morton::decode(m * 8), Voxel::rgb(5, 5, 5))).collect();
         let fits = PackedOctree::from_voxels(5, voxels.clone(), PackOptions::default()).unwrap();
-        let bytes = 8 * fits.cells().len() as u64;
-        let exact = PackOptions { max_bytes: bytes + 200_000, ..Default::default() };
+        let bytes = 4 * fits.cells().len() as u64;
+        let exact = PackOptions { max_bytes: bytes + 100_000, ..Default::default() };
         assert_eq!(PackedOctree::from_voxels(5, voxels.clone(), exact).unwrap(), fits);
         let tight = PackOptions { max_bytes: bytes / 2, ..Default::default() };
         match PackedOctree::from_voxels(5, voxels, tight) {

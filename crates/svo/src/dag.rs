@@ -455,8 +455,8 @@ impl PackedOctree {
             return Ok(self.clone());
         }
         let size = self.tree_size();
-        // The writer holds the grids and their parent-first copy.
-        let bytes = size.grids.saturating_mul(2 * 4 * CELLS_PER_GRID as u64);
+        // The writer holds the grids, which become the output in place.
+        let bytes = size.grids.saturating_mul(4 * CELLS_PER_GRID as u64);
         if bytes > opts.max_bytes {
             return Err(SvoError::OverBudget { bytes, budget: opts.max_bytes });
         }

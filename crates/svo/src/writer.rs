@@ -22,10 +22,10 @@ pub struct PackOptions {
     /// The format allows up to [`MAX_NEAR_OFFSET`]; smaller values exist to exercise far
     /// pointers on small scenes (tests, or a renderer that wants them).
     pub max_near_offset: u32,
-    /// Most bytes the packer may hold: the grids as they are written plus the final parent-first
-    /// copy ([`GridWriter::finish`] needs both at once), so the output itself is at most half of
-    /// this. Past it packing stops with [`SvoError::OverBudget`] instead of allocating; an
-    /// allocation the system refuses gives the same error, never an abort.
+    /// Most bytes the packer may hold: the grids as they are written, which become the output
+    /// in place ([`GridWriter::finish`] reverses their order without a copy). Past it packing
+    /// stops with [`SvoError::OverBudget`] instead of allocating; an allocation the system
+    /// refuses gives the same error, never an abort.
     pub max_bytes: u64,
 }
 
@@ -92,6 +92,25 @@ impl Subtree {
     }
 }
 
+/// Reverses the order of the grids of `cells` in place (each grid's cells kept in order), on the
+/// thread pool: grid `i` changes places with grid `n - 1 - i`. In place, so a build holds its
+/// output once, and no fresh pages are faulted in for a copy.
+fn reverse_grids(cells: &mut [u32]) {
+    use rayon::prelude::*;
+    /// Grids a task swaps (each with its mirror).
+    const TASK: usize = 1 << 14;
+    let n = cells.len() / CELLS_PER_GRID;
+    let (front, back) = cells.split_at_mut(n / 2 * CELLS_PER_GRID);
+    // The back's last n / 2 grids mirror the front's (an odd middle grid stays).
+    let back = &mut back[(n % 2) * CELLS_PER_GRID..];
+    front.par_chunks_mut(TASK * CELLS_PER_GRID).zip(back.par_rchunks_mut(TASK * CELLS_PER_GRID)).for_each(|(a, b)| {
+        // Grid t of `a` mirrors grid len - 1 - t of `b` (both hold the same number of grids).
+        for (x, y) in a.chunks_exact_mut(CELLS_PER_GRID).zip(b.chunks_exact_mut(CELLS_PER_GRID).rev()) {
+            x.swap_with_slice(y);
+        }
+    });
+}
+
 /// A grid already written: its post-order index and what lies below it.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Written {
@@ -118,7 +137,7 @@ impl GridWriter {
             depth,
             max_near: opts.max_near_offset.clamp(1, MAX_NEAR_OFFSET),
             cells: Vec::new(),
-            max_cells: usize::try_from(opts.max_bytes / 8).unwrap_or(usize::MAX),
+            max_cells: usize::try_from(opts.max_bytes / 4).unwrap_or(usize::MAX),
             max_bytes: opts.max_bytes,
             far_blocks: Vec::new(),
             far_pointers: 0,
@@ -147,7 +166,7 @@ impl GridWriter {
     /// allocation failure reported rather than aborting.
     fn grow(&mut self) -> Result<(), SvoError> {
         let len = self.cells.len();
-        let over = || SvoError::OverBudget { bytes: 8 * (len as u64 + CELLS_PER_GRID as u64), budget: self.max_bytes };
+        let over = || SvoError::OverBudget { bytes: 4 * (len as u64 + CELLS_PER_GRID as u64), budget: self.max_bytes };
         let want = len.saturating_mul(2).max(1024 * CELLS_PER_GRID).min(self.max_cells);
         if want < len + CELLS_PER_GRID {
             return Err(over());
@@ -225,13 +244,13 @@ impl GridWriter {
         }
         let need = self.cells.len() + sub.cells.len();
         if need > self.max_cells {
-            return Err(SvoError::OverBudget { bytes: 8 * need as u64, budget: self.max_bytes });
+            return Err(SvoError::OverBudget { bytes: 4 * need as u64, budget: self.max_bytes });
         }
         if need > self.cells.capacity() {
             let want = need.max(self.cells.len().saturating_mul(2)).min(self.max_cells);
             self.cells
                 .try_reserve_exact(want - self.cells.len())
-                .map_err(|_| SvoError::OverBudget { bytes: 8 * want as u64, budget: self.max_bytes })?;
+                .map_err(|_| SvoError::OverBudget { bytes: 4 * want as u64, budget: self.max_bytes })?;
         }
         let start = self.cells.len();
         self.cells.extend_from_slice(&sub.cells);
@@ -263,12 +282,9 @@ impl GridWriter {
         };
         let n = self.grids() as u32;
         debug_assert_eq!(root.index, n - 1, "the root is written last");
-        let mut out = Vec::new();
-        out.try_reserve_exact(self.cells.len())
-            .map_err(|_| SvoError::OverBudget { bytes: 8 * self.cells.len() as u64, budget: self.max_bytes })?;
-        for grid in self.cells.chunks_exact(CELLS_PER_GRID).rev() {
-            out.extend_from_slice(grid);
-        }
+        let mut out = std::mem::take(&mut self.cells);
+        reverse_grids(&mut out);
+        out.shrink_to_fit();
         for &f in &self.far_blocks {
             let at = (n - 1 - f) as usize * CELLS_PER_GRID;
             for slot in &mut out[at + 1..at + CELLS_PER_GRID] {
