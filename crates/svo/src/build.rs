@@ -224,6 +224,22 @@ impl PackedOctree {
         Ok(root.map(|r| w.into_subtree(r, k)))
     }
 
+    /// [`PackedOctree::subtree`] of a dense cube: `cells` holds all `8^k` slots of the cube in
+    /// Morton order, each 0 (empty) or a voxel cell ([`crate::format::encode_voxel`]). The same
+    /// subtree, bit for bit, as the voxels listed one by one give, built without a per-voxel
+    /// step: every eight slots are a leaf grid, written in the post-order the streaming builder
+    /// writes them. Other cells are refused with [`SvoError::InvalidPacked`] (naming the slot
+    /// as grid `slot / 8`, cell `slot % 8`).
+    pub fn subtree_of_cells(k: u32, cells: &[u32], opts: PackOptions) -> Result<Option<Subtree>, SvoError> {
+        check_depth(k)?;
+        if cells.len() as u64 != 1u64 << (3 * k) {
+            return Err(SvoError::InvalidBytes("a dense cube's slots are not 8^k"));
+        }
+        let mut w = GridWriter::new(k, opts);
+        let root = dense_node(&mut w, k, 0, cells, 0)?;
+        Ok(root.map(|r| w.into_subtree(r, k)))
+    }
+
     /// The octree of depth `depth` whose cubes of side `2^k` are `subtrees`, given as (the cube's
     /// Morton index among the `8^(depth-k)` cubes, its subtree) in strictly increasing index
     /// order, each packed with the same `opts`; cubes not listed are empty. The buffer is bit
@@ -264,6 +280,40 @@ impl PackedOctree {
     }
 }
 
+/// Writes the grid of tree level `level` (of `k`) over the dense slots `cells` (starting at
+/// slot `first` of the cube), its children first; `None` when all are empty.
+fn dense_node(
+    w: &mut GridWriter,
+    k: u32,
+    level: u32,
+    cells: &[u32],
+    first: usize,
+) -> Result<Option<Written>, SvoError> {
+    if level + 1 == k {
+        let leaf: &[u32; 8] = cells.try_into().expect("a leaf's eight slots");
+        if leaf.iter().all(|&c| c == 0) {
+            return Ok(None);
+        }
+        if let Some(o) = leaf.iter().position(|&c| c != 0 && !crate::format::is_voxel(c)) {
+            return Err(SvoError::InvalidPacked {
+                grid: (first / 8) as u64,
+                cell: o as u32,
+                problem: "a dense cube's slot is neither empty nor a voxel",
+            });
+        }
+        return w.leaf(leaf).map(Some);
+    }
+    let part = cells.len() / 8;
+    let mut children = [None; 8];
+    for (o, child) in children.iter_mut().enumerate() {
+        *child = dense_node(w, k, level + 1, &cells[o * part..][..part], first + o * part)?;
+    }
+    if children.iter().all(Option::is_none) {
+        return Ok(None);
+    }
+    w.branch(level, &children).map(Some)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -295,23 +345,42 @@ mod tests {
             let serial = PackedOctree::from_morton_sorted(depth, coded.iter().copied(), opts).unwrap();
             for k in [1, 3, 4, 6] {
                 let shift = 3 * k;
-                let mut cubes = Vec::new();
+                let (mut cubes, mut dense) = (Vec::new(), Vec::new());
                 for cube in 0..1u64 << (3 * (depth - k)) {
                     let inside =
                         coded.iter().filter(|c| c.0 >> shift == cube).map(|&(c, v)| (c & ((1 << shift) - 1), v));
+                    let mut slots = vec![0u32; 1 << shift];
+                    for (c, v) in inside.clone() {
+                        slots[c as usize] = encode_voxel(v);
+                    }
                     if let Some(sub) = PackedOctree::subtree(k, inside, opts).unwrap() {
                         cubes.push((cube, sub));
                     }
+                    if let Some(sub) = PackedOctree::subtree_of_cells(k, &slots, opts).unwrap() {
+                        dense.push((cube, sub));
+                    }
                 }
                 assert!(cubes.len() > 1 || k == depth);
+                assert_eq!(cubes.len(), dense.len());
                 let stitched = PackedOctree::from_subtrees(depth, k, cubes, opts).unwrap();
                 assert_eq!(stitched, serial, "cubes of side 2^{k}, near {near}");
+                let of_cells = PackedOctree::from_subtrees(depth, k, dense, opts).unwrap();
+                assert_eq!(of_cells, serial, "dense cubes of side 2^{k}, near {near}");
+                assert_eq!(of_cells.far_pointer_count(), serial.far_pointer_count());
                 assert_eq!(stitched.far_pointer_count(), serial.far_pointer_count());
                 assert_eq!(stitched.voxel_count(), serial.voxel_count());
                 stitched.validate().unwrap();
             }
             assert!(near == MAX_NEAR_OFFSET || serial.far_pointer_count() > 0);
         }
+        let mut slots = vec![0u32; 64];
+        assert!(PackedOctree::subtree_of_cells(2, &slots, PackOptions::default()).unwrap().is_none());
+        slots[9] = crate::format::encode_branch(1);
+        match PackedOctree::subtree_of_cells(2, &slots, PackOptions::default()) {
+            Err(SvoError::InvalidPacked { grid: 1, cell: 1, .. }) => {}
+            other => panic!("a branch cell among a dense cube's voxels: {other:?}"),
+        }
+        assert!(PackedOctree::subtree_of_cells(2, &slots[..63], PackOptions::default()).is_err(), "63 slots");
         let sub = |k| PackedOctree::subtree(k, [(0u64, Voxel::rgb(1, 1, 1))], PackOptions::default()).unwrap().unwrap();
         let opts = PackOptions::default();
         assert!(PackedOctree::from_subtrees(depth, 2, [(5, sub(2)), (5, sub(2))], opts).is_err(), "a repeated cube");
