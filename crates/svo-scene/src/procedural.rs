@@ -15,6 +15,7 @@ use crate::{Budget, Form, Scene, SceneError};
 use glam::{UVec3, Vec3};
 use noise::{NoiseFn, Perlin};
 use rayon::prelude::*;
+use svo::format::{decode_voxel, encode_voxel};
 use svo::{PackedOctree, Voxel, morton};
 
 /// Largest side a procedural scene may have (2048^3 is already billions of voxel slots).
@@ -55,7 +56,7 @@ where
         .collect();
     let shift = 3 * b.trailing_zeros();
     // A brick's slots in Morton order (codes relative to the brick) into `scratch.cells`, each
-    // a colour with the SOLID flag or 0; returns how many are solid. The brick's colours are
+    // a voxel cell of the packed format or 0; returns how many are solid. The brick's colours are
     // painted row by row (x fastest, as the field is sampled and as rows vectorise), each
     // written to its slot's place in Morton order.
     let fill = |c: u64, scratch: &mut Scratch| -> usize {
@@ -84,7 +85,7 @@ where
                 paint.row(&sampled, origin, [y, z], &solid, &mut colours);
                 let row = spread[y] << 1 | spread[z] << 2;
                 for ((&colour, &s), &at) in colours.iter().zip(&solid).zip(spread) {
-                    cells[row | at] = if s { colour | SOLID } else { 0 };
+                    cells[row | at] = if s { colour | VOXEL } else { 0 };
                     count += usize::from(s);
                 }
             }
@@ -112,7 +113,7 @@ where
                                 if fill(c, scratch) == 0 {
                                     return Ok(None);
                                 }
-                                Ok(PackedOctree::subtree(k, solid_voxels(&scratch.cells), opts)?.map(|t| (c, t)))
+                                Ok(PackedOctree::subtree_of_cells(k, &scratch.cells, opts)?.map(|t| (c, t)))
                             })
                             .collect();
                         if send.send(packed).is_err() {
@@ -165,12 +166,9 @@ where
     Ok(Scene { name, octree, extent, materials: crate::MaterialTable::default() })
 }
 
-/// The solid slots of a brick's cells (see [`SOLID`]), as (code in the brick, voxel).
+/// The solid slots of a brick's cells, as (code in the brick, voxel).
 fn solid_voxels(cells: &[u32]) -> impl Iterator<Item = (u64, Voxel)> + '_ {
-    cells.iter().enumerate().filter(|&(_, &cell)| cell & SOLID != 0).map(|(local, &cell)| {
-        let [r, g, b, _] = cell.to_le_bytes();
-        (local as u64, Voxel { color: [r, g, b], material: 0 })
-    })
+    cells.iter().enumerate().filter(|&(_, &cell)| cell != 0).map(|(local, &cell)| (local as u64, decode_voxel(cell)))
 }
 
 /// A brick's working space, kept from brick to brick on a thread.
@@ -182,13 +180,14 @@ struct Scratch {
     cells: Vec<u32>,
 }
 
-/// The flag of a solid cell in a brick's colour array, above its colour's three bytes.
-const SOLID: u32 = 1 << 24;
+/// A voxel cell of material 0 and colour 0: a solid slot of a brick is this with its colour.
+const VOXEL: u32 = encode_voxel(Voxel { color: [0, 0, 0], material: 0 });
 
 /// How a generator colours its voxels, a row of a brick at a time.
 trait Paint: Sync {
-    /// Colours of the voxels `origin + (x, y, z)` (`[y, z]` given) into `out[x]` as
-    /// `r | g << 8 | b << 16`, wherever `solid[x]`; the other entries are left to be cleared.
+    /// Colours of the voxels `origin + (x, y, z)` (`[y, z]` given) into `out[x]` as a packed
+    /// voxel cell holds them (`r << 16 | g << 8 | b`, [`pack`]), wherever `solid[x]`; the other
+    /// entries are left to be cleared.
     fn row(&self, field: &Apron, origin: UVec3, yz: [usize; 2], solid: &[bool], out: &mut [u32]);
 }
 
@@ -224,11 +223,74 @@ impl Paint for PerlinPaint {
 }
 
 impl PerlinPaint {
-    /// [`Self::row_of`] compiled for AVX2: the same operations, eight voxels at a time.
+    /// [`Self::row_of`] eight voxels at a time: the same operations on the same values in the
+    /// same order, so the same bytes (rows shorter than eight go the scalar way). The colour's
+    /// height terms are the row's; per voxel remain the slope, its mix with rock and the jitter.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn row_avx2(&self, field: &Apron, origin: UVec3, yz: [usize; 2], out: &mut [u32]) {
-        self.row_of(field, origin, yz, out)
+    unsafe fn row_avx2(&self, field: &Apron, origin: UVec3, [y, z]: [usize; 2], out: &mut [u32]) {
+        use std::arch::x86_64::*;
+        let (n, len) = (field.n, out.len());
+        if len < 8 {
+            return self.row_of(field, origin, [y, z], out);
+        }
+        let row = |dy: usize, dz: usize| &field.v[((z + dz) * n + y + dy) * n..][..len + 2];
+        let (mid, south, north, below, above) = (row(1, 1), row(0, 1), row(2, 1), row(1, 0), row(1, 2));
+        let height = (origin.z + z as u32) as f32 / self.size as f32;
+        let (py, pz) = (origin.y + y as u32, origin.z + z as u32);
+        let (top, rock) = (landscape_by_height(height), Vec3::new(0.50, 0.46, 0.42));
+        let towards_rock = rock - top;
+        let splat = _mm256_set1_ps;
+        let (half, one, zero, inf) = (splat(0.5), splat(1.0), splat(0.0), splat(f32::INFINITY));
+        let abs = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
+        // The jitter's hash of (x, py, pz) less its x term, which the lanes add.
+        let hyz = _mm256_set1_epi32((py.wrapping_mul(0xd816_3841) ^ pz.wrapping_mul(0xcb1a_b31f)) as i32);
+        let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let at = |x: usize, out: &mut [u32]| {
+            // SAFETY: x + 8 <= len, and the rows hold len + 2 values.
+            let load = |r: &[f32], k: usize| unsafe { _mm256_loadu_ps(r.as_ptr().add(x + k)) };
+            let gx = _mm256_mul_ps(_mm256_sub_ps(load(mid, 2), load(mid, 0)), half);
+            let gy = _mm256_mul_ps(_mm256_sub_ps(load(north, 1), load(south, 1)), half);
+            let gz = _mm256_mul_ps(_mm256_sub_ps(load(above, 1), load(below, 1)), half);
+            // |d.z| / |d| for d = -g: the squares and |d.z| are g's.
+            let dot = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(gx, gx), _mm256_mul_ps(gy, gy)), _mm256_mul_ps(gz, gz));
+            let rcp = _mm256_div_ps(one, _mm256_sqrt_ps(dot));
+            let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(rcp, inf);
+            let nz = _mm256_blendv_ps(one, _mm256_mul_ps(_mm256_and_ps(gz, abs), rcp), finite);
+            let slope = _mm256_sub_ps(one, nz);
+            let t = _mm256_mul_ps(_mm256_sub_ps(slope, splat(0.45)), splat(4.0));
+            let t = _mm256_min_ps(_mm256_max_ps(t, zero), one);
+            // jitter(origin.x + x + lane, py, pz)
+            let px = _mm256_add_epi32(_mm256_set1_epi32((origin.x + x as u32) as i32), lanes);
+            let mut h = _mm256_xor_si256(_mm256_mullo_epi32(px, _mm256_set1_epi32(0x8da6_b343_u32 as i32)), hyz);
+            h = _mm256_xor_si256(h, _mm256_srli_epi32::<13>(h));
+            h = _mm256_mullo_epi32(h, _mm256_set1_epi32(0x5bd1_e995));
+            h = _mm256_xor_si256(h, _mm256_srli_epi32::<15>(h));
+            let low = _mm256_cvtepi32_ps(_mm256_and_si256(h, _mm256_set1_epi32(0xffff)));
+            let j = _mm256_sub_ps(_mm256_div_ps(low, splat(65535.0)), half);
+            let shade = _mm256_add_ps(one, _mm256_mul_ps(splat(0.12), j));
+            let byte = |a: f32, d: f32| {
+                let c = _mm256_mul_ps(_mm256_add_ps(splat(a), _mm256_mul_ps(splat(d), t)), shade);
+                let c = _mm256_mul_ps(_mm256_min_ps(_mm256_max_ps(c, zero), one), splat(255.0));
+                // round_byte
+                let i = _mm256_cvttps_epi32(c);
+                let up = _mm256_cmp_ps::<_CMP_GE_OQ>(_mm256_sub_ps(c, _mm256_cvtepi32_ps(i)), half);
+                _mm256_sub_epi32(i, _mm256_castps_si256(up))
+            };
+            let (r, g, b) = (byte(top.x, towards_rock.x), byte(top.y, towards_rock.y), byte(top.z, towards_rock.z));
+            let rgb = _mm256_or_si256(_mm256_slli_epi32::<16>(r), _mm256_or_si256(_mm256_slli_epi32::<8>(g), b));
+            // SAFETY: as the loads.
+            unsafe { _mm256_storeu_si256(out.as_mut_ptr().add(x).cast(), rgb) };
+        };
+        let mut x = 0;
+        while x + 8 <= len {
+            at(x, out);
+            x += 8;
+        }
+        // The last voxels again with the ones before them, which get the same colours.
+        if x < len {
+            at(len - 8, out);
+        }
     }
 
     #[inline(always)]
@@ -251,9 +313,9 @@ impl PerlinPaint {
     }
 }
 
-/// A colour's bytes as [`SOLID`]'s array holds them.
-fn pack([r, g, b]: [u8; 3]) -> u32 {
-    u32::from_le_bytes([r, g, b, 0])
+/// A colour's bytes as a voxel cell holds them.
+fn pack(color: [u8; 3]) -> u32 {
+    Voxel { color, material: 0 }.rgb24()
 }
 
 /// A scalar field sampled over grids of points (per-axis coordinates), as a brick samples it.
@@ -369,16 +431,20 @@ fn round_byte(x: f32) -> u8 {
 
 /// Colour by height (0 bottom .. 1 top) and slope (0 flat .. 1 vertical): sand, grass, rock, snow.
 fn landscape_color(height: f32, slope: f32, j: f32) -> Vec3 {
+    let rock = Vec3::new(0.50, 0.46, 0.42);
+    let c = mix(landscape_by_height(height), rock, (slope - 0.45) * 4.0);
+    c * (1.0 + 0.12 * j)
+}
+
+/// [`landscape_color`]'s colour before slope and jitter: sand, grass, dry grass, snow.
+fn landscape_by_height(height: f32) -> Vec3 {
     let sand = Vec3::new(0.86, 0.78, 0.55);
     let grass = Vec3::new(0.30, 0.55, 0.20);
     let dry = Vec3::new(0.55, 0.60, 0.28);
-    let rock = Vec3::new(0.50, 0.46, 0.42);
     let snow = Vec3::new(0.95, 0.96, 0.98);
-    let mut c = mix(sand, grass, (height - 0.12) * 12.0);
-    c = mix(c, dry, (height - 0.45) * 5.0);
-    c = mix(c, snow, (height - 0.78) * 10.0);
-    c = mix(c, rock, (slope - 0.45) * 4.0);
-    c * (1.0 + 0.12 * j)
+    let c = mix(sand, grass, (height - 0.12) * 12.0);
+    let c = mix(c, dry, (height - 0.45) * 5.0);
+    mix(c, snow, (height - 0.78) * 10.0)
 }
 
 /// The design's test scene: 3D Perlin noise sampled on an `size^3` grid, a voxel wherever the
@@ -544,6 +610,41 @@ mod tests {
             let a = perlin_of(size, seed, &budget, Form::Plain, pointwise).unwrap();
             let b = perlin(size, seed).unwrap();
             assert_eq!(a.octree, b.octree, "perlin:{size}:{seed}");
+        }
+    }
+
+    /// The Perlin paint's rows (eight voxels at a time where the CPU has AVX2) are its voxel by
+    /// voxel colours: on noise, on flat stretches (no gradient, so the normal's fallback), at
+    /// every height band and on rows shorter than a vector.
+    #[test]
+    fn perlin_paint_rows_are_its_voxels() {
+        let mut h = 0x9e37_79b9u32;
+        let mut next = move || {
+            h ^= h << 13;
+            h ^= h >> 17;
+            h ^= h << 5;
+            h
+        };
+        for side in [64usize, 16, 8, 4] {
+            let n = side + 2;
+            let mut v: Vec<f32> = (0..n * n * n).map(|_| (next() % 2001) as f32 / 1000.0 - 1.0).collect();
+            // A flat stretch: the same value around a run of voxels of one row.
+            for z in 1..4 {
+                for y in 1..4 {
+                    v[(z * n + y) * n..][..n].fill(0.25);
+                }
+            }
+            let field = Apron { n, v };
+            let paint = PerlinPaint { size: 4 * side as u32 };
+            for (z, y) in [(0, 0), (1, 1), (side - 1, side / 2), (side / 3, side - 1)] {
+                for origin in [UVec3::ZERO, UVec3::new(64, 128, side as u32 * 2), UVec3::new(7, 3, 3 * side as u32)] {
+                    let mut rows = vec![0u32; side];
+                    paint.row(&field, origin, [y, z], &vec![true; side], &mut rows);
+                    let mut one_by_one = vec![0u32; side];
+                    paint.row_of(&field, origin, [y, z], &mut one_by_one);
+                    assert_eq!(rows, one_by_one, "side {side}, row ({y}, {z}), origin {origin}");
+                }
+            }
         }
     }
 
