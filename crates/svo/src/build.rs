@@ -509,6 +509,73 @@ mod tests {
         assert!(PackedOctree::from_bytes(&bytes).is_err());
     }
 
+    /// A plain buffer large enough that the check walks its lower levels depth first (a level
+    /// of more than [`crate::packed`]'s 256 grids): valid, it gives the builder's counts, with
+    /// far pointers too; a branch at the leaf level, a voxel above it and two branches to one
+    /// grid, deep in the tree, are refused.
+    #[test]
+    fn validation_walks_large_trees_depth_first() {
+        use crate::format::{CELLS_PER_GRID, TYPE_BRANCH, cell_payload, cell_type, encode_branch};
+        let mut h = 0x1234_5677u32;
+        let mut next = move || {
+            h ^= h << 13;
+            h ^= h >> 17;
+            h ^= h << 5;
+            h
+        };
+        let depth = 7;
+        let mut coded: Vec<(u64, Voxel)> =
+            (0..20_000).map(|_| (u64::from(next()) % (1 << 21), Voxel::rgb(next() as u8, 3, 4))).collect();
+        coded.sort_by_key(|c| c.0);
+        coded.dedup_by_key(|c| c.0);
+        for near in [MAX_NEAR_OFFSET, 3] {
+            let opts = PackOptions { max_near_offset: near, ..Default::default() };
+            let p = PackedOctree::from_morton_sorted(depth, coded.iter().copied(), opts).unwrap();
+            let q = PackedOctree::from_cells(depth, p.cells().to_vec()).unwrap();
+            assert_eq!((q.voxel_count(), q.far_pointer_count()), (p.voxel_count(), p.far_pointer_count()));
+            assert!(near == MAX_NEAR_OFFSET || q.far_pointer_count() > 0);
+        }
+        let p = PackedOctree::from_morton_sorted(depth, coded.iter().copied(), PackOptions::default()).unwrap();
+        // Each grid's level, from its parent's (parents come first; no far pointers here).
+        let cells = p.cells().to_vec();
+        let grids = cells.len() / CELLS_PER_GRID;
+        let mut level = vec![0u32; grids];
+        let mut per_level = vec![0usize; depth as usize];
+        for g in 0..grids {
+            per_level[level[g] as usize] += 1;
+            for c in &cells[g * CELLS_PER_GRID + 1..][..8] {
+                if cell_type(*c) == TYPE_BRANCH {
+                    level[g + cell_payload(*c) as usize] = level[g] + 1;
+                }
+            }
+        }
+        assert!(per_level.iter().any(|&n| n > 256), "levels of {per_level:?} grids");
+        let last_of = |l: u32| (0..grids).rev().find(|&g| level[g] == l).unwrap();
+        let refused = |cells: Vec<u32>, what: &str| {
+            let e = PackedOctree::from_cells(depth, cells).unwrap_err().to_string();
+            assert!(e.contains(what), "{e}");
+        };
+        let leaf = last_of(depth - 1);
+        let full = (1..9).find(|&o| cells[leaf * CELLS_PER_GRID + o] != 0).unwrap();
+        let mut bad = cells.clone();
+        bad[leaf * CELLS_PER_GRID + full] = encode_branch(1);
+        refused(bad, "a branch at the leaf level");
+        let above = last_of(depth - 2);
+        let branch = (1..9).find(|&o| cells[above * CELLS_PER_GRID + o] != 0).unwrap();
+        let mut bad = cells.clone();
+        bad[above * CELLS_PER_GRID + branch] = 0x0300_00ff;
+        refused(bad, "a voxel above the leaf level");
+        // Two branches of one deep grid to the same child.
+        let twice = (0..grids)
+            .rev()
+            .find(|&g| level[g] == depth - 2 && cells[g * CELLS_PER_GRID + 1..][..8].iter().filter(|&&c| c != 0).count() > 1)
+            .unwrap();
+        let slots: Vec<usize> = (1..9).filter(|&o| cells[twice * CELLS_PER_GRID + o] != 0).collect();
+        let mut bad = cells.clone();
+        bad[twice * CELLS_PER_GRID + slots[1]] = bad[twice * CELLS_PER_GRID + slots[0]];
+        refused(bad, "another branch reaches");
+    }
+
     #[test]
     fn shared_grids_are_refused_in_linear_time() {
         // A chain of 20 grids whose eight octants all branch to the next: as a tree walk it

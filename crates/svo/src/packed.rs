@@ -357,6 +357,9 @@ pub(crate) fn child_of(cells: &[u32], grid: u32, octant: u32, cell: u32) -> u32 
     if cell_type(cell) == TYPE_FAR { cells[target as usize * CELLS_PER_GRID + octant_cell(octant)] } else { target }
 }
 
+/// Grids of one level past which [`validate`] checks the plain form's subtrees depth first.
+const DEPTH_FIRST_ROOTS: usize = 256;
+
 /// What checking a chunk of one level's grids found: the next level's grids, the voxels, and
 /// the far blocks its far pointers use (one entry per far pointer).
 type Checked = (Vec<u32>, u64, Vec<u64>);
@@ -412,50 +415,87 @@ fn validate(depth: u32, cells: &[u32], shared: bool) -> Result<(u64, u64, u64), 
             Ok(true)
         }
     };
+    // One grid of level `level`: its cells checked, its new children pushed onto `children`,
+    // its voxels counted and the far blocks its far pointers use listed.
+    let check_grid = |g: u32, level: u32, children: &mut Vec<u32>, voxels: &mut u64, far: &mut Vec<u64>| {
+        let leaf = level + 1 == depth;
+        let gu = u64::from(g);
+        for o in 0..8u32 {
+            let ci = o + 1;
+            let c = cells[g as usize * CELLS_PER_GRID + octant_cell(o)];
+            let t = cell_type(c);
+            if is_voxel(c) {
+                if !leaf {
+                    return Err(bad(gu, ci, "a voxel above the leaf level"));
+                }
+                *voxels += 1;
+            } else if t == TYPE_BRANCH || t == TYPE_FAR {
+                if leaf {
+                    return Err(bad(gu, ci, "a branch at the leaf level"));
+                }
+                let off = u64::from(cell_payload(c));
+                if off == 0 || gu + off >= grids {
+                    return Err(bad(gu, ci, "a branch offset outside the buffer or not forward"));
+                }
+                let next = if t == TYPE_FAR {
+                    far.push(gu + off);
+                    let slot = cells[(gu + off) as usize * CELLS_PER_GRID + octant_cell(o)];
+                    if u64::from(slot) <= gu || u64::from(slot) >= grids {
+                        return Err(bad(gu, ci, "a far pointer to a grid outside the buffer or not forward"));
+                    }
+                    slot
+                } else {
+                    (gu + off) as u32
+                };
+                if first_visit(gu, ci, next, level)? {
+                    children.push(next);
+                }
+            } else if c != 0 {
+                return Err(bad(gu, ci, "an empty cell with a non-zero payload"));
+            }
+        }
+        Ok(())
+    };
     let (mut voxels, mut far) = (0u64, Vec::new());
     let mut frontier: Vec<u32> = vec![0];
     // The shared form's grids by level, for counting its voxels with every copy.
     let mut by_level: Vec<Vec<u32>> = Vec::new();
-    for level in 0..depth {
-        let leaf = level + 1 == depth;
+    let mut level = 0;
+    // Level by level while the levels are small. The plain form then checks the subtree of
+    // each grid of the frontier depth first, in parallel: its layout is a pre-order, so a
+    // subtree's grids lie together and a depth-first walk reads them in memory order, where
+    // a level-by-level walk of a large level jumps about the buffer (the open of a 10 GB file
+    // was this check, at about 2 GB/s).
+    while level < depth && !frontier.is_empty() {
+        if !shared && frontier.len() >= DEPTH_FIRST_ROOTS {
+            let parts: Vec<Result<(u64, Vec<u64>), SvoError>> = frontier
+                .par_chunks(16)
+                .map(|roots| {
+                    let (mut voxels, mut far) = (0u64, Vec::new());
+                    let (mut stack, mut children): (Vec<(u32, u32)>, Vec<u32>) = (Vec::new(), Vec::new());
+                    for &root in roots {
+                        stack.push((root, level));
+                        while let Some((g, l)) = stack.pop() {
+                            // Children pushed octant 0 first, so octant 7, the nearest in memory,
+                            // is checked next.
+                            check_grid(g, l, &mut children, &mut voxels, &mut far)?;
+                            stack.extend(children.drain(..).map(|c| (c, l + 1)));
+                        }
+                    }
+                    Ok((voxels, far))
+                })
+                .collect();
+            for part in parts {
+                let (v, f) = part?;
+                voxels += v;
+                far.extend(f);
+            }
+            break;
+        }
         let check = |chunk: &[u32]| -> Result<Checked, SvoError> {
             let (mut next, mut voxels, mut far) = (Vec::new(), 0u64, Vec::new());
             for &g in chunk {
-                let gu = u64::from(g);
-                for o in 0..8u32 {
-                    let ci = o + 1;
-                    let c = cells[g as usize * CELLS_PER_GRID + octant_cell(o)];
-                    let t = cell_type(c);
-                    if is_voxel(c) {
-                        if !leaf {
-                            return Err(bad(gu, ci, "a voxel above the leaf level"));
-                        }
-                        voxels += 1;
-                    } else if t == TYPE_BRANCH || t == TYPE_FAR {
-                        if leaf {
-                            return Err(bad(gu, ci, "a branch at the leaf level"));
-                        }
-                        let off = u64::from(cell_payload(c));
-                        if off == 0 || gu + off >= grids {
-                            return Err(bad(gu, ci, "a branch offset outside the buffer or not forward"));
-                        }
-                        let child = if t == TYPE_FAR {
-                            far.push(gu + off);
-                            let slot = cells[(gu + off) as usize * CELLS_PER_GRID + octant_cell(o)];
-                            if u64::from(slot) <= gu || u64::from(slot) >= grids {
-                                return Err(bad(gu, ci, "a far pointer to a grid outside the buffer or not forward"));
-                            }
-                            slot
-                        } else {
-                            (gu + off) as u32
-                        };
-                        if first_visit(gu, ci, child, level)? {
-                            next.push(child);
-                        }
-                    } else if c != 0 {
-                        return Err(bad(gu, ci, "an empty cell with a non-zero payload"));
-                    }
-                }
+                check_grid(g, level, &mut next, &mut voxels, &mut far)?;
             }
             Ok((next, voxels, far))
         };
@@ -472,9 +512,7 @@ fn validate(depth: u32, cells: &[u32], shared: bool) -> Result<(u64, u64, u64), 
         } else {
             frontier = next;
         }
-        if frontier.is_empty() {
-            break;
-        }
+        level += 1;
     }
     if shared {
         voxels = shared_voxels(depth, cells, &by_level).ok_or_else(no_memory)?;
