@@ -319,18 +319,22 @@ mod tests {
     use super::*;
     use crate::format::{MAX_NEAR_OFFSET, decode_mip};
 
+    /// A xorshift generator of `u32`s from a nonzero seed.
+    fn xorshift(mut h: u32) -> impl FnMut() -> u32 {
+        move || {
+            h ^= h << 13;
+            h ^= h >> 17;
+            h ^= h << 5;
+            h
+        }
+    }
+
     /// Cubes packed apart and stitched give the serial packer's buffer bit for bit, with far
     /// pointers inside the cubes and above them, cubes left empty, and a single cube as the
     /// whole octree; indices out of order or range, and a cube of another size, are errors.
     #[test]
     fn stitched_subtrees_are_the_serial_build() {
-        let mut h = 0x2545_f491u32;
-        let mut next = move || {
-            h ^= h << 13;
-            h ^= h >> 17;
-            h ^= h << 5;
-            h
-        };
+        let mut next = xorshift(0x2545_f491);
         let depth = 6;
         let mut coded: Vec<(u64, Voxel)> = (0..3000)
             .map(|_| {
@@ -516,13 +520,7 @@ mod tests {
     #[test]
     fn validation_walks_large_trees_depth_first() {
         use crate::format::{CELLS_PER_GRID, TYPE_BRANCH, cell_payload, cell_type, encode_branch};
-        let mut h = 0x1234_5677u32;
-        let mut next = move || {
-            h ^= h << 13;
-            h ^= h >> 17;
-            h ^= h << 5;
-            h
-        };
+        let mut next = xorshift(0x1234_5677);
         let depth = 7;
         let mut coded: Vec<(u64, Voxel)> =
             (0..20_000).map(|_| (u64::from(next()) % (1 << 21), Voxel::rgb(next() as u8, 3, 4))).collect();
