@@ -1,9 +1,9 @@
 //! Procedural scenes: the design's 3D Perlin-noise test scene, a terrain with caves, and a
 //! room of materials for global illumination.
 //!
-//! The first two are generated brick by brick (32^3 voxels), bricks in Morton order and voxels within a
-//! brick in Morton order, so the stream is globally Morton-sorted and goes straight into the
-//! streaming packer: no pointer tree, no dense grid, memory bounded by the output. Bricks of a
+//! The first two are generated brick by brick (64^3 voxels), bricks in Morton order and voxels
+//! within a brick in Morton order, so the stream is globally Morton-sorted and goes straight
+//! into the streaming packer: no pointer tree, no dense grid, memory bounded by the output. Bricks of a
 //! batch are evaluated in parallel (rayon) while the packer takes the batch before (a channel of
 //! two batches between them). Each brick samples its field with a one-voxel apron so colours can
 //! use the field's gradient (the surface's slope); the Perlin scene samples its noise over the
@@ -98,8 +98,8 @@ where
     // The packer takes bricks in order on this thread while the next batches are evaluated on
     // the pool: a thread sends evaluated batches through a channel of two (which bounds what is
     // in flight) and stops when the packer stops taking them. For the plain form each brick is
-    // also packed on the pool (`PackedOctree::subtree`) and only stitched here; the shared
-    // form hash-conses on this thread as the voxels arrive.
+    // also packed on the pool from its dense slots (`PackedOctree::subtree_of_cells`) and only
+    // stitched here; the shared form hash-conses on this thread as the voxels arrive.
     let built = std::thread::scope(|s| {
         let batches = bricks.chunks(BATCH);
         match form {
@@ -206,7 +206,8 @@ impl<C: Fn(&Apron, [usize; 3], UVec3) -> Vec3 + Sync> Paint for PerVoxel<C> {
 }
 
 /// The Perlin scene's paint: by height and slope (the density's gradient), with a per-voxel
-/// jitter; every voxel of a row at once, branch-free, so the row vectorises.
+/// jitter; every voxel of a row at once, branch-free (eight at a time in AVX2 where the CPU
+/// has it).
 struct PerlinPaint {
     size: u32,
 }
