@@ -566,7 +566,9 @@ mod tests {
         // Two branches of one deep grid to the same child.
         let twice = (0..grids)
             .rev()
-            .find(|&g| level[g] == depth - 2 && cells[g * CELLS_PER_GRID + 1..][..8].iter().filter(|&&c| c != 0).count() > 1)
+            .find(|&g| {
+                level[g] == depth - 2 && cells[g * CELLS_PER_GRID + 1..][..8].iter().filter(|&&c| c != 0).count() > 1
+            })
             .unwrap();
         let slots: Vec<usize> = (1..9).filter(|&o| cells[twice * CELLS_PER_GRID + o] != 0).collect();
         let mut bad = cells.clone();
