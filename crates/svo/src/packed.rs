@@ -420,6 +420,20 @@ fn validate(depth: u32, cells: &[u32], shared: bool) -> Result<(u64, u64, u64), 
     let check_grid = |g: u32, level: u32, children: &mut Vec<u32>, voxels: &mut u64, far: &mut Vec<u64>| {
         let leaf = level + 1 == depth;
         let gu = u64::from(g);
+        if leaf {
+            // Most grids are leaves: their octants need only be voxels or empty, counted without
+            // a branch per cell; a bad one is named by the loop below.
+            let octants = &cells[g as usize * CELLS_PER_GRID + 1..][..8];
+            let (mut ok, mut n) = (true, 0u64);
+            for &c in octants {
+                ok &= c == 0 || is_voxel(c);
+                n += u64::from(c != 0);
+            }
+            if ok {
+                *voxels += n;
+                return Ok(());
+            }
+        }
         for o in 0..8u32 {
             let ci = o + 1;
             let c = cells[g as usize * CELLS_PER_GRID + octant_cell(o)];
