@@ -14,6 +14,7 @@ Needs numpy and flip-evaluator. Scenes come from ../shared/vox (SVORAY_VOX_CORPU
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -84,16 +85,23 @@ def main():
                                 "--frames", "3", "--json", *cam]).strip().splitlines()[-1])
         ms = bench["median_ms"]
         run(base + ["--mode", "vct", "-o", f"{stem}-vct.png", "-o", f"{stem}-vct.exr"])
-        images = [("vct", f"{stem}-vct", ms)]
+        images = [("vct", f"{stem}-vct", f"{ms:.0f} ms")]
         denoisers = ["none", "atrous"] + (["oidn"] if oidn else [])
         for d in denoisers:
-            run(base + ["--mode", "gi", "--time", f"{ms / 1e3:.4f}", "--denoise", d,
-                        "-o", f"{stem}-gi-{d}.png", "-o", f"{stem}-gi-{d}.exr"])
-            images.append((f"gi {d}, same time", f"{stem}-gi-{d}", ms))
+            # The path tracer traces for the vct frame's time; the denoiser's time comes on top
+            # (reported, not subtracted: OIDN alone takes longer than most vct frames).
+            said = run(base + ["--mode", "gi", "--time", f"{ms / 1e3:.4f}", "--denoise", d,
+                               "-o", f"{stem}-gi-{d}.png", "-o", f"{stem}-gi-{d}.exr"])
+            traced = re.search(r"at (\d+) spp .* in ([0-9.]+) s:", said)
+            denoised = re.search(r"denoised \(\w+\) in ([0-9.]+) ms", said)
+            t = f"{float(traced.group(2)) * 1e3:.0f} ms, {traced.group(1)} spp"
+            if denoised:
+                t += f", + {float(denoised.group(1)):.0f} ms {d}"
+            images.append((f"gi {d}, same time", f"{stem}-gi-{d}", t))
         for label, path, t in images:
             err, mean, _ = flip.evaluate(f"{stem}-reference.png", f"{path}.png", "LDR")
             write_png(f"{path}-flip.png", err)
-            print(f"| {name} | {label} | {t:.0f} ms | {mean:.4f} | {rel_mse(a.bin, path + '.exr', stem + '-reference.exr'):.4f} |")
+            print(f"| {name} | {label} | {t} | {mean:.4f} | {rel_mse(a.bin, path + '.exr', stem + '-reference.exr'):.4f} |")
             sys.stdout.flush()
 
 
