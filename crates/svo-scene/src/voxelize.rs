@@ -20,7 +20,9 @@
 //! 3. With `solid`, a closed mesh's inside is filled: along every z column through voxel
 //!    centres, the signed crossings with the triangles give the winding number, and voxels whose
 //!    centre has a non-zero winding are set (coloured like the surface where the column enters).
-//! 4. The bricks' voxels stream into [`PackedOctree::from_morton_sorted`] in Morton order.
+//! 4. Each brick's voxels are packed into its subtree on the pool ([`PackedOctree::subtree`]),
+//!    and the subtrees stitched in Morton order ([`PackedOctree::from_subtrees`]), bit for bit
+//!    what [`PackedOctree::from_morton_sorted`] gives for all the voxels.
 
 use crate::material::MaterialTable;
 use crate::mesh::{Mesh, linear_to_srgb};
@@ -467,8 +469,13 @@ pub fn voxelize(
             Err(_) => &[],
         }
     };
+    // Each brick's voxels are packed into its subtree on the pool too; this thread only
+    // stitches the subtrees (bit for bit the serial packer's buffer).
+    let pack = budget.pack_options();
+    let k = b.trailing_zeros();
+    let local_mask = (1u64 << shift) - 1;
     let stream = bricks.chunks(BATCH).flat_map(|batch| {
-        let done: Vec<Vec<(u64, Voxel)>> = batch
+        let done: Vec<Result<Option<(u64, svo::Subtree)>, svo::SvoError>> = batch
             .par_iter()
             .map_init(Scratch::new, |s, &code| {
                 let origin = UVec3::from(morton::decode(code)) * b;
@@ -558,12 +565,21 @@ pub fn voxelize(
                     s.best[li] = f32::INFINITY;
                 }
                 s.touched.clear();
-                out
+                let sub = PackedOctree::subtree(k, out.iter().map(|&(c, v)| (c & local_mask, v)), pack)?;
+                Ok(sub.map(|t| (code, t)))
             })
             .collect();
-        done.into_iter().flatten()
+        done
     });
-    let octree = PackedOctree::from_morton_sorted(depth, stream, budget.pack_options()).map_err(|e| match e {
+    // The first error stops the stream and is the build's.
+    let mut failed = None;
+    let stream = stream.map_while(|r| r.map_err(|e| failed = Some(e)).ok()).flatten();
+    let octree = PackedOctree::from_subtrees(depth, k, stream, pack);
+    let octree = match failed {
+        Some(e) => Err(e),
+        None => octree,
+    };
+    let octree = octree.map_err(|e| match e {
         svo::SvoError::OverBudget { .. } => {
             bad(format!("{e} (--max-memory sets the budget; the default is 3/4 of the available memory)"))
         }
