@@ -7,7 +7,7 @@
 //! batch are evaluated in parallel (rayon) while the packer takes the batch before (a channel of
 //! two batches between them). Each brick samples its field with a one-voxel apron so colours can
 //! use the field's gradient (the surface's slope); the Perlin scene samples its noise over the
-//! brick's grid ([`crate::grid_noise`]: the `noise` crate's values, bit for bit, a few times
+//! brick's grid (`grid_noise.rs`: the `noise` crate's values, bit for bit, a few times
 //! faster), so the scenes are what they were.
 
 use crate::grid_noise::GridPerlin;
