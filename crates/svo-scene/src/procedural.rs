@@ -122,14 +122,8 @@ where
                     }
                 });
                 // The first error stops the stream and is the build's.
-                let mut failed = None;
-                let stream =
-                    receive.into_iter().flatten().map_while(|r| r.map_err(|e| failed = Some(e)).ok()).flatten();
-                let octree = PackedOctree::from_subtrees(depth, k, stream, opts);
-                match failed {
-                    Some(e) => Err(e),
-                    None => octree,
-                }
+                let stream = receive.into_iter().flatten().filter_map(Result::transpose);
+                PackedOctree::try_from_subtrees(depth, k, stream, opts)
             }
             Form::Shared => {
                 let (send, receive) = std::sync::mpsc::sync_channel(2);

@@ -572,13 +572,7 @@ pub fn voxelize(
         done
     });
     // The first error stops the stream and is the build's.
-    let mut failed = None;
-    let stream = stream.map_while(|r| r.map_err(|e| failed = Some(e)).ok()).flatten();
-    let octree = PackedOctree::from_subtrees(depth, k, stream, pack);
-    let octree = match failed {
-        Some(e) => Err(e),
-        None => octree,
-    };
+    let octree = PackedOctree::try_from_subtrees(depth, k, stream.filter_map(Result::transpose), pack);
     let octree = octree.map_err(|e| match e {
         svo::SvoError::OverBudget { .. } => {
             bad(format!("{e} (--max-memory sets the budget; the default is 3/4 of the available memory)"))

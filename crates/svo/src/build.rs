@@ -240,6 +240,25 @@ impl PackedOctree {
         Ok(root.map(|r| w.into_subtree(r, k)))
     }
 
+    /// [`PackedOctree::from_subtrees`] of subtrees packed on other threads, each of which may
+    /// have failed: the first error stops the stitching and is the result.
+    pub fn try_from_subtrees<I>(depth: u32, k: u32, subtrees: I, opts: PackOptions) -> Result<Self, SvoError>
+    where
+        I: IntoIterator<Item = Result<(u64, Subtree), SvoError>>,
+    {
+        let mut failed = None;
+        let stitched = Self::from_subtrees(
+            depth,
+            k,
+            subtrees.into_iter().map_while(|r| r.map_err(|e| failed = Some(e)).ok()),
+            opts,
+        );
+        match failed {
+            Some(e) => Err(e),
+            None => stitched,
+        }
+    }
+
     /// The octree of depth `depth` whose cubes of side `2^k` are `subtrees`, given as (the cube's
     /// Morton index among the `8^(depth-k)` cubes, its subtree) in strictly increasing index
     /// order, each packed with the same `opts`; cubes not listed are empty. The buffer is bit
@@ -390,6 +409,14 @@ mod tests {
         assert!(PackedOctree::from_subtrees(depth, 2, [(5, sub(2)), (5, sub(2))], opts).is_err(), "a repeated cube");
         assert!(PackedOctree::from_subtrees(depth, 2, [(1 << 12, sub(2))], opts).is_err(), "past the last cube");
         assert!(PackedOctree::from_subtrees(depth, 2, [(0, sub(3))], opts).is_err(), "a cube of another side");
+        let failing = [Ok((0, sub(2))), Err(SvoError::InvalidBytes("a cube that failed")), Ok((9, sub(2)))];
+        match PackedOctree::try_from_subtrees(depth, 2, failing, opts) {
+            Err(SvoError::InvalidBytes(what)) => assert_eq!(what, "a cube that failed"),
+            other => panic!("a failed cube stops the stitching: {other:?}"),
+        }
+        let fine = [Ok((0, sub(2))), Ok((9, sub(2)))];
+        let both = PackedOctree::from_subtrees(depth, 2, [(0, sub(2)), (9, sub(2))], opts).unwrap();
+        assert_eq!(PackedOctree::try_from_subtrees(depth, 2, fine, opts).unwrap(), both);
         let empty = PackedOctree::from_subtrees(depth, 2, std::iter::empty(), opts).unwrap();
         assert_eq!(empty.voxel_count(), 0);
     }
