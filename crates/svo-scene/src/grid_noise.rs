@@ -79,6 +79,23 @@ struct RowX<'a> {
     one_minus: &'a [f64],
 }
 
+/// Calls `at(k)` for the vectors of `width` points that cover `a..b` (which holds at least
+/// `width`): from `a` on in steps of `width`, and where that leaves a remainder, once more for the
+/// last `width` points, overlapping the vector before (the row kernels compute the same values
+/// for the points done twice, so there is no scalar tail).
+#[inline(always)]
+pub(crate) fn each_vector(a: usize, b: usize, width: usize, mut at: impl FnMut(usize)) {
+    debug_assert!(b - a >= width);
+    let mut k = a;
+    while k + width <= b {
+        at(k);
+        k += width;
+    }
+    if k < b {
+        at(b - width);
+    }
+}
+
 /// [`GridPerlin::grid`]'s row loop four points at a time: the same multiplications and
 /// additions in the same order, so the same bits. Returns where the scalar loop goes on: `b`
 /// when the run has four points or more, else `a`.
@@ -96,7 +113,7 @@ unsafe fn row_avx(row: &Row, xs: &RowX, a: usize, b: usize, out: &mut [f64]) -> 
     let sign: [__m256d; 8] = std::array::from_fn(|i| _mm256_set1_pd(row.sign[i]));
     let c: [__m256d; 8] = std::array::from_fn(|i| _mm256_set1_pd(row.c[i]));
     let (scale, lo, hi) = (_mm256_set1_pd(SCALE_FACTOR), _mm256_set1_pd(-1.0), _mm256_set1_pd(1.0));
-    let at = |k: usize, out: &mut [f64]| {
+    let at = |k: usize| {
         // SAFETY: k + 4 <= b <= every slice's length (asserted above).
         let (xn, xf, cx, ox) = unsafe {
             (
@@ -126,15 +143,7 @@ unsafe fn row_avx(row: &Row, xs: &RowX, a: usize, b: usize, out: &mut [f64]) -> 
     if b - a < 4 {
         return a;
     }
-    let mut k = a;
-    while k + 4 <= b {
-        at(k, out);
-        k += 4;
-    }
-    // The last points again with the three before them, which get the same values.
-    if k < b {
-        at(b - 4, out);
-    }
+    each_vector(a, b, 4, at);
     b
 }
 

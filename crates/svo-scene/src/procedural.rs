@@ -241,7 +241,7 @@ impl PerlinPaint {
         // The jitter's hash of (x, py, pz) less its x term, which the lanes add.
         let hyz = _mm256_set1_epi32((py.wrapping_mul(0xd816_3841) ^ pz.wrapping_mul(0xcb1a_b31f)) as i32);
         let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-        let at = |x: usize, out: &mut [u32]| {
+        let at = |x: usize| {
             // SAFETY: x + 8 <= len, and the rows hold len + 2 values.
             let load = |r: &[f32], k: usize| unsafe { _mm256_loadu_ps(r.as_ptr().add(x + k)) };
             let gx = _mm256_mul_ps(_mm256_sub_ps(load(mid, 2), load(mid, 0)), half);
@@ -277,15 +277,7 @@ impl PerlinPaint {
             // SAFETY: as the loads.
             unsafe { _mm256_storeu_si256(out.as_mut_ptr().add(x).cast(), rgb) };
         };
-        let mut x = 0;
-        while x + 8 <= len {
-            at(x, out);
-            x += 8;
-        }
-        // The last voxels again with the ones before them, which get the same colours.
-        if x < len {
-            at(len - 8, out);
-        }
+        crate::grid_noise::each_vector(0, len, 8, at);
     }
 
     #[inline(always)]
