@@ -225,14 +225,11 @@ impl PerlinPaint {
     #[target_feature(enable = "avx2")]
     unsafe fn row_avx2(&self, field: &Apron, origin: UVec3, [y, z]: [usize; 2], out: &mut [u32]) {
         use std::arch::x86_64::*;
-        let (n, len) = (field.n, out.len());
+        let len = out.len();
         if len < 8 {
             return self.row_of(field, origin, [y, z], out);
         }
-        let row = |dy: usize, dz: usize| &field.v[((z + dz) * n + y + dy) * n..][..len + 2];
-        let (mid, south, north, below, above) = (row(1, 1), row(0, 1), row(2, 1), row(1, 0), row(1, 2));
-        let height = (origin.z + z as u32) as f32 / self.size as f32;
-        let (py, pz) = (origin.y + y as u32, origin.z + z as u32);
+        let Around { mid, south, north, below, above, height, py, pz } = self.around(field, origin, [y, z], len);
         let (top, rock) = (landscape_by_height(height), Vec3::new(0.50, 0.46, 0.42));
         let towards_rock = rock - top;
         let splat = _mm256_set1_ps;
@@ -280,13 +277,25 @@ impl PerlinPaint {
         crate::grid_noise::each_vector(0, len, 8, at);
     }
 
-    #[inline(always)]
-    fn row_of(&self, field: &Apron, origin: UVec3, [y, z]: [usize; 2], out: &mut [u32]) {
-        let (n, len) = (field.n, out.len());
+    /// What row `[y, z]` of the brick at `origin` reads to colour `len` voxels.
+    fn around<'a>(&self, field: &'a Apron, origin: UVec3, [y, z]: [usize; 2], len: usize) -> Around<'a> {
+        let n = field.n;
         let row = |dy: usize, dz: usize| &field.v[((z + dz) * n + y + dy) * n..][..len + 2];
-        let (mid, south, north, below, above) = (row(1, 1), row(0, 1), row(2, 1), row(1, 0), row(1, 2));
-        let height = (origin.z + z as u32) as f32 / self.size as f32;
-        let (py, pz) = (origin.y + y as u32, origin.z + z as u32);
+        Around {
+            mid: row(1, 1),
+            south: row(0, 1),
+            north: row(2, 1),
+            below: row(1, 0),
+            above: row(1, 2),
+            height: (origin.z + z as u32) as f32 / self.size as f32,
+            py: origin.y + y as u32,
+            pz: origin.z + z as u32,
+        }
+    }
+
+    /// The row's colours voxel by voxel.
+    fn row_of(&self, field: &Apron, origin: UVec3, yz: [usize; 2], out: &mut [u32]) {
+        let Around { mid, south, north, below, above, height, py, pz } = self.around(field, origin, yz, out.len());
         for (x, o) in out.iter_mut().enumerate() {
             // Apron::gradient, negated and normalised as `normalize_or(Vec3::Z)` does, of
             // which the slope needs z alone.
@@ -298,6 +307,20 @@ impl PerlinPaint {
             *o = pack(to_voxel(c, 0).color);
         }
     }
+}
+
+/// The field around a row of voxels, as [`PerlinPaint`] reads it: the row's own apron row and
+/// its four neighbours (each from the apron's x = 0, two longer than the row), its height in the
+/// scene (0 to 1) and its voxels' y and z.
+struct Around<'a> {
+    mid: &'a [f32],
+    south: &'a [f32],
+    north: &'a [f32],
+    below: &'a [f32],
+    above: &'a [f32],
+    height: f32,
+    py: u32,
+    pz: u32,
 }
 
 /// A colour's bytes as a voxel cell holds them.
