@@ -68,6 +68,10 @@ pub enum RenderError {
         /// What asked.
         technique: &'static str,
     },
+    /// The octree's cells, taken on trust from a file, failed the structure check that a pass
+    /// over the whole tree needs first.
+    #[error("the octree is not valid: {0}")]
+    InvalidOctree(#[from] svo::SvoError),
     /// A buffer the frame needs could not be allocated.
     #[error("{what} needs {bytes} bytes, more memory than this machine gave")]
     OutOfMemory {

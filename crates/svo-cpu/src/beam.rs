@@ -77,7 +77,9 @@ fn visit(oct: &PackedOctree, f: &Frustum, stop: u32, grid: u32, level: u32, base
     let mut children: [(f32, u32, Vec3, bool); 8] = [(0.0, 0, Vec3::ZERO, false); 8];
     let mut n = 0;
     for o in 0..8u32 {
-        let cell = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
+        // Past the end (cells taken on trust can point there): empty. The recursion stops at
+        // `stop`, at most the leaf level, whatever the cells say.
+        let cell = cells.get(grid as usize * CELLS_PER_GRID + octant_cell(o)).copied().unwrap_or(0);
         if cell_type(cell) == TYPE_EMPTY {
             continue;
         }

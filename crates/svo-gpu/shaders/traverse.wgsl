@@ -145,6 +145,12 @@ fn march(s: Setup, depth: u32, mode: u32, stay: u32) -> Outcome {
             if ty != TYPE_BRANCH && ty != TYPE_FAR {
                 break;
             }
+            // Never below the leaf level: a branch there (only cells taken on trust from a file
+            // can hold one) reads as empty, as on the CPU, so no buffer makes the walk loop.
+            if level + 1u >= depth {
+                cell = 0u;
+                break;
+            }
             level += 1u;
             stack[level] = child_of(grid, octant, cell);
         }

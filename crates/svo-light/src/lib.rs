@@ -133,6 +133,9 @@ impl Radiance {
         if octree.is_shared() {
             return Err(RenderError::NeedsPlainForm { technique: "cone tracing (injected radiance per voxel cell)" });
         }
+        // A walk over the whole tree: cells taken on trust (a file opened without reading it)
+        // are checked first, before their voxel count sizes anything.
+        octree.check()?;
         // Every voxel with its cell index and coordinates.
         let mut voxels: Vec<(u32, [u32; 3], svo::Voxel)> = Vec::with_capacity(octree.voxel_count() as usize);
         octree.for_each_voxel(|index, at, v| voxels.push((index as u32, at, v)));

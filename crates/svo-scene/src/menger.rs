@@ -247,7 +247,7 @@ mod tests {
         let s = menger(7, &Budget::unlimited()).unwrap();
         assert_eq!(s.octree.voxel_count(), 20u64.pow(7));
         // 1.28e9 voxels; its plain form would hold hundreds of millions of grids.
-        let tree = s.octree.tree_size();
+        let tree = s.octree.tree_size().unwrap();
         assert!(
             s.octree.grid_count() * 500 < tree.grids,
             "{} grids for a tree of {}",

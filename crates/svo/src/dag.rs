@@ -367,6 +367,8 @@ impl PackedOctree {
     }
 
     fn shared_with(&self, opts: PackOptions, voxel: impl Fn(u32) -> u32) -> Result<PackedOctree, SvoError> {
+        // A pass over every grid trusts the structure: cells taken on trust are checked first.
+        self.check()?;
         let depth = self.depth();
         let cells = self.cells();
         let levels = self.grid_levels();
@@ -423,8 +425,9 @@ impl PackedOctree {
     }
 
     /// What this octree holds as a plain tree: every shared grid counted once per place it
-    /// occurs (for a plain octree, its own grids).
-    pub fn tree_size(&self) -> TreeSize {
+    /// occurs (for a plain octree, its own grids). Cells taken on trust are checked first.
+    pub fn tree_size(&self) -> Result<TreeSize, SvoError> {
+        self.check()?;
         let depth = self.depth();
         let cells = self.cells();
         let levels = self.grid_levels();
@@ -444,7 +447,7 @@ impl PackedOctree {
             }
             grids[g] = n;
         }
-        TreeSize { grids: if self.voxel_count() == 0 { 1 } else { grids[0] }, voxels: self.voxel_count() }
+        Ok(TreeSize { grids: if self.voxel_count() == 0 { 1 } else { grids[0] }, voxels: self.voxel_count() })
     }
 
     /// The same voxels as a plain tree, bit for bit what the builders give for them: every
@@ -454,7 +457,7 @@ impl PackedOctree {
         if !self.is_shared() {
             return Ok(self.clone());
         }
-        let size = self.tree_size();
+        let size = self.tree_size()?;
         // The writer holds the grids, which become the output in place.
         let bytes = size.grids.saturating_mul(4 * CELLS_PER_GRID as u64);
         if bytes > opts.max_bytes {
@@ -533,7 +536,7 @@ mod tests {
             assert!(dag.grid_count() * 4 < plain.grid_count(), "{} vs {} grids", dag.grid_count(), plain.grid_count());
             assert_eq!(dag.voxel_count(), plain.voxel_count());
             assert_eq!(dag.root_mip(), plain.root_mip());
-            assert_eq!(dag.tree_size().grids, plain.grid_count() - plain.stats().far_blocks);
+            assert_eq!(dag.tree_size().unwrap().grids, plain.grid_count() - plain.stats().far_blocks.unwrap());
             // The structure check accepts it and counts the same voxels and far pointers.
             let checked = PackedOctree::from_cells_shared(6, dag.cells().to_vec()).unwrap();
             assert_eq!(checked.voxel_count(), dag.voxel_count());
@@ -616,7 +619,7 @@ mod tests {
         cells[3 * CELLS_PER_GRID + octant_cell(5)] = voxel;
         let shared = PackedOctree::from_cells_shared(3, cells.clone()).unwrap();
         assert_eq!(shared.voxel_count(), 2, "the shared leaf counts twice");
-        assert_eq!(shared.tree_size().grids, 5);
+        assert_eq!(shared.tree_size().unwrap().grids, 5);
         assert_eq!(shared.voxels().len(), 2);
         let e = PackedOctree::from_cells(3, cells.clone()).unwrap_err().to_string();
         assert!(e.contains("plain format is a tree"), "{e}");

@@ -83,6 +83,21 @@ pub enum SvoError {
         /// What is wrong.
         problem: &'static str,
     },
+    /// Cells taken on trust are a valid octree, but not the one their source declared.
+    #[error(
+        "the cells hold {voxels} voxels and {far_pointers} far pointers where {declared_voxels} and \
+         {declared_far_pointers} are declared"
+    )]
+    CountsDiffer {
+        /// Voxels found.
+        voxels: u64,
+        /// Far pointers found.
+        far_pointers: u64,
+        /// Voxels declared.
+        declared_voxels: u64,
+        /// Far pointers declared.
+        declared_far_pointers: u64,
+    },
     /// A serialized octree is malformed.
     #[error("invalid serialized octree: {0}")]
     InvalidBytes(&'static str),

@@ -22,14 +22,17 @@
 //! | ..`H` | zeros |
 //! | `H`..`H + 4C` | the cells |
 //!
-//! Opening checks the header (magic, version, checksum, sizes against the file's length) and
-//! then the cells' structure ([`PackedOctree::validate`]'s rules, one pass over the cells), so a
-//! truncated, corrupted or foreign file is an error and a file that passes can be traced without
-//! a read out of bounds. The cells' checksum is checked by [`verify_cells`] on request (it reads
-//! every page; the structural check already keeps traversal in bounds). Writing goes to a
-//! temporary file beside the target, synced, then renamed over it: the file appears whole or not
+//! Opening checks the header (magic, version, checksum, sizes against the file's length): it
+//! reads one page. [`open`] then checks the cells' structure ([`PackedOctree::validate`]'s rules,
+//! one parallel pass over every page), so a truncated, corrupted or foreign file is an error;
+//! [`open_deferred`] returns at once and leaves that to [`PackedOctree::check`], the cells taken
+//! on trust meanwhile (every ray walk is safe on any cells; what walks the whole tree checks
+//! first). The cells' checksum is checked by [`Opened::verify_cells`] on request. Writing goes to
+//! a temporary file beside the target, synced, then renamed over it: the file appears whole or not
 //! at all.
 
+use crate::error::SvoError;
+use crate::format::{CELLS_PER_GRID, MAX_GRIDS};
 use crate::packed::{Cells, PackedOctree};
 use rayon::prelude::*;
 use std::io::Write;
@@ -149,6 +152,8 @@ fn temporary(path: &Path) -> PathBuf {
 /// Writes `octree` and `meta` to `path` atomically (a temporary file beside it, synced, then
 /// renamed); returns the bytes written.
 pub fn write(path: &Path, octree: &PackedOctree, meta: &FileMeta) -> Result<u64, FileError> {
+    // A file is written only from a valid octree (cells taken on trust are checked here).
+    octree.check().map_err(|e| FileError::Invalid(format!("was not written: the octree is not valid ({e})")))?;
     let body = cell_bytes(octree.cells());
     let head = header(octree, meta, checksum(&body))?;
     let tmp = temporary(path);
@@ -252,8 +257,25 @@ pub struct Opened {
     body_sum: u64,
 }
 
-/// Opens an octree file by mapping it; checks the header and the cells' structure.
+/// Opens an octree file by mapping it; checks the header and the cells' structure (which reads
+/// every page: [`open_deferred`] returns before reading the cells).
 pub fn open(path: &Path) -> Result<Opened, FileError> {
+    let opened = map(path, true)?;
+    opened.check()?;
+    Ok(opened)
+}
+
+/// Opens an octree file by mapping it and checking its header, without reading its cells: the
+/// pages come in as rays touch them. The octree is taken on trust ([`PackedOctree::is_checked`]
+/// is false) until [`Opened::check`] or [`PackedOctree::check`]: every ray walk is safe on such
+/// cells (a file that lies gives a wrong image, never a read outside the mapping or a walk
+/// without end), and what walks the whole tree (a conversion, light injection, the voxel list,
+/// writing it to a file) checks it first.
+pub fn open_deferred(path: &Path) -> Result<Opened, FileError> {
+    map(path, false)
+}
+
+fn map(path: &Path, populate: bool) -> Result<Opened, FileError> {
     // Checked before it is opened: opening a FIFO would block.
     if !std::fs::metadata(path)?.is_file() {
         return invalid("is not a regular file");
@@ -262,30 +284,42 @@ pub fn open(path: &Path) -> Result<Opened, FileError> {
     if !file.metadata()?.is_file() {
         return invalid("is not a regular file");
     }
+    let mut options = memmap2::MmapOptions::new();
+    if populate {
+        options.populate();
+    }
     // SAFETY: the mapping is read-only; svoray never writes a file it has mapped (writes go to a
     // temporary file and a rename, which leaves the mapped inode as it was). Another program
     // truncating the file while it is mapped would end the process with SIGBUS, as for any
     // mapped file.
-    let map = unsafe { memmap2::MmapOptions::new().populate().map(&file)? };
+    let map = unsafe { options.map(&file)? };
     let h = parse_header(&map)?;
+    if let Err(e) = crate::octree::check_depth(h.depth) {
+        return invalid(format!("has a header that says {e} (corrupt)"));
+    }
+    if h.cells < CELLS_PER_GRID || !h.cells.is_multiple_of(CELLS_PER_GRID) {
+        return invalid(format!("holds {} cells, not a whole number of 9-cell grids (corrupt)", h.cells));
+    }
+    if (h.cells / CELLS_PER_GRID) as u64 > MAX_GRIDS {
+        return invalid(format!("holds {} grids, more than 32-bit cell indices address (corrupt)", h.cells / 9));
+    }
     let cells = if cfg!(target_endian = "little") {
         Cells::Mapped { map: std::sync::Arc::new(map), start: h.start, len: h.cells }
     } else {
         Cells::Owned(map[h.start..].chunks_exact(4).map(|c| u32::from_le_bytes(c.try_into().unwrap())).collect())
     };
-    let octree = PackedOctree::from_checked(h.depth, cells, h.shared)
-        .map_err(|e| FileError::Invalid(format!("holds cells that are not a valid octree: {e}")))?;
-    let (voxels, far_pointers) = (octree.voxel_count(), octree.far_pointer_count());
-    if voxels != h.voxels || far_pointers != h.far_pointers {
-        return invalid(format!(
-            "holds {voxels} voxels and {far_pointers} far pointers where its header says {} and {} (corrupt)",
-            h.voxels, h.far_pointers
-        ));
-    }
+    let octree = PackedOctree::from_unchecked(h.depth, cells, h.shared, h.voxels, h.far_pointers);
     Ok(Opened { octree, meta: h.meta, body_sum: h.body_sum })
 }
 
 impl Opened {
+    /// Checks the cells' structure ([`PackedOctree::check`]: one parallel pass over every page)
+    /// and that they hold the voxels and far pointers the header counts. Kept: a second call
+    /// returns at once.
+    pub fn check(&self) -> Result<(), FileError> {
+        check(&self.octree)
+    }
+
     /// Checks the cells against the header's checksum (reads every page of the file).
     pub fn verify_cells(&self) -> Result<(), FileError> {
         if checksum(&cell_bytes(self.octree.cells())) != self.body_sum {
@@ -293,6 +327,20 @@ impl Opened {
         }
         Ok(())
     }
+}
+
+/// [`PackedOctree::check`] of an octree opened from a file, its failure said as the file's
+/// problem.
+pub fn check(octree: &PackedOctree) -> Result<(), FileError> {
+    octree.check().map_err(|e| match e {
+        SvoError::CountsDiffer { voxels, far_pointers, declared_voxels, declared_far_pointers } => {
+            FileError::Invalid(format!(
+                "holds {voxels} voxels and {far_pointers} far pointers where its header says \
+                     {declared_voxels} and {declared_far_pointers} (corrupt)"
+            ))
+        }
+        e => FileError::Invalid(format!("holds cells that are not a valid octree: {e}")),
+    })
 }
 
 #[cfg(test)]

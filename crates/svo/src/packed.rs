@@ -20,9 +20,12 @@ pub struct PackedOctree {
     far_pointers: u64,
     /// Far blocks, when known (the structure check counts them; for a built octree they are
     /// counted when asked).
-    far_blocks: Option<u64>,
+    far_blocks: std::sync::OnceLock<u64>,
     /// The shared-subtree form ([`crate::dag`]): a grid may be the child of several octants.
     shared: bool,
+    /// The outcome of the structure check: set when the octree was built or checked, empty for
+    /// cells taken on trust ([`PackedOctree::is_checked`]).
+    checked: std::sync::OnceLock<Result<(), SvoError>>,
 }
 
 /// Equal octrees have equal cells (the counts follow from them; where the cells live does not
@@ -80,8 +83,8 @@ pub struct PackStats {
     pub depth: u32,
     /// Grids in the buffer, far blocks included.
     pub grids: u64,
-    /// Far blocks among them.
-    pub far_blocks: u64,
+    /// Far blocks among them (`None` while the structure of cells taken on trust is unchecked).
+    pub far_blocks: Option<u64>,
     /// Far pointers (octant cells of type FAR).
     pub far_pointers: u64,
     /// Solid voxels.
@@ -114,7 +117,15 @@ impl Default for GridCursor {
 
 impl PackedOctree {
     pub(crate) fn from_parts(depth: u32, cells: Vec<u32>, voxels: u64, far_pointers: u64) -> Self {
-        PackedOctree { depth, cells: Cells::Owned(cells), voxels, far_pointers, far_blocks: None, shared: false }
+        PackedOctree {
+            depth,
+            cells: Cells::Owned(cells),
+            voxels,
+            far_pointers,
+            far_blocks: Default::default(),
+            shared: false,
+            checked: std::sync::OnceLock::from(Ok(())),
+        }
     }
 
     pub(crate) fn from_parts_shared(depth: u32, cells: Vec<u32>, voxels: u64, far_pointers: u64) -> Self {
@@ -134,7 +145,65 @@ impl PackedOctree {
     pub(crate) fn from_checked(depth: u32, cells: Cells, shared: bool) -> Result<Self, SvoError> {
         check_depth(depth)?;
         let (voxels, far_pointers, far_blocks) = validate(depth, &cells, shared)?;
-        Ok(PackedOctree { depth, cells, voxels, far_pointers, far_blocks: Some(far_blocks), shared })
+        Ok(PackedOctree {
+            depth,
+            cells,
+            voxels,
+            far_pointers,
+            far_blocks: std::sync::OnceLock::from(far_blocks),
+            shared,
+            checked: std::sync::OnceLock::from(Ok(())),
+        })
+    }
+
+    /// Cells taken on trust, with the counts their source declares: nothing is read until
+    /// [`PackedOctree::check`]. Every ray walk is safe on such cells (reads stay in the buffer,
+    /// descents stop at the leaf level); what walks the whole tree checks it first.
+    /// `cells` holds at least one grid, a whole number of them.
+    pub(crate) fn from_unchecked(depth: u32, cells: Cells, shared: bool, voxels: u64, far_pointers: u64) -> Self {
+        debug_assert!(cells.len() >= CELLS_PER_GRID && cells.len().is_multiple_of(CELLS_PER_GRID));
+        PackedOctree {
+            depth,
+            cells,
+            voxels,
+            far_pointers,
+            far_blocks: Default::default(),
+            shared,
+            checked: Default::default(),
+        }
+    }
+
+    /// Whether the structure is known good: built here, or checked ([`PackedOctree::check`]).
+    pub fn is_checked(&self) -> bool {
+        matches!(self.checked.get(), Some(Ok(())))
+    }
+
+    /// The structure check's outcome if it has run (or was not needed), without waiting for a
+    /// check under way on another thread.
+    pub fn check_outcome(&self) -> Option<Result<(), SvoError>> {
+        self.checked.get().cloned()
+    }
+
+    /// Checks the structure of cells taken on trust ([`PackedOctree::validate`]'s rules, one
+    /// parallel pass over the cells) and that they hold the counts their source declared; at
+    /// once for an octree built or already checked. The outcome is kept: a second call does
+    /// not read the cells again.
+    pub fn check(&self) -> Result<(), SvoError> {
+        self.checked
+            .get_or_init(|| {
+                let (voxels, far_pointers, far_blocks) = validate(self.depth, &self.cells, self.shared)?;
+                if voxels != self.voxels || far_pointers != self.far_pointers {
+                    return Err(SvoError::CountsDiffer {
+                        voxels,
+                        far_pointers,
+                        declared_voxels: self.voxels,
+                        declared_far_pointers: self.far_pointers,
+                    });
+                }
+                let _ = self.far_blocks.set(far_blocks);
+                Ok(())
+            })
+            .clone()
     }
 
     /// Whether this is the shared-subtree form ([`crate::dag`]), where one grid may stand for
@@ -183,16 +252,28 @@ impl PackedOctree {
         decode_mip(self.cells[0])
     }
 
-    /// Size figures.
+    /// The cell at `index`; an empty cell past the buffer's end (which only cells taken on trust
+    /// can point to).
+    #[inline(always)]
+    pub(crate) fn cell(&self, index: usize) -> u32 {
+        cell_at(&self.cells, index)
+    }
+
+    /// Size figures. Far blocks are known once the structure is checked (for cells taken on
+    /// trust, `None` until [`PackedOctree::check`] has passed).
     pub fn stats(&self) -> PackStats {
         let bytes = (self.cells.len() * 4) as u64;
         PackStats {
             depth: self.depth,
             grids: self.grid_count(),
             far_blocks: if self.far_pointers == 0 {
-                0
+                Some(0)
+            } else if let Some(&n) = self.far_blocks.get() {
+                Some(n)
+            } else if self.is_checked() {
+                Some(*self.far_blocks.get_or_init(|| self.count_far_blocks()))
             } else {
-                self.far_blocks.unwrap_or_else(|| self.count_far_blocks())
+                None
             },
             far_pointers: self.far_pointers,
             voxels: self.voxels,
@@ -217,7 +298,7 @@ impl PackedOctree {
     /// The voxel at `(x, y, z)`, found by descending from the root. `None` outside the cube.
     pub fn get(&self, x: u32, y: u32, z: u32) -> Option<Voxel> {
         let grid = self.grid_at(x, y, z, self.depth - 1)?;
-        match decode(self.cells[grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, 0))]) {
+        match decode(self.cell(grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, 0)))) {
             Cell::Voxel(v) => Some(v),
             _ => None,
         }
@@ -228,7 +309,7 @@ impl PackedOctree {
         if level >= self.depth {
             return None;
         }
-        self.grid_at(x, y, z, level).map(|g| decode_mip(self.cells[g as usize * CELLS_PER_GRID]))
+        self.grid_at(x, y, z, level).map(|g| decode_mip(self.cell(g as usize * CELLS_PER_GRID)))
     }
 
     /// The grid at tree level `level` (0: the root) holding voxel `(x, y, z)`; `None` outside the
@@ -240,7 +321,7 @@ impl PackedOctree {
         let mut grid = 0u32;
         for l in 0..level {
             let o = octant_of(x, y, z, self.depth - 1 - l);
-            let c = self.cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
+            let c = self.cell(grid as usize * CELLS_PER_GRID + octant_cell(o));
             match decode(c) {
                 Cell::Branch { .. } | Cell::Far { .. } => grid = self.child_grid(grid, o, c),
                 _ => return None,
@@ -269,7 +350,7 @@ impl PackedOctree {
                 break Some(grid);
             }
             let o = octant_of(x, y, z, self.depth - 1 - l);
-            let c = self.cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
+            let c = self.cell(grid as usize * CELLS_PER_GRID + octant_cell(o));
             match decode(c) {
                 Cell::Branch { .. } | Cell::Far { .. } => {
                     grid = self.child_grid(grid, o, c);
@@ -285,16 +366,25 @@ impl PackedOctree {
     }
 
     /// Every voxel with its coordinates, in octant order (depth first from the root). (Of the
-    /// shared form, every copy: see [`PackedOctree::voxel_count`] before asking.)
+    /// shared form, every copy: see [`PackedOctree::voxel_count`] before asking.) Cells taken on
+    /// trust are checked first; cells that fail have no voxels to list.
     pub fn voxels(&self) -> Vec<([u32; 3], Voxel)> {
+        if self.check().is_err() {
+            return Vec::new();
+        }
         let mut out = Vec::with_capacity(self.voxels as usize);
         self.for_each_voxel(|_, at, v| out.push((at, v)));
         out
     }
 
     /// Calls `f(cell, coordinates, voxel)` for every voxel, `cell` being its index in
-    /// [`PackedOctree::cells`], in the order of [`PackedOctree::voxels`].
+    /// [`PackedOctree::cells`], in the order of [`PackedOctree::voxels`]. Cells taken on trust
+    /// are checked first (a tree walk over cells that lie could revisit grids without end);
+    /// cells that fail have no voxels to visit.
     pub fn for_each_voxel(&self, mut f: impl FnMut(usize, [u32; 3], Voxel)) {
+        if self.check().is_err() {
+            return;
+        }
         let mut todo = vec![(0u32, 0u32, [0u32; 3])];
         while let Some((grid, level, base)) = todo.pop() {
             let half = 1u32 << (self.depth - 1 - level);
@@ -353,8 +443,21 @@ impl PackedOctree {
 /// The child grid of octant `octant` of `grid`, whose cell is `cell` (a branch or far branch).
 #[inline]
 pub(crate) fn child_of(cells: &[u32], grid: u32, octant: u32, cell: u32) -> u32 {
-    let target = grid + cell_payload(cell);
-    if cell_type(cell) == TYPE_FAR { cells[target as usize * CELLS_PER_GRID + octant_cell(octant)] } else { target }
+    // Wrapping: cells taken on trust may point anywhere; what is read there is bounded by
+    // `cell_at`.
+    let target = grid.wrapping_add(cell_payload(cell));
+    if cell_type(cell) == TYPE_FAR {
+        cell_at(cells, target as usize * CELLS_PER_GRID + octant_cell(octant))
+    } else {
+        target
+    }
+}
+
+/// `cells[index]`, or an empty cell past the end: the read every walk makes, so that cells taken
+/// on trust ([`PackedOctree::check`] not yet run) cannot make it read outside the buffer.
+#[inline(always)]
+pub(crate) fn cell_at(cells: &[u32], index: usize) -> u32 {
+    cells.get(index).copied().unwrap_or(0)
 }
 
 /// Grids of one level past which [`validate`] checks the plain form's subtrees depth first.

@@ -23,7 +23,7 @@
 use crate::format::{
     CELLS_PER_GRID, MAX_DEPTH, TYPE_BRANCH, TYPE_FAR, cell_type, decode_voxel, is_voxel, octant_cell, octant_of,
 };
-use crate::packed::{PackedOctree, child_of};
+use crate::packed::{PackedOctree, cell_at, child_of};
 use crate::ray::{Exit, Hit, Ray, Span};
 use crate::voxel::Voxel;
 use glam::{IVec3, UVec3};
@@ -132,10 +132,14 @@ pub(crate) enum Outcome {
 }
 
 /// Follows branches from `stack[*level]` down to the largest empty or voxel cell holding the
-/// position whose octant at each level `octant_at(level)` gives (already un-mirrored).
+/// position whose octant at each level `octant_at(level)` gives (already un-mirrored). Never
+/// below `leaf` (the octree's depth - 1): a branch there, which only cells taken on trust can
+/// hold, is read as empty, and reads past the buffer as empty cells, so that no buffer makes
+/// it loop, overflow the stack or read outside the cells.
 #[inline(always)]
 pub(crate) fn descend(
     cells: &[u32],
+    leaf: u32,
     stack: &mut [u32; MAX_DEPTH as usize],
     level: &mut u32,
     octant_at: impl Fn(u32) -> u32,
@@ -143,10 +147,13 @@ pub(crate) fn descend(
     loop {
         let grid = stack[*level as usize];
         let octant = octant_at(*level);
-        let cell = cells[grid as usize * CELLS_PER_GRID + octant_cell(octant)];
+        let cell = cell_at(cells, grid as usize * CELLS_PER_GRID + octant_cell(octant));
         let t = cell_type(cell);
         if t != TYPE_BRANCH && t != TYPE_FAR {
             return cell;
+        }
+        if *level >= leaf {
+            return 0;
         }
         *level += 1;
         stack[*level as usize] = child_of(cells, grid, octant, cell);
@@ -156,6 +163,7 @@ pub(crate) fn descend(
 /// The integer walk. `stop` sees each non-branch cell the ray enters, in order.
 pub(crate) fn march(oct: &PackedOctree, s: &Setup, mut stop: impl FnMut(u32) -> bool) -> (Outcome, u32) {
     let cells = oct.cells();
+    let leaf = oct.depth() - 1;
     let origin = s.start_fx;
     let (dfx, inv) = s.fixed_point_dir(oct.depth());
     let t_max = s.t_max - s.t_start;
@@ -168,7 +176,7 @@ pub(crate) fn march(oct: &PackedOctree, s: &Setup, mut stop: impl FnMut(u32) -> 
     let mut steps = 0u32;
     loop {
         steps += 1;
-        let cell = descend(cells, &mut stack, &mut level, |l| octant_of(pos[0], pos[1], pos[2], 31 - l) ^ mirror);
+        let cell = descend(cells, leaf, &mut stack, &mut level, |l| octant_of(pos[0], pos[1], pos[2], 31 - l) ^ mirror);
         if stop(cell) {
             return (Outcome::Stopped { t: s.t_start + t, cell, pos, axis }, steps);
         }

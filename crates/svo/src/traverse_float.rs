@@ -43,8 +43,9 @@ impl PackedOctree {
         loop {
             steps += 1;
             let bits = [pos[0].to_bits(), pos[1].to_bits(), pos[2].to_bits()];
-            let cell =
-                descend(cells, &mut stack, &mut level, |l| octant_of(bits[0], bits[1], bits[2], 22 - l) ^ s.mirror);
+            let cell = descend(cells, depth - 1, &mut stack, &mut level, |l| {
+                octant_of(bits[0], bits[1], bits[2], 22 - l) ^ s.mirror
+            });
             if is_voxel(cell) {
                 let shift = 23 - depth;
                 let un = |a: usize| {

@@ -345,7 +345,7 @@ proptest! {
             prop_assert!(d.is_shared());
             PackedOctree::from_cells_shared(depth, d.cells().to_vec()).unwrap();
         }
-        let grids = |o: &PackedOctree| o.grid_count() - o.stats().far_blocks;
+        let grids = |o: &PackedOctree| o.grid_count() - o.stats().far_blocks.unwrap();
         prop_assert!(grids(&mono_dag) <= grids(&mono), "sharing added grids");
         let n = f64::from(dense.side());
         let mut rng = Rng(seed ^ 0x5eed);

@@ -4,7 +4,7 @@
 
 use super::lanes::{Lanes, NO_AXIS, PACKETS, Starts};
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
-use crate::packed::PackedOctree;
+use crate::packed::{PackedOctree, cell_at};
 use crate::ray::{Hit, Ray, Span};
 use glam::Vec3;
 use std::arch::x86_64::*;
@@ -18,9 +18,9 @@ pub(super) struct Kernel;
 
 impl super::lanes::Kernel<LANES> for Kernel {
     #[inline]
-    unsafe fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
+    unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
         // SAFETY: the caller guarantees the features.
-        unsafe { step(cells, s) }
+        unsafe { step(cells, leaf, s) }
     }
 
     #[inline]
@@ -169,7 +169,7 @@ fn leading_zeros_at_most(v: __m256i) -> __m256i {
 /// masked gathers that runs while some lane still stands on a branch), then every lane on an
 /// empty leaf advances; the packets' operations interleaved statement by statement.
 #[target_feature(enable = "avx2")]
-fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
+fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
     use std::array::from_fn;
     let one = splat(1);
     let mask_bits = |m: __m256i| _mm256_movemask_ps(_mm256_castsi256_ps(m)) as u32;
@@ -217,6 +217,9 @@ fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKE
             let ty = _mm256_srli_epi32::<{ TYPE_SHIFT as i32 }>(cell[k]);
             let is_far = _mm256_and_si256(_mm256_cmpeq_epi32(ty, splat(TYPE_FAR)), descending[k]);
             let descends = _mm256_or_si256(_mm256_and_si256(_mm256_cmpeq_epi32(ty, one), descending[k]), is_far);
+            // Never below the leaf level (a branch there, in cells taken on trust, reads as empty).
+            let descends = _mm256_and_si256(descends, _mm256_cmpgt_epi32(splat(leaf), level[k]));
+            let is_far = _mm256_and_si256(is_far, descends);
             descending[k] = descends;
             let lanes = mask_bits(descends);
             if lanes == 0 {
@@ -230,7 +233,7 @@ fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKE
                 st(&mut o, octant[k]);
                 for i in 0..LANES {
                     if far_lanes >> i & 1 == 1 {
-                        c[i] = cells[c[i] as usize * 9 + 1 + o[i] as usize];
+                        c[i] = cell_at(cells, c[i] as usize * 9 + 1 + o[i] as usize);
                     }
                 }
                 child = ld(&c);

@@ -20,9 +20,9 @@ pub(super) struct Kernel;
 
 impl super::lanes::Kernel<LANES> for Kernel {
     #[inline]
-    unsafe fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
+    unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
         // SAFETY: the caller guarantees the features.
-        unsafe { step(cells, s) }
+        unsafe { step(cells, leaf, s) }
     }
 
     #[inline]
@@ -347,7 +347,7 @@ fn lane_index() -> __m512i {
 /// The packets' operations are interleaved, statement by statement, so that the core overlaps
 /// one packet's latencies (gathers, conversions) with the other's work.
 #[target_feature(enable = "avx512f,avx512cd")]
-fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
+fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
     use std::array::from_fn;
     let one = splat(1);
     let busy: [__mmask16; PACKETS] = from_fn(|k| _mm512_test_epi32_mask(ld(&s[k].busy), ld(&s[k].busy)));
@@ -396,8 +396,10 @@ fn step(cells: &[u32], s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKE
         }
         for k in 0..PACKETS {
             let ty = _mm512_srli_epi32::<{ TYPE_SHIFT }>(cell[k]);
-            let is_far = _mm512_cmpeq_epi32_mask(ty, splat(TYPE_FAR)) & descending[k];
-            let descends = (_mm512_cmpeq_epi32_mask(ty, one) & descending[k]) | is_far;
+            // Never below the leaf level (a branch there, in cells taken on trust, reads as empty).
+            let above_leaf = _mm512_cmplt_epu32_mask(level[k], splat(leaf)) & descending[k];
+            let is_far = _mm512_cmpeq_epi32_mask(ty, splat(TYPE_FAR)) & above_leaf;
+            let descends = (_mm512_cmpeq_epi32_mask(ty, one) & above_leaf) | is_far;
             descending[k] = descends;
             if descends == 0 {
                 continue;

@@ -102,7 +102,7 @@ impl Chain {
     /// The chain of the middle ray of `queue`, and the level each of the batch's `rays` rays
     /// starts at (`starts.level`).
     #[inline(always)]
-    fn new(cells: &[u32], queue: &[u32], rays: usize, starts: &mut Starts) -> Self {
+    fn new(cells: &[u32], depth: u32, queue: &[u32], rays: usize, starts: &mut Starts) -> Self {
         let mut chain = Chain { grid: [0; STACK_ROWS], level: 0 };
         let Some(&reference) = queue.get(queue.len() / 2) else {
             return chain;
@@ -111,7 +111,7 @@ impl Chain {
         let p = [starts.fx[0][r], starts.fx[1][r], starts.fx[2][r]];
         let mirror = starts.mirror[r];
         let mut stack = [0u32; MAX_DEPTH as usize];
-        descend(cells, &mut stack, &mut chain.level, |l| octant_of(p[0], p[1], p[2], 31 - l) ^ mirror);
+        descend(cells, depth - 1, &mut stack, &mut chain.level, |l| octant_of(p[0], p[1], p[2], 31 - l) ^ mirror);
         chain.grid[..MAX_DEPTH as usize].copy_from_slice(&stack);
         // Every ray's level (also those that miss the cube: never read), in one pass over the
         // fields that the compiler vectorises.
@@ -274,8 +274,9 @@ pub(super) trait Kernel<const N: usize> {
     /// `i`), those of them that stopped on a voxel, and the cell each lane stood on.
     ///
     /// # Safety
-    /// The CPU has the kernel's instruction set; `cells.len() <= i32::MAX`.
-    unsafe fn step(cells: &[u32], s: &mut [Lanes<N>; PACKETS]) -> [(u32, u32, [u32; N]); PACKETS];
+    /// The CPU has the kernel's instruction set; `cells.len() <= i32::MAX`. No lane descends
+    /// below level `leaf` (the octree's depth - 1), whatever the cells hold.
+    unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<N>; PACKETS]) -> [(u32, u32, [u32; N]); PACKETS];
 
     /// Sets up rays `rays` (at most `N`, the batch's rays `at..`) into `out`; returns the mask of
     /// those that reach the cube within `span`. The same starts as the scalar `setup`, bit for
@@ -441,7 +442,7 @@ unsafe fn drive_with<K: Kernel<N>, const N: usize>(
             }
         }
     }
-    let chain = Chain::new(cells, &queue.rays, rays.len(), starts);
+    let chain = Chain::new(cells, depth, &queue.rays, rays.len(), starts);
     found.make_room(queue.rays.len());
     let mut packets: [Lanes<N>; PACKETS] = std::array::from_fn(|_| Lanes::new());
     let mut busy = (PACKETS * N) as u32;
@@ -451,7 +452,7 @@ unsafe fn drive_with<K: Kernel<N>, const N: usize>(
     }
     while busy > 0 {
         // SAFETY: the caller checked the features and the buffer's size.
-        let stepped = unsafe { K::step(cells, &mut packets) };
+        let stepped = unsafe { K::step(cells, depth - 1, &mut packets) };
         for (lanes, (done, hit, cell)) in packets.iter_mut().zip(stepped) {
             if done != 0 {
                 // SAFETY: as above; every ray is found at most once, so `found` has room.
