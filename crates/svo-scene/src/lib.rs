@@ -37,7 +37,7 @@ pub use budget::{BUILD_BYTES_PER_VOXEL, Budget, Bytes, MAX_INSTANCES};
 pub use camera::{Camera, CameraBasis, CameraError, Orbit};
 pub use material::{Material, MaterialTable, Surface};
 pub use spec::{Form, SceneSpec, load, load_with, load_with_notes};
-pub use svo_file::{open_svo, write_svo};
+pub use svo_file::{check_svo, open_svo, open_svo_deferred, write_svo};
 pub use vox_write::write_vox;
 
 use glam::UVec3;

@@ -242,6 +242,10 @@ pub fn load_with_notes(spec: &SceneSpec, budget: &Budget) -> Result<(Scene, Vec<
         }
         SceneSpec::InForm { scene, form } => {
             let (built, mut notes) = load_with_notes(scene, budget)?;
+            // A conversion walks the whole tree: a file's cells are checked first, named if bad.
+            if let Some(p) = scene.octree_file() {
+                crate::check_svo(p, &built)?;
+            }
             let (built, note) = form.give(built, budget)?;
             notes.extend(note);
             return Ok((built, notes));
@@ -250,7 +254,7 @@ pub fn load_with_notes(spec: &SceneSpec, budget: &Budget) -> Result<(Scene, Vec<
         SceneSpec::Terrain { size, seed } => procedural::terrain_within(*size, *seed, budget)?,
         SceneSpec::Room { size } => procedural::room(*size, budget)?,
         SceneSpec::Menger { level } => crate::menger::menger(*level, budget)?,
-        SceneSpec::File(p) if spec.octree_file().is_some() => crate::open_svo(p, false)?,
+        SceneSpec::File(p) if spec.octree_file().is_some() => crate::open_svo_deferred(p)?,
         SceneSpec::File(p) => crate::vox::load_vox_with(p, budget)?,
         SceneSpec::Mesh { path, options } => {
             let start = std::time::Instant::now();

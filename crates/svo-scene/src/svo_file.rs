@@ -36,6 +36,28 @@ pub fn open_svo(path: &Path, verify: bool) -> Result<Scene, SceneError> {
     if verify {
         opened.verify_cells().map_err(|e| error(path, e))?;
     }
+    scene_of(path, opened)
+}
+
+/// Opens an octree file as a scene without reading its cells ([`svo::file::open_deferred`]):
+/// the header and material table are checked, the cells are taken on trust until
+/// [`check_svo`]. Rays traced meanwhile are safe whatever the cells hold; what walks the whole
+/// tree checks it first.
+pub fn open_svo_deferred(path: &Path) -> Result<Scene, SceneError> {
+    let opened = svo::file::open_deferred(path).map_err(|e| error(path, e))?;
+    scene_of(path, opened)
+}
+
+/// Checks the structure of a scene opened from `path` by [`open_svo_deferred`] (one parallel
+/// pass over its cells, once: at once when already checked), naming the file if it fails.
+pub fn check_svo(path: &Path, scene: &Scene) -> Result<(), SceneError> {
+    if scene.octree.is_checked() {
+        return Ok(());
+    }
+    svo::file::check(&scene.octree).map_err(|e| error(path, e))
+}
+
+fn scene_of(path: &Path, opened: svo::file::Opened) -> Result<Scene, SceneError> {
     let bad = |problem: String| SceneError::Vox { file: path.display().to_string(), problem };
     let mut materials = MaterialTable::default();
     for (i, r) in opened.meta.materials.iter().enumerate() {

@@ -147,6 +147,8 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scene
     let (scene, cam, build_ms) = (&config.scene, &config.camera, config.build_ms);
     let stats = scene.octree.stats();
     if args.table {
+        // An octree file's cells, taken on trust by the load, are checked before anything runs.
+        crate::config::check_file(&config.spec, scene)?;
         // The table's sizes share the camera.
         return table(&args, scene, cam, build_ms);
     }
@@ -154,6 +156,11 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scene
     let uploaded = backend.upload(scene.clone()).map_err(anyhow::Error::from_boxed)?;
     let timed = Timed { technique: config.technique, denoiser: config.denoiser, float: config.render.float_traversal };
     let t = time_frames(uploaded.as_ref(), cam, timed, config.size, args.frames)?;
+    // An octree file's cells were taken on trust (its frames ran as its pages came in): they
+    // are checked, outside the timings, before any figure is reported.
+    let check = Instant::now();
+    crate::config::check_file(&config.spec, scene)?;
+    let check_ms = if config.scene.octree.is_mapped() { Some(check.elapsed().as_secs_f64() * 1e3) } else { None };
     let device_label = backend.label();
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let mode_name = match args.denoise {
@@ -179,6 +186,7 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scene
             "filter_ms": t.filter_ms,
             "mrays_per_s": mrays,
             "build_ms": build_ms,
+            "check_ms": check_ms,
             "voxels": stats.voxels,
             "bytes_per_voxel": stats.bytes_per_voxel,
             "detail": t.detail,
@@ -202,13 +210,11 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scene
         if !t.detail.is_empty() && backend.is_cpu() {
             println!("{}", t.detail);
         }
-        println!(
-            "octree: {} voxels, {:.2} bytes/voxel, {} in {build_ms:.1} ms ({:.1} M voxels/s)",
-            stats.voxels,
-            stats.bytes_per_voxel,
-            if config.scene.octree.is_mapped() { "opened (mapped)" } else { "built" },
-            stats.voxels as f64 / build_ms * 1e-3
-        );
+        let how = match check_ms {
+            Some(c) => format!("opened (mapped) in {build_ms:.1} ms; structure checked after the frames in {c:.1} ms"),
+            None => format!("built in {build_ms:.1} ms ({:.1} M voxels/s)", stats.voxels as f64 / build_ms * 1e-3),
+        };
+        println!("octree: {} voxels, {:.2} bytes/voxel, {how}", stats.voxels, stats.bytes_per_voxel);
     }
     Ok(())
 }

@@ -82,13 +82,32 @@ pub fn apply_mesh_flags(spec: &mut SceneSpec, mesh: &SceneArgs) -> Result<()> {
 }
 
 /// Builds the scene of `spec` within `budget`, printing to stderr what the user should know
-/// (warnings met loading; what the voxelizer did).
+/// (warnings met loading; what the voxelizer did). An octree file's structure is checked: what
+/// takes this scene may walk the whole tree.
 pub fn build_scene(spec: &SceneSpec, budget: &Budget) -> Result<Scene> {
+    let scene = scene_for_rays(spec, budget)?;
+    check_file(spec, &scene)?;
+    Ok(scene)
+}
+
+/// [`build_scene`] without the check: an octree file is mapped and its cells taken on trust
+/// (the pages come in as rays touch them), for the commands that trace rays and check the file
+/// before they write anything ([`check_file`]).
+fn scene_for_rays(spec: &SceneSpec, budget: &Budget) -> Result<Scene> {
     let (scene, notes) = svo_scene::load_with_notes(spec, budget)?;
     for n in notes {
         eprintln!("{n}");
     }
     Ok(scene)
+}
+
+/// Where `scene` came from an octree file of `spec` opened without reading its cells, checks
+/// their structure (one parallel pass over the file, once), naming the file if it fails.
+pub fn check_file(spec: &SceneSpec, scene: &Scene) -> Result<()> {
+    if let Some(path) = spec.octree_file() {
+        svo_scene::check_svo(path, scene)?;
+    }
+    Ok(())
 }
 
 /// The camera that `flags` describe for `scene` and an image of `size`; without `--dist` the
@@ -111,10 +130,15 @@ fn camera(flags: &CameraArgs, scene: &Scene, size: (u32, u32), default_dist: Opt
 }
 
 /// The scene of `spec`, loaded within `budget`, and the time it took in ms.
-fn load(spec: &SceneSpec, budget: &Budget) -> Result<(Arc<Scene>, f64)> {
+/// An octree file is mapped, its cells taken on trust, unless `technique` walks the whole tree
+/// (cone tracing injects light into every voxel): then they are checked here, in the load.
+fn load(spec: &SceneSpec, budget: &Budget, technique: Technique) -> Result<(Arc<Scene>, f64)> {
     let start = Instant::now();
-    let scene = Arc::new(build_scene(spec, budget)?);
-    Ok((scene, start.elapsed().as_secs_f64() * 1e3))
+    let scene = scene_for_rays(spec, budget)?;
+    if mode_of(technique).cone_traced() {
+        check_file(spec, &scene)?;
+    }
+    Ok((Arc::new(scene), start.elapsed().as_secs_f64() * 1e3))
 }
 
 /// The single-hit mode a technique renders with (path tracing: `shaded`, for its options).
@@ -139,7 +163,7 @@ impl Config {
             sky.zenith = zenith;
             sky.horizon = zenith * 0.4 + 0.6 * glam::Vec3::splat(zenith.max_element());
         }
-        let (scene, build_ms) = load(&spec, budget)?;
+        let (scene, build_ms) = load(&spec, budget, args.mode)?;
         let (orbit, camera) = camera(&args.camera, &scene, args.size, None);
         let (width, height) = args.size;
         let g = &args.gi;
@@ -166,7 +190,7 @@ impl Config {
             args.denoise == Denoiser::None || args.mode == Technique::PathTrace,
             "--denoise times a denoiser after each path-traced frame: it needs --mode gi"
         );
-        let (scene, build_ms) = load(&spec, budget)?;
+        let (scene, build_ms) = load(&spec, budget, args.mode)?;
         let (orbit, camera) = camera(&args.camera, &scene, args.size, Some(Orbit::default().dist));
         let (width, height) = args.size;
         Ok(Config {
@@ -195,7 +219,7 @@ impl Config {
     /// converges when `--denoise` is given.
     pub fn for_view(args: &ViewArgs, spec: SceneSpec, budget: &Budget) -> Result<Config> {
         ensure!(args.frames != Some(0), "--frames must be at least 1");
-        let (scene, build_ms) = load(&spec, budget)?;
+        let (scene, build_ms) = load(&spec, budget, args.mode)?;
         let (width, height) = args.size;
         let orbit = args.orbit.orbit(scene.extent, VIEW_FOV, width as f32 / height.max(1) as f32);
         let mut camera = Camera::orbit(scene.extent, orbit);

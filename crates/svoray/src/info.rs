@@ -35,11 +35,13 @@ pub fn run(args: InfoArgs, budget: &svo_scene::Budget, mesh: &crate::cli::SceneA
     println!("depth           {} (cube of side {})", s.depth, scene.octree.side());
     println!("voxels          {}", s.voxels);
     println!("grids           {}", s.grids);
-    println!("far pointers    {} (in {} far blocks)", s.far_pointers, s.far_blocks);
+    // `info` opens a file with its structure checked: far blocks are known.
+    let far_blocks = s.far_blocks.map_or_else(|| "unknown".to_string(), |n| n.to_string());
+    println!("far pointers    {} (in {far_blocks} far blocks)", s.far_pointers);
     println!("bytes           {} ({:.1} MiB)", s.bytes, s.bytes as f64 / (1024.0 * 1024.0));
     println!("bytes per voxel {:.3} ({:.3} bits)", s.bytes_per_voxel, s.bytes_per_voxel * 8.0);
     if scene.octree.is_shared() {
-        let tree = scene.octree.tree_size();
+        let tree = scene.octree.tree_size()?;
         println!(
             "form            dag: shared subtrees; as a tree {} grids, {} bytes ({:.1}x this)",
             tree.grids,

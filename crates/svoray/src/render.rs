@@ -42,6 +42,8 @@ pub fn run(args: RenderArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scen
             args.camera.eye.is_none(),
             "--orbit-frames moves the camera along the orbit: it cannot be used with --eye"
         );
+        // Frames are written as they are made: an octree file is checked before the first.
+        crate::config::check_file(&config.spec, scene)?;
         return orbit(&*backend, &config, &args, frames, protect.as_deref());
     }
     if config.denoiser == Denoiser::Svgf && config.technique != Technique::PathTrace {
@@ -60,6 +62,9 @@ pub fn run(args: RenderArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scen
         },
         Technique::PathTrace => gi(&*backend, &config, &args.gi)?,
     };
+    // An octree file was traced before its cells were checked (rays are safe on any cells):
+    // nothing is written from one that fails.
+    crate::config::check_file(&config.spec, scene)?;
     for path in &args.output {
         write_frame(path, &frame, protect.as_deref())?;
         println!("wrote {}", display(path));

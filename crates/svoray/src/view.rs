@@ -407,6 +407,9 @@ struct App<'b> {
     chosen: &'b Chosen,
     viewer: Option<Viewer<'b>>,
     error: Option<anyhow::Error>,
+    /// An octree file opened without reading its cells, checked on a thread of its own beside
+    /// the first frames: until its outcome is seen.
+    pending_check: bool,
 }
 
 impl App<'_> {
@@ -531,6 +534,14 @@ impl ApplicationHandler for App<'_> {
                 }
                 let last = self.frames.is_some_and(|n| v.frames + 1 >= n);
                 let shot = last && self.screenshot.is_some();
+                // The file's check: a failure ends the viewer as a bad file named at start does;
+                // a screenshot waits for it (nothing is written from a file that fails).
+                if self.pending_check && (shot || self.config.scene.octree.check_outcome().is_some()) {
+                    self.pending_check = false;
+                    if let Err(e) = crate::config::check_file(&self.config.spec, &self.config.scene) {
+                        return self.fail(el, e);
+                    }
+                }
                 match v.frame(shot) {
                     Ok(Some(rgb)) => {
                         let (w, h) = v.screen.size();
@@ -580,6 +591,12 @@ pub fn run(args: ViewArgs, budget: &svo_scene::Budget, mesh: &crate::cli::SceneA
         crate::output::check_output(p, &["png"], spec.file())?;
     }
     let config = Config::for_view(&args, spec, budget)?;
+    let pending_check = !config.scene.octree.is_checked();
+    if pending_check {
+        let scene = config.scene.clone();
+        // Its outcome is kept in the octree; the event loop looks at it.
+        std::thread::spawn(move || scene.octree.check());
+    }
     let chosen = config.backend().context("svoray view --gpu needs a GPU adapter")?;
     let event_loop =
         EventLoop::new().context("cannot open a window: no display (set DISPLAY, or run under xvfb-run)")?;
@@ -597,6 +614,7 @@ pub fn run(args: ViewArgs, budget: &svo_scene::Budget, mesh: &crate::cli::SceneA
         chosen: &chosen,
         viewer: None,
         error: None,
+        pending_check,
     };
     event_loop.run_app(&mut app).context("the window's event loop failed")?;
     match app.error {

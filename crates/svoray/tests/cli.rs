@@ -598,6 +598,29 @@ fn build_writes_an_octree_file_that_renders_like_the_scene() {
         let e = stderr(&o);
         assert!(e.contains("bad.svo") && e.contains(needle), "{e}");
     }
+    // Cells that lie behind a good header (a branch at the leaf level): the file opens at once
+    // and is traced on trust, then refused before anything is written or reported.
+    let mut lying = before.clone();
+    lying[n - 1] = 0x01;
+    std::fs::write(&bad, &lying).unwrap();
+    let (bad, out) = (bad.to_str().unwrap(), dir.join("out.png"));
+    let out = out.to_str().unwrap();
+    let (svo_out, vox_out) = (dir.join("out.svo"), dir.join("out.vox"));
+    for args in [
+        vec!["render", bad, "--size", "32x24", "--cpu", "-o", out],
+        vec!["render", bad, "--size", "32x24", "--cpu", "--mode", "vct", "-o", out],
+        vec!["render", bad, "--size", "32x24", "--cpu", "--orbit-frames", "2", "-o", out],
+        vec!["bench", bad, "--size", "32x24", "--cpu", "--frames", "1"],
+        vec!["build", bad, "-o", svo_out.to_str().unwrap()],
+        vec!["build", bad, "--form", "dag", "-o", svo_out.to_str().unwrap()],
+        vec!["convert", bad, vox_out.to_str().unwrap()],
+    ] {
+        let o = svoray(&args);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert!(e.contains("bad.svo") && e.contains("not a valid octree"), "{args:?}: {e}");
+        assert!(!String::from_utf8_lossy(&o.stdout).contains("median"), "{args:?}: no figure is reported");
+    }
     assert_eq!(leftovers(&dir).len(), 4, "{:?}", leftovers(&dir));
 }
 
