@@ -26,7 +26,26 @@ pub struct RenderOptions {
     /// Trace primary rays with the float-coordinate walk ([`svo::PackedOctree::trace_float`])
     /// instead of the fixed-point one, to compare the two (shadow rays stay fixed point).
     pub float_traversal: bool,
+    /// The cone-traced modes on the CPU: within each block of this many pixels square, a pixel
+    /// whose hit lies on the face of an earlier gather of the block, within [`SHARE_RADIUS`]
+    /// voxels of it, takes that gather's diffuse light instead of marching its own six cones.
+    /// 1 gathers at every pixel, as the GPU always does.
+    pub gather_block: u32,
 }
+
+/// How far apart, in voxels, two primary hits on one face may be for the diffuse light gathered
+/// at one to stand for the other's ([`RenderOptions::gather_block`]). Measured
+/// (docs/CONE_TRACING.md): at 2, the five comparison scenes' FLIP against the path-traced
+/// references moved by at most 0.002; 1 shared half as often.
+pub const SHARE_RADIUS: f32 = 2.0;
+
+/// [`RenderOptions::gather_block`] unless asked otherwise: blocks of 4x4 pixels (measured on
+/// terrain:256 at 1280x720: a 2x faster `vct` frame than gathering at every pixel; 6 and 8
+/// were no faster).
+pub const DEFAULT_GATHER_BLOCK: u32 = 4;
+
+/// The largest [`RenderOptions::gather_block`].
+pub const MAX_GATHER_BLOCK: u32 = 8;
 
 impl Default for RenderOptions {
     fn default() -> Self {
@@ -37,6 +56,7 @@ impl Default for RenderOptions {
             sky: Sky::default(),
             linear: false,
             float_traversal: false,
+            gather_block: DEFAULT_GATHER_BLOCK,
         }
     }
 }

@@ -4,6 +4,9 @@
 //! reflection cone weighted by Fresnel and the refracted ray traced exactly through the glass
 //! (absorbed on the way, reflecting internally where it cannot leave) to the surface behind,
 //! which is shaded as any other (glass behind glass as diffuse); its opaque share is diffuse.
+//! The six diffuse cones depend only on the hit point and the face: [`Gathered`] keeps what
+//! they gathered, for the renderer to share with neighbouring pixels on the same face
+//! ([`svo_core::RenderOptions::gather_block`]).
 
 use crate::gi::walk_out_of_glass;
 use crate::sampling::{fresnel, reflect, refract};
@@ -18,19 +21,69 @@ use svo_scene::{Scene, Surface};
 
 use svo_core::contract::VCT_MAX_INTERNAL;
 
+/// The diffuse light gathered at a primary hit (the six cones of [`indirect`]), to be shared
+/// with neighbouring pixels on the same face ([`Gathered::serves`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Gathered {
+    /// Where: the hit point.
+    pub at: Vec3,
+    /// The face's normal.
+    pub normal: glam::IVec3,
+    /// What the cones gathered (radiance, before the albedo).
+    pub light: Vec3,
+}
+
+impl Gathered {
+    /// The gather at primary ray `ray`'s hit `h`: `None` where [`shade`] does not gather there
+    /// as at an opaque surface (transparent glass, the eye inside a voxel).
+    pub fn at(radiance: &Radiance, scene: &Scene, ray: &Ray, h: &Hit) -> Option<Gathered> {
+        if h.normal == glam::IVec3::ZERO {
+            return None;
+        }
+        if let Surface::Glass { transparency, .. } = scene.materials.get(h.voxel.material).surface
+            && transparency > 0.0
+        {
+            return None;
+        }
+        let at = h.point(ray);
+        Some(Gathered { at, normal: h.normal, light: indirect(radiance, &scene.octree, at, h.normal.as_vec3()) })
+    }
+
+    /// Whether this gather stands for one at hit `h` of ray `ray`: the same face direction, the
+    /// same plane, within [`svo_core::SHARE_RADIUS`].
+    pub fn serves(&self, ray: &Ray, h: &Hit) -> bool {
+        if h.normal != self.normal {
+            return false;
+        }
+        let d = h.point(ray) - self.at;
+        let r = svo_core::SHARE_RADIUS;
+        d.dot(self.normal.as_vec3()).abs() < 1e-3 && d.length_squared() <= r * r
+    }
+}
+
 /// The `vct` radiance of primary ray `ray`'s hit `h` (emission, the exact sun, cone-traced
 /// indirect light; through glass, what lies behind), or with `indirect_only` the indirect term
-/// alone; `rays` counts the shadow and glass rays.
-pub fn shade(radiance: &Radiance, scene: &Scene, ray: &Ray, h: &Hit, indirect_only: bool, rays: &mut u64) -> Vec3 {
+/// alone; `rays` counts the shadow and glass rays. `shared`: the diffuse light gathered at a
+/// neighbouring hit that serves this one ([`Gathered::serves`]), used instead of gathering.
+pub fn shade(
+    radiance: &Radiance,
+    scene: &Scene,
+    ray: &Ray,
+    h: &Hit,
+    indirect_only: bool,
+    shared: Option<&Gathered>,
+    rays: &mut u64,
+) -> Vec3 {
     let material = scene.materials.get(h.voxel.material);
     let n = h.normal.as_vec3();
     let Surface::Glass { ior, roughness, transparency } = material.surface else {
-        return surface(radiance, scene, ray, h, indirect_only, rays);
+        return surface(radiance, scene, ray, h, indirect_only, shared, rays);
     };
     if n == Vec3::ZERO || transparency <= 0.0 {
-        return surface(radiance, scene, ray, h, indirect_only, rays);
+        return surface(radiance, scene, ray, h, indirect_only, shared, rays);
     }
-    let opaque = if transparency < 1.0 { surface(radiance, scene, ray, h, indirect_only, rays) } else { Vec3::ZERO };
+    let opaque =
+        if transparency < 1.0 { surface(radiance, scene, ray, h, indirect_only, None, rays) } else { Vec3::ZERO };
     let d = ray.dir.normalize();
     let p = h.point(ray);
     let f = fresnel(-d.dot(n), 1.0, ior);
@@ -48,7 +101,7 @@ pub fn shade(radiance: &Radiance, scene: &Scene, ray: &Ray, h: &Hit, indirect_on
         Some((out, tint, entered)) => {
             *rays += 1;
             tint * match entered.or_else(|| scene.octree.trace(&out, Span::default())) {
-                Some(behind) => surface(radiance, scene, &out, &behind, indirect_only, rays),
+                Some(behind) => surface(radiance, scene, &out, &behind, indirect_only, None, rays),
                 None => radiance.sky().background(out.dir),
             }
         }
@@ -57,7 +110,15 @@ pub fn shade(radiance: &Radiance, scene: &Scene, ray: &Ray, h: &Hit, indirect_on
 }
 
 /// [`shade`] of an opaque surface (glass as diffuse).
-fn surface(radiance: &Radiance, scene: &Scene, ray: &Ray, h: &Hit, indirect_only: bool, rays: &mut u64) -> Vec3 {
+fn surface(
+    radiance: &Radiance,
+    scene: &Scene,
+    ray: &Ray,
+    h: &Hit,
+    indirect_only: bool,
+    shared: Option<&Gathered>,
+    rays: &mut u64,
+) -> Vec3 {
     let octree = &scene.octree;
     let n = h.normal.as_vec3();
     let albedo = rgb_to_linear(h.voxel.color);
@@ -67,7 +128,11 @@ fn surface(radiance: &Radiance, scene: &Scene, ray: &Ray, h: &Hit, indirect_only
         return albedo * material.emission;
     }
     let p = h.point(ray);
-    let diffuse = albedo * indirect(radiance, octree, p, n);
+    let gathered = match shared {
+        Some(g) => g.light,
+        None => indirect(radiance, octree, p, n),
+    };
+    let diffuse = albedo * gathered;
     let (metal, roughness) = match material.surface {
         Surface::Metal { roughness, metalness } => (metalness, roughness),
         _ => (0.0, 0.0),
@@ -94,4 +159,43 @@ fn surface(radiance: &Radiance, scene: &Scene, ray: &Ray, h: &Hit, indirect_only
         }
     }
     direct + indirect
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::IVec3;
+    use svo::Voxel;
+
+    /// A gather serves a hit on its face's plane, facing the same way, within the radius, and
+    /// nothing else.
+    #[test]
+    fn a_gather_serves_its_own_face_nearby_only() {
+        let g = Gathered { at: Vec3::new(10.0, 4.0, 7.3), normal: IVec3::Y, light: Vec3::ONE };
+        // A ray down -y onto the plane y = 4 at (x, z).
+        let hit = |x: f32, y: f32, z: f32, normal: IVec3| {
+            let ray = Ray::new(Vec3::new(x, y + 5.0, z), Vec3::NEG_Y);
+            // The voxel behind the face the normal points out of.
+            let p = Vec3::new(x, y, z);
+            let coord = glam::UVec3::from_array(std::array::from_fn(|a| {
+                (if normal[a] == 1 { p[a] - 1.0 } else { p[a] }).floor() as u32
+            }));
+            let h = Hit { t: 5.0, voxel: Voxel::rgb(1, 2, 3), coord, normal, steps: 1 };
+            (ray, h)
+        };
+        let r = svo_core::SHARE_RADIUS;
+        for (x, y, z, n, serves) in [
+            (10.0, 4.0, 7.3, IVec3::Y, true),
+            (10.0 + 0.9 * r, 4.0, 7.3, IVec3::Y, true),
+            (10.0 + 0.6 * r, 4.0, 7.3 - 0.6 * r, IVec3::Y, true),
+            (10.0 + 1.1 * r, 4.0, 7.3, IVec3::Y, false),
+            (10.0, 4.0, 7.3, IVec3::NEG_Y, false),
+            (10.0, 4.0, 7.3, IVec3::X, false),
+            (10.0, 5.0, 7.3, IVec3::Y, false),
+            (10.0, 3.0, 7.5, IVec3::Y, false),
+        ] {
+            let (ray, h) = hit(x, y, z, n);
+            assert_eq!(g.serves(&ray, &h), serves, "({x}, {y}, {z}) facing {n}");
+        }
+    }
 }

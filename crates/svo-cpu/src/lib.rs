@@ -163,6 +163,30 @@ pub fn render_with(
                             .map_or(shade::Shadow::Trace, |&occluded| shade::Shadow::Traced { occluded });
                         put(i, ctx.shade_with(ray, hit.as_ref(), shadow, &mut stats));
                     }
+                } else if opts.mode.cone_traced() && opts.gather_block > 1 {
+                    // The diffuse cones gathered once per face within a block of pixels: each
+                    // pixel, in order, takes the light of an earlier gather of its block that
+                    // serves it (its face, within `SHARE_RADIUS`), or gathers its own.
+                    let mut hits = vec![None; rays.len()];
+                    if start != shade::TileStart::Empty {
+                        scene.octree.trace_batch(&rays, shade::Context::span(start), &mut hits);
+                    }
+                    let bs = opts.gather_block.min(svo_core::MAX_GATHER_BLOCK) as usize;
+                    let w = (x1 - x0) as usize;
+                    let blocks_x = w.div_ceil(bs);
+                    let mut gathered: Vec<Vec<cone::Gathered>> =
+                        vec![Vec::new(); blocks_x * ((y1 - y0) as usize).div_ceil(bs)];
+                    for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
+                        let list = &mut gathered[(i / w / bs) * blocks_x + (i % w) / bs];
+                        let shared = match hit {
+                            Some(h) => match list.iter().position(|g| g.serves(ray, h)) {
+                                Some(k) => Some(list[k]),
+                                None => ctx.gather(ray, h).inspect(|&g| list.push(g)),
+                            },
+                            None => None,
+                        };
+                        put(i, ctx.shade_cones(ray, hit.as_ref(), shared.as_ref(), &mut stats));
+                    }
                 } else {
                     // Every pixel shaded as a miss, then the hits shaded over them as the batch
                     // finds them (no array of hits).

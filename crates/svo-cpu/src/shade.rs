@@ -192,6 +192,34 @@ impl<'a> Context<'a> {
         stats.max_steps = stats.max_steps.max(h.steps);
     }
 
+    /// The cone-traced modes' pixel of primary ray `ray` and its hit, with the diffuse light
+    /// gathered at a neighbouring hit that serves it ([`cone::Gathered::serves`]); counts the
+    /// primary ray as [`Context::shade_with`] does.
+    pub(crate) fn shade_cones(
+        &self,
+        ray: &Ray,
+        hit: Option<&Hit>,
+        shared: Option<&cone::Gathered>,
+        stats: &mut FrameStats,
+    ) -> ([u8; 3], Vec3) {
+        stats.rays += 1;
+        let radiance = match (hit, self.radiance) {
+            (None, _) => self.sky.background(ray.dir),
+            (Some(h), Some(r)) => {
+                Self::count_hit(h, stats);
+                cone::shade(r, self.scene, ray, h, self.mode == Mode::VctIndirect, shared, &mut stats.rays)
+            }
+            (Some(_), None) => unreachable!("the cone-traced modes are rendered with their radiance"),
+        };
+        (linear_to_rgb(aces(radiance)), radiance)
+    }
+
+    /// The light gathered at primary hit `h`, to share with its neighbours
+    /// ([`Context::shade_cones`]).
+    pub(crate) fn gather(&self, ray: &Ray, h: &Hit) -> Option<cone::Gathered> {
+        cone::Gathered::at(self.radiance?, self.scene, ray, h)
+    }
+
     /// [`Context::shade_with`] without counting the primary ray (shadow rays are counted).
     #[inline(always)]
     pub(crate) fn look(&self, ray: &Ray, hit: Option<&Hit>, shadow: Shadow, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
@@ -224,7 +252,7 @@ impl<'a> Context<'a> {
                 let radiance = match (h, self.radiance) {
                     (None, _) => self.sky.background(ray.dir),
                     (Some(h), Some(r)) => {
-                        cone::shade(r, self.scene, ray, h, self.mode == Mode::VctIndirect, &mut stats.rays)
+                        cone::shade(r, self.scene, ray, h, self.mode == Mode::VctIndirect, None, &mut stats.rays)
                     }
                     (Some(_), None) => unreachable!("the cone-traced modes are rendered with their radiance"),
                 };

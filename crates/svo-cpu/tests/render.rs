@@ -135,3 +135,29 @@ fn vct_sees_through_glass() {
     let [r, g, b] = [0, 1, 2].map(|c| u32::from(centre[c]));
     assert!(r > 2 * g.max(b).max(8), "the red wall through the glass: {centre:?}");
 }
+
+/// Gathers shared within blocks of pixels (the default) against gathering at every pixel: on a
+/// terrain seen close and far and in the room (a lamp, glass, metal), the images differ only a
+/// little, and they do differ (the blocks share). Sharing across faces, planes or far along one
+/// would shift whole edges and fail the bounds.
+#[test]
+fn shared_gathers_stay_close_to_gathering_at_every_pixel() {
+    use svo_scene::Orbit;
+    let terrain = svo_scene::load(&svo_scene::SceneSpec::Terrain { size: 64, seed: 3 }).unwrap();
+    let room = svo_scene::procedural::room(32, &svo_scene::Budget::machine_default()).unwrap();
+    let cases = [
+        (&terrain, Camera::orbit(terrain.extent, Orbit::default())),
+        (&terrain, Camera::orbit(terrain.extent, Orbit { yaw_deg: 120.0, pitch_deg: 25.0, dist: 0.5 })),
+        (&room, svo_scene::procedural::room_camera(32)),
+    ];
+    for (scene, cam) in cases {
+        let every = RenderOptions { width: 160, height: 120, mode: Mode::Vct, gather_block: 1, ..Default::default() };
+        let a = render(scene, &cam, &every).unwrap();
+        let b = render(scene, &cam, &RenderOptions { gather_block: 4, ..every }).unwrap();
+        let diff: Vec<u32> = a.rgb.iter().zip(&b.rgb).map(|(&x, &y)| u32::from(x.abs_diff(y))).collect();
+        let mean = diff.iter().sum::<u32>() as f64 / diff.len() as f64;
+        let far = diff.iter().filter(|&&d| d > 16).count() as f64 / diff.len() as f64;
+        assert!(mean > 0.0, "{}: the blocks shared nothing", scene.name);
+        assert!(mean < 2.0 && far < 0.01, "{}: mean difference {mean:.3}, {:.2}% over 16", scene.name, 100.0 * far);
+    }
+}

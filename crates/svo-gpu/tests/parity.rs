@@ -241,7 +241,8 @@ fn cone_tracing_agrees_within_tolerance() {
         let scene = std::sync::Arc::new(scene);
         let uploaded = Backend::upload(&g, scene.clone()).unwrap();
         for mode in [Mode::Vct, Mode::VctIndirect] {
-            let opts = RenderOptions { width: 320, height: 200, mode, ..Default::default() };
+            // The GPU gathers at every pixel; the CPU shares gathers by default.
+            let opts = RenderOptions { width: 320, height: 200, mode, gather_block: 1, ..Default::default() };
             let cpu = svo_cpu::render(&scene, &cam, &opts).unwrap();
             let gpu = uploaded.render(&cam, &opts).unwrap().frame;
             let first = &cpu.rgb[..3];

@@ -37,7 +37,9 @@
 //! hemisphere (one along the normal, five at 60 degrees; weights 1/4 and 3/20, cosine-weighted);
 //! metal blends in a specular cone along the mirror direction whose half-angle's tangent is its
 //! roughness (at least 0.05), in proportion to its metalness. Glass is shaded as diffuse (no
-//! refraction). `vct-indirect` shows the indirect term alone.
+//! refraction). `vct-indirect` shows the indirect term alone. The CPU shares the diffuse cones'
+//! light between the pixels of a small block whose hits lie on one face close together
+//! (`svo_core::RenderOptions::gather_block`); the GPU gathers at every pixel.
 
 use glam::Vec3;
 use rayon::prelude::*;

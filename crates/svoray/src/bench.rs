@@ -49,22 +49,28 @@ fn summarize(mut ms: Vec<f64>, rays: f64, mut gpu: Vec<f64>, mut filter: Vec<f64
     }
 }
 
-/// What one configuration times: a technique, the denoiser after each path-traced frame, and
-/// the walk of primary rays.
+/// What one configuration times: a technique, the denoiser after each path-traced frame, the
+/// walk of primary rays, and how often the cone-traced modes gather.
 #[derive(Clone, Copy)]
 struct Timed {
     technique: Technique,
     denoiser: Denoiser,
     float: bool,
+    gather_block: u32,
 }
 
 impl Timed {
     fn direct(mode: Mode) -> Self {
-        Timed { technique: Technique::Direct(mode), denoiser: Denoiser::None, float: false }
+        Timed {
+            technique: Technique::Direct(mode),
+            denoiser: Denoiser::None,
+            float: false,
+            gather_block: svo_core::DEFAULT_GATHER_BLOCK,
+        }
     }
 
     fn gi(denoiser: Denoiser) -> Self {
-        Timed { technique: Technique::PathTrace, denoiser, float: false }
+        Timed { technique: Technique::PathTrace, denoiser, float: false, gather_block: svo_core::DEFAULT_GATHER_BLOCK }
     }
 }
 
@@ -100,8 +106,14 @@ fn time_frames(
         let start = Instant::now();
         let frame_rays = match config.technique {
             Technique::Direct(mode) => {
-                let opts =
-                    RenderOptions { width: w, height: h, mode, float_traversal: config.float, ..Default::default() };
+                let opts = RenderOptions {
+                    width: w,
+                    height: h,
+                    mode,
+                    float_traversal: config.float,
+                    gather_block: config.gather_block,
+                    ..Default::default()
+                };
                 let out = uploaded.render(cam, &opts).map_err(boxed)?;
                 detail = out.detail;
                 if i > 0
@@ -154,7 +166,12 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scene
     }
     let backend = config.backend()?;
     let uploaded = backend.upload(scene.clone()).map_err(anyhow::Error::from_boxed)?;
-    let timed = Timed { technique: config.technique, denoiser: config.denoiser, float: config.render.float_traversal };
+    let timed = Timed {
+        technique: config.technique,
+        denoiser: config.denoiser,
+        float: config.render.float_traversal,
+        gather_block: config.render.gather_block,
+    };
     let t = time_frames(uploaded.as_ref(), cam, timed, config.size, args.frames)?;
     // An octree file's cells were taken on trust (its frames ran as its pages came in): they
     // are checked, outside the timings, before any figure is reported.

@@ -107,6 +107,11 @@ pub struct RenderArgs {
     /// Degrees of yaw from one frame of --orbit-frames to the next.
     #[arg(long, default_value_t = 1.0, allow_hyphen_values = true, value_parser = parse_orbit_step)]
     pub orbit_step: f32,
+    /// Cone-traced modes on the CPU: gather the diffuse cones once per NxN pixels and share
+    /// them with the block's pixels on the same face within a voxel (1: at every pixel, as the
+    /// GPU does).
+    #[arg(long, default_value_t = svo_core::DEFAULT_GATHER_BLOCK, value_parser = clap::value_parser!(u32).range(1..=svo_core::MAX_GATHER_BLOCK as i64))]
+    pub gather_block: u32,
     /// Direction towards the sun, X,Y,Z (shaded mode).
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub sun: Option<Vec3>,
@@ -157,6 +162,11 @@ pub struct BenchArgs {
     /// Where to run (the GPU adapter for the table's GPU column).
     #[command(flatten)]
     pub device: DeviceArgs,
+    /// Cone-traced modes on the CPU: gather the diffuse cones once per NxN pixels and share
+    /// them with the block's pixels on the same face within a voxel (1: at every pixel, as the
+    /// GPU does).
+    #[arg(long, default_value_t = svo_core::DEFAULT_GATHER_BLOCK, value_parser = clap::value_parser!(u32).range(1..=svo_core::MAX_GATHER_BLOCK as i64))]
+    pub gather_block: u32,
     /// Trace primary rays with the float-coordinate walk instead of fixed point.
     #[arg(long)]
     pub float: bool,

@@ -175,7 +175,15 @@ impl Config {
             technique: args.mode,
             orbit,
             camera,
-            render: RenderOptions { width, height, mode: mode_of(args.mode), sky, linear, float_traversal: false },
+            render: RenderOptions {
+                width,
+                height,
+                mode: mode_of(args.mode),
+                sky,
+                linear,
+                gather_block: args.gather_block,
+                ..RenderOptions::default()
+            },
             gi: GiSettings { max_bounces: g.bounces, seed: g.seed, sky, ..GiSettings::default() },
             denoiser: g.denoise,
             device: args.device.clone(),
@@ -206,6 +214,7 @@ impl Config {
                 height,
                 mode: mode_of(args.mode),
                 float_traversal: args.float,
+                gather_block: args.gather_block,
                 ..RenderOptions::default()
             },
             gi: GiSettings::default(),
