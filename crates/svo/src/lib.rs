@@ -16,7 +16,9 @@
 //!   in the same cells, so the same traversal reads it; built by hash-consing
 //!   ([`DagBuilder`], [`PackedOctree::to_dag`]).
 //! - [`file`]: the octree file (`.svo`): a versioned, checksummed header and the cells as they
-//!   lie in memory, written atomically and opened by a memory map with its structure checked.
+//!   lie in memory, written atomically and opened by a memory map, its structure checked at
+//!   once ([`file::open`]) or later ([`file::open_deferred`], [`PackedOctree::check`]): every
+//!   walk is safe on cells taken on trust, and what walks the whole tree checks them first.
 //! - `reference` (feature `reference`, on in this crate's tests): a dense grid and an
 //!   Amanatides–Woo DDA, the oracle the traversal tests check against.
 //!
