@@ -178,13 +178,10 @@ pub fn render_with(
                         vec![Vec::new(); blocks_x * ((y1 - y0) as usize).div_ceil(bs)];
                     for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
                         let list = &mut gathered[(i / w / bs) * blocks_x + (i % w) / bs];
-                        let shared = match hit {
-                            Some(h) => match list.iter().position(|g| g.serves(ray, h)) {
-                                Some(k) => Some(list[k]),
-                                None => ctx.gather(ray, h).inspect(|&g| list.push(g)),
-                            },
-                            None => None,
-                        };
+                        let shared = hit.as_ref().and_then(|h| {
+                            let earlier = list.iter().find(|g| g.serves(ray, h)).copied();
+                            earlier.or_else(|| ctx.gather(ray, h).inspect(|&g| list.push(g)))
+                        });
                         put(i, ctx.shade_cones(ray, hit.as_ref(), shared.as_ref(), &mut stats));
                     }
                 } else {

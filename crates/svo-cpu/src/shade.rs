@@ -203,10 +203,23 @@ impl<'a> Context<'a> {
         stats: &mut FrameStats,
     ) -> ([u8; 3], Vec3) {
         stats.rays += 1;
+        if let Some(h) = hit {
+            Self::count_hit(h, stats);
+        }
+        self.cone_pixel(ray, hit, shared, stats)
+    }
+
+    /// The cone-traced pixel of [`Context::look`] and [`Context::shade_cones`].
+    fn cone_pixel(
+        &self,
+        ray: &Ray,
+        hit: Option<&Hit>,
+        shared: Option<&cone::Gathered>,
+        stats: &mut FrameStats,
+    ) -> ([u8; 3], Vec3) {
         let radiance = match (hit, self.radiance) {
             (None, _) => self.sky.background(ray.dir),
             (Some(h), Some(r)) => {
-                Self::count_hit(h, stats);
                 cone::shade(r, self.scene, ray, h, self.mode == Mode::VctIndirect, shared, &mut stats.rays)
             }
             (Some(_), None) => unreachable!("the cone-traced modes are rendered with their radiance"),
@@ -248,16 +261,7 @@ impl<'a> Context<'a> {
                 };
                 (linear_to_rgb(aces(radiance)), radiance)
             }
-            (Mode::Vct | Mode::VctIndirect, h) => {
-                let radiance = match (h, self.radiance) {
-                    (None, _) => self.sky.background(ray.dir),
-                    (Some(h), Some(r)) => {
-                        cone::shade(r, self.scene, ray, h, self.mode == Mode::VctIndirect, None, &mut stats.rays)
-                    }
-                    (Some(_), None) => unreachable!("the cone-traced modes are rendered with their radiance"),
-                };
-                (linear_to_rgb(aces(radiance)), radiance)
-            }
+            (Mode::Vct | Mode::VctIndirect, h) => self.cone_pixel(ray, h, None, stats),
             (Mode::Steps, _) => unreachable!("handled above"),
         }
     }

@@ -51,9 +51,6 @@ pub fn open_svo_deferred(path: &Path) -> Result<Scene, SceneError> {
 /// Checks the structure of a scene opened from `path` by [`open_svo_deferred`] (one parallel
 /// pass over its cells, once: at once when already checked), naming the file if it fails.
 pub fn check_svo(path: &Path, scene: &Scene) -> Result<(), SceneError> {
-    if scene.octree.is_checked() {
-        return Ok(());
-    }
     svo::file::check(&scene.octree).map_err(|e| error(path, e))
 }
 
