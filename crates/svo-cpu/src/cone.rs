@@ -87,7 +87,7 @@ pub fn shade(
     let d = ray.dir.normalize();
     let p = h.point(ray);
     let f = fresnel(-d.dot(n), 1.0, ior);
-    let reflected = radiance.cone(&scene.octree, p + n * 0.5, reflect(d, n), roughness.max(0.05));
+    let reflected = radiance.cone_from_face(&scene.octree, p, n, reflect(d, n), roughness.max(0.05));
     let albedo = rgb_to_linear(h.voxel.color);
     let inside = refract(d, n, 1.0 / ior).unwrap_or_else(|| reflect(d, n));
     // The walk out leaves wherever refraction allows (no Fresnel choice at the exit).
@@ -140,7 +140,7 @@ fn surface(
     let specular = if metal > 0.0 {
         let d = ray.dir.normalize();
         let r = d - 2.0 * d.dot(n) * n;
-        albedo * radiance.cone(octree, p + n * 0.5, r, roughness.max(0.05))
+        albedo * radiance.cone_from_face(octree, p, n, r, roughness.max(0.05))
     } else {
         Vec3::ZERO
     };

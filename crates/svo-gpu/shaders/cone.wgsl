@@ -79,8 +79,31 @@ fn cone_pair(p: vec3<u32>, j: u32, depth: u32) -> ConePair {
     return ConePair(fine, cone_entry(index));
 }
 
-// Radiance::cone.
-fn cone_march(origin: vec3<f32>, dir: vec3<f32>, tan_half: f32, depth: u32) -> vec3<f32> {
+// The highest level whose cell around coordinate `c` does not reach `layer`
+// (svo_light's Leaving::level_cap).
+fn cone_level_cap(c: u32, layer: u32) -> u32 {
+    let x = c ^ layer;
+    return select(0u, firstLeadingBit(x), x != 0u);
+}
+
+// Radiance::cone_from_face: from half a voxel off the face at p with axis-aligned normal n,
+// never sampling a cell that holds the voxels behind the face.
+fn cone_from_face(p: vec3<f32>, n: vec3<f32>, dir: vec3<f32>, tan_half: f32, depth: u32) -> vec3<f32> {
+    let an = abs(n);
+    var axis = 0u;
+    if an.y > an.x && an.y >= an.z {
+        axis = 1u;
+    } else if an.z > an.x && an.z > an.y {
+        axis = 2u;
+    }
+    let layer = u32(max(floor(p[axis] - 0.5 * n[axis]), 0.0));
+    return cone_march_from(p + n * 0.5, dir, tan_half, depth, axis, layer);
+}
+
+// Radiance::march leaving a face: the level is capped below the face's `layer` along `axis`
+// (every cone on the GPU leaves a face).
+fn cone_march_from(origin: vec3<f32>, dir: vec3<f32>, tan_half: f32, depth: u32, axis: u32, layer: u32)
+    -> vec3<f32> {
     let side = f32(1u << depth);
     var color = vec3<f32>(0.0);
     var alpha = 0.0;
@@ -97,28 +120,40 @@ fn cone_march(origin: vec3<f32>, dir: vec3<f32>, tan_half: f32, depth: u32) -> v
             break;
         }
         let raw = 2.0 * t * tan_half;
-        var diameter = 1.0;
+        let q = vec3<u32>(p);
+        // Capped where the diameter's level would exceed the face's cap (no log needed).
+        let cap = cone_level_cap(q[axis], layer);
+        let capped = raw > f32(1u << cap) && cap < depth;
+        var size = 1.0;
         var k = 0.0;
-        if raw > 1.0 {
+        if capped {
+            size = f32(1u << cap);
+            k = f32(cap);
+        } else if raw > 1.0 {
             if !have_lg {
                 lg = log2(raw);
                 have_lg = true;
             }
-            diameter = raw;
+            size = raw;
             k = min(lg, f32(depth));
         }
         let j0 = u32(k);
         let f = k - f32(j0);
-        let pair = cone_pair(vec3<u32>(p), j0, depth);
-        let c = mix(pair.fine.color, pair.coarse.color, f);
-        let opacity = dot(mix(pair.fine.opacity, pair.coarse.opacity, f), dir * dir);
+        let pair = cone_pair(q, j0, depth);
+        // svo_light's blend: colours weighted by their opacity along the cone.
+        let wf = dot(pair.fine.opacity, dir * dir) * (1.0 - f);
+        let wc = dot(pair.coarse.opacity, dir * dir) * f;
+        let opacity = wf + wc;
         if opacity > 0.0 {
+            let c = (pair.fine.color * wf + pair.coarse.color * wc) / opacity;
             let a = 1.0 - sqrt(1.0 - min(opacity, 1.0));
             color += (1.0 - alpha) * c * a;
             alpha += (1.0 - alpha) * a;
         }
-        t += diameter * CONE_STEP;
-        if have_lg {
+        t += size * CONE_STEP;
+        if capped {
+            have_lg = false;
+        } else if have_lg {
             lg += growth;
         }
     }
@@ -132,13 +167,12 @@ fn cone_indirect(p: vec3<f32>, n: vec3<f32>, depth: u32) -> vec3<f32> {
     let b = n.x * n.y * a;
     let tb = vec3<f32>(1.0 + s * n.x * n.x * a, s * b, -s * n.x);
     let ub = vec3<f32>(b, s + n.y * n.y * a, -n.y);
-    let origin = p + n * 0.5;
-    var sum = CONE_W_NORMAL * cone_march(origin, n, CONE_DIFFUSE_TAN, depth);
+    var sum = CONE_W_NORMAL * cone_from_face(p, n, n, CONE_DIFFUSE_TAN, depth);
     let w_side = (1.0 - CONE_W_NORMAL) / 5.0;
     for (var i = 0u; i < 5u; i++) {
         let phi = f32(i) * (2.0 * 3.14159265 / 5.0);
         let d = n * 0.5 + (tb * cos(phi) + ub * sin(phi)) * 0.8660254;
-        sum += w_side * cone_march(origin, d, CONE_DIFFUSE_TAN, depth);
+        sum += w_side * cone_from_face(p, n, d, CONE_DIFFUSE_TAN, depth);
     }
     return sum;
 }
@@ -163,7 +197,7 @@ fn vct_radiance(o: vec3<f32>, dir0: vec3<f32>, h: Hit, indirect_only: bool) -> v
     let d = normalize(dir0);
     let p = hit_point(o, dir0, h);
     let f = fresnel(-dot(d, n), 1.0, ior);
-    let reflected = cone_march(p + n * 0.5, reflect_about(d, n), max(m0.z, 0.05), depth);
+    let reflected = cone_from_face(p, n, reflect_about(d, n), max(m0.z, 0.05), depth);
     let albedo = voxel_albedo(h.cell);
     var inside = reflect_about(d, n);
     let r0 = refract_through(d, n, 1.0 / ior);
@@ -232,7 +266,7 @@ fn vct_surface(o: vec3<f32>, dir: vec3<f32>, h: Hit, indirect_only: bool) -> vec
     var specular = vec3<f32>(0.0);
     if metal > 0.0 {
         let r = dir - 2.0 * dot(dir, n) * n;
-        specular = albedo * cone_march(p + n * 0.5, r, max(roughness, 0.05), depth);
+        specular = albedo * cone_from_face(p, n, r, max(roughness, 0.05), depth);
     }
     let indirect = diffuse * (1.0 - metal) + specular * metal;
     if indirect_only {

@@ -7,10 +7,11 @@
 //! `svo-gpu` uploads its entries ([`Radiance::gpu_entries`]) for the same march in WGSL.
 //!
 //! **Light injection** ([`Radiance::inject`]): every voxel gets the radiance it sends out under
-//! the current sun: for each of its exposed faces (no voxel beside it) the Lambertian
-//! reflection of the sun, `albedo * sun * max(0, n.l) / pi`, where a shadow ray from the face's
-//! centre reaches the sky; the voxel's value is the mean over its exposed faces (isotropic),
-//! plus its emission (`albedo * emission`). Glass and metal voxels inject as diffuse ones.
+//! the current sun: for each of its exposed faces (no voxel beside it, and not on the cube's
+//! boundary, which faces out of the cube where no cone goes) the Lambertian reflection of the
+//! sun, `albedo * sun * max(0, n.l) / pi`, where a shadow ray from the face's centre reaches the
+//! sky; the voxel's value is the mean over its exposed faces (isotropic), plus its emission
+//! (`albedo * emission`). Glass and metal voxels inject as diffuse ones.
 //!
 //! **Upward filtering**: the values live beside the packed cells, one entry of six floats per
 //! cell (24 bytes; `Radiance::bytes`; half floats took 12 but their conversion made frames
@@ -27,17 +28,21 @@
 //!
 //! **Cones** ([`Radiance::cone`]): marched front to back from just off the surface, each step
 //! half the cone's diameter there; the sample is the entry of the cell containing the point at
-//! the level whose cell size matches the diameter, blended linearly between the two nearest
-//! levels; its opacity is corrected for the step length (`1 - (1 - a)^(step / size)`) and
-//! composited front to back until the cone is opaque or leaves the cube, where the rest sees
-//! the sky.
+//! the level whose cell size matches the diameter, blended between the two nearest levels
+//! (colours weighted by their opacity); its opacity is corrected for the step length
+//! (`1 - (1 - a)^(step / size)`) and composited front to back until the cone is opaque or
+//! leaves the cube, where the rest sees the sky. A cone leaving a surface
+//! ([`Radiance::cone_from_face`]) never samples a cell that holds the voxels behind the face it
+//! leaves: the level is capped where a cell would reach back to that layer, and the step
+//! shrinks to half the capped cell (otherwise a coarse cell holding the surface itself hides the
+//! sky: on an open plane the six diffuse cones saw 9-30% of it).
 //!
 //! **A pixel** (`svo_cpu::cone::shade`, and `cone.wgsl` on the GPU): the primary hit's emission, the sun exact (a shadow ray, as the path
 //! tracer's next-event estimation), and the indirect light of six 60-degree cones over the
 //! hemisphere (one along the normal, five at 60 degrees; weights 1/4 and 3/20, cosine-weighted);
 //! metal blends in a specular cone along the mirror direction whose half-angle's tangent is its
-//! roughness (at least 0.05), in proportion to its metalness. Glass is shaded as diffuse (no
-//! refraction). `vct-indirect` shows the indirect term alone. The CPU shares the diffuse cones'
+//! roughness (at least 0.05), in proportion to its metalness; glass reflects a cone and refracts
+//! a ray traced exactly to what lies behind. `vct-indirect` shows the indirect term alone. The CPU shares the diffuse cones'
 //! light between the pixels of a small block whose hits lie on one face close together
 //! (`svo_core::RenderOptions::gather_block`); the GPU gathers at every pixel.
 
@@ -76,14 +81,46 @@ impl Entry {
         Entry { color, opacity: Vec3::ONE }
     }
 
-    fn lerp(self, other: Entry, f: f32) -> Entry {
-        Entry { color: self.color.lerp(other.color, f), opacity: self.opacity.lerp(other.opacity, f) }
-    }
-
     /// Opacity to a ray along unit `dir`: the axes' opacities weighted by `dir`'s squared
     /// components.
     fn opacity_along(&self, dir: Vec3) -> f32 {
         self.opacity.dot(dir * dir)
+    }
+}
+
+/// A cone's sample between two levels, `f` of the way from `fine` to `coarse`, seen along
+/// `dir`: its radiance and opacity. The colours blend weighted by their opacity (premultiplied),
+/// so an empty fine cell dims nothing: the sample has the coarse cell's colour at `f` of its
+/// opacity.
+fn blend(fine: &Entry, coarse: &Entry, f: f32, dir: Vec3) -> (Vec3, f32) {
+    let (wf, wc) = (fine.opacity_along(dir) * (1.0 - f), coarse.opacity_along(dir) * f);
+    let opacity = wf + wc;
+    if opacity > 0.0 { ((fine.color * wf + coarse.color * wc) / opacity, opacity) } else { (Vec3::ZERO, 0.0) }
+}
+
+/// The face a cone leaves: the axis of its normal and the coordinate along it of the voxels
+/// behind the face. A cone never samples a cell that holds this layer: such a cell would hold
+/// the surface the cone starts from, which cannot block it.
+#[derive(Clone, Copy, Debug)]
+struct Leaving {
+    axis: usize,
+    layer: u32,
+}
+
+impl Leaving {
+    /// The face through point `p` with axis-aligned unit normal `n`.
+    fn face(p: Vec3, n: Vec3) -> Leaving {
+        let axis = n.abs().max_position();
+        // The middle of the voxel behind the face, along the axis.
+        let layer = (p[axis] - 0.5 * n[axis]).floor().max(0.0) as u32;
+        Leaving { axis, layer }
+    }
+
+    /// The largest level `j` whose cell of size `2^j` around `p` does not reach the layer: the
+    /// highest bit in which `p`'s coordinate and the layer's differ.
+    fn level_cap(self, p: Vec3) -> u32 {
+        let x = (p[self.axis] as u32) ^ self.layer;
+        x.checked_ilog2().unwrap_or(0)
     }
 }
 
@@ -246,6 +283,19 @@ impl Radiance {
     /// `tan_half` per unit of distance: composited front to back from [`START`] voxels out, the
     /// sky's background behind whatever it leaves transparent.
     pub fn cone(&self, octree: &PackedOctree, origin: Vec3, dir: Vec3, tan_half: f32) -> Vec3 {
+        self.march(octree, origin, dir, tan_half, None)
+    }
+
+    /// [`Radiance::cone`] leaving a surface: from half a voxel off the face at `p` with
+    /// axis-aligned unit normal `n`. Its samples never take a cell that holds the voxels behind
+    /// the face (a coarse cell holding the surface would hide the sky from a cone that leaves it:
+    /// on an open plane the six diffuse cones saw 9-30% of the sky); where that caps the level
+    /// below the diameter's, the steps shrink to half the capped cell.
+    pub fn cone_from_face(&self, octree: &PackedOctree, p: Vec3, n: Vec3, dir: Vec3, tan_half: f32) -> Vec3 {
+        self.march(octree, p + n * 0.5, dir, tan_half, Some(Leaving::face(p, n)))
+    }
+
+    fn march(&self, octree: &PackedOctree, origin: Vec3, dir: Vec3, tan_half: f32, leaving: Option<Leaving>) -> Vec3 {
         let side = octree.side() as f32;
         let depth = octree.depth() as f32;
         let (mut color, mut alpha) = (Vec3::ZERO, 0.0f32);
@@ -263,7 +313,12 @@ impl Radiance {
                 break;
             }
             let raw = 2.0 * t * tan_half;
-            let (diameter, k) = if raw <= 1.0 {
+            // The level is capped where the diameter's would exceed the face's cap (no log
+            // needed to tell).
+            let cap = leaving.map(|l| l.level_cap(p)).filter(|&cap| raw > (1u32 << cap) as f32 && cap < octree.depth());
+            let (size, k) = if let Some(cap) = cap {
+                ((1u32 << cap) as f32, cap as f32)
+            } else if raw <= 1.0 {
                 (1.0, 0.0)
             } else {
                 let lg = *log_diameter.get_or_insert_with(|| raw.log2());
@@ -273,17 +328,20 @@ impl Radiance {
             let j0 = k as u32;
             let f = k - j0 as f32;
             let (fine, coarse) = self.lookup_pair(octree, &mut cursor, p, j0);
-            let s = fine.lerp(coarse, f);
-            let opacity = s.opacity_along(dir);
+            let (c, opacity) = blend(&fine, &coarse, f, dir);
             if opacity > 0.0 {
                 // Opacity over this step's length relative to the sample's size, STEP = 1/2:
                 // 1 - (1 - a)^(1/2).
                 let a = 1.0 - (1.0 - opacity.min(1.0)).sqrt();
-                color += (1.0 - alpha) * s.color * a;
+                color += (1.0 - alpha) * c * a;
                 alpha += (1.0 - alpha) * a;
             }
-            t += diameter * STEP;
-            if let Some(lg) = log_diameter.as_mut() {
+            // Half the sample's size: the diameter, or the capped cell's.
+            t += size * STEP;
+            if cap.is_some() {
+                // The step was not a fixed share of the diameter: its log starts again.
+                log_diameter = None;
+            } else if let Some(lg) = log_diameter.as_mut() {
                 *lg += growth;
             }
         }
@@ -345,8 +403,11 @@ fn lit_voxel(scene: &Scene, index: u32, at: [u32; 3], v: svo::Voxel, sun_dir: Ve
             let mut n = [0i64; 3];
             n[axis] = sign;
             let q = [at[0] as i64 + n[0], at[1] as i64 + n[1], at[2] as i64 + n[2]];
-            let inside = q.iter().all(|&c| c >= 0 && (c as u64) < side);
-            if inside && octree.get(q[0] as u32, q[1] as u32, q[2] as u32).is_some() {
+            // A face on the cube's boundary looks out of it, where no cone goes: it lends no
+            // light (a wall there, sunlit outside, would otherwise glow inside).
+            if !q.iter().all(|&c| c >= 0 && (c as u64) < side)
+                || octree.get(q[0] as u32, q[1] as u32, q[2] as u32).is_some()
+            {
                 continue;
             }
             let normal = Vec3::new(n[0] as f32, n[1] as f32, n[2] as f32);
@@ -389,8 +450,7 @@ fn diffuse_cones(n: Vec3) -> [(Vec3, f32); 6] {
 /// The indirect light a surface at `p` with normal `n` receives (radiance to multiply by its
 /// albedo): the six diffuse cones.
 pub fn indirect(radiance: &Radiance, octree: &PackedOctree, p: Vec3, n: Vec3) -> Vec3 {
-    let origin = p + n * 0.5;
-    diffuse_cones(n).iter().map(|&(d, w)| w * radiance.cone(octree, origin, d, DIFFUSE_TAN)).sum()
+    diffuse_cones(n).iter().map(|&(d, w)| w * radiance.cone_from_face(octree, p, n, d, DIFFUSE_TAN)).sum()
 }
 
 #[cfg(test)]
@@ -419,13 +479,15 @@ mod tests {
                 }
             }
         }
-        let mut scene = scene_of(4, v);
+        // In the corner of a cube of side 32: its faces at 15 look into the cube.
+        let mut scene = scene_of(5, v);
         scene.materials = table;
         let r = Radiance::inject(&scene, &Sky { sun: Vec3::ZERO, ..Sky::default() }, 1).unwrap();
         let expect = rgb_to_linear([200, 100, 50]) * 2.0;
         for j in 0..=4 {
-            // On the block's face at x = 0 (inner voxels are opaque and lend no colour).
-            let e = r.lookup(&scene.octree, Vec3::new(0.5, 9.5, 3.5), j);
+            // On the block's face at x = 15 (inner voxels, and faces on the cube's boundary,
+            // lend no colour).
+            let e = r.lookup(&scene.octree, Vec3::new(15.5, 9.5, 3.5), j);
             assert!((e.color - expect).abs().max_element() < 0.01 * expect.max_element(), "level {j}: {e:?}");
             assert!((e.opacity - Vec3::ONE).abs().max_element() < 1e-3, "level {j}: {e:?}");
         }
@@ -497,6 +559,61 @@ mod tests {
         let dir = Vec3::new(0.2, 0.3, 0.9).normalize();
         let got = r.cone(&scene.octree, Vec3::new(20.0, 20.0, 4.0), dir, 0.1);
         assert!((got - sky.background(dir)).abs().max_element() < 1e-6, "{got}");
+    }
+
+    /// On an open plane (a slab of any thickness across the whole cube, so at every alignment
+    /// to the levels' cells) a surface's six diffuse cones see the whole sky: no cell they
+    /// sample holds the plane they leave. (Without the cap they saw 9% to 30% of it.)
+    #[test]
+    fn cones_leaving_an_open_plane_see_the_whole_sky() {
+        let sky = Sky { sun: Vec3::ZERO, ..Sky::default() };
+        let open: Vec3 = diffuse_cones(Vec3::Z).iter().map(|&(d, w)| w * sky.background(d)).sum();
+        for h in [1u32, 2, 3, 5, 8, 13] {
+            let v = (0..h)
+                .flat_map(|z| (0..64u32).flat_map(move |y| (0..64u32).map(move |x| [x, y, z])))
+                .map(|at| (at, Voxel { color: [90, 90, 90], material: 0 }))
+                .collect();
+            let scene = scene_of(6, v);
+            let r = Radiance::inject(&scene, &sky, 1).unwrap();
+            for i in 0..16 {
+                let p = Vec3::new(24.0 + (i % 4) as f32 * 4.3 + 0.37, 24.0 + (i / 4) as f32 * 3.7 + 0.61, h as f32);
+                let got = indirect(&r, &scene.octree, p, Vec3::Z);
+                assert!(
+                    (got - open).abs().max_element() < 1e-3 * open.max_element(),
+                    "slab {h} at {p}: {got} of {open}"
+                );
+            }
+        }
+    }
+
+    /// A wall on the cube's boundary, sunlit on its outer face, lends that light to nothing:
+    /// cones inside see its dark inner face (the room's ceiling glowed with the sun outside).
+    #[test]
+    fn faces_on_the_cube_boundary_lend_no_light() {
+        let v = (0..32u32)
+            .flat_map(|y| (0..32u32).map(move |x| ([x, y, 31], Voxel { color: [255, 255, 255], material: 0 })))
+            .collect();
+        let scene = scene_of(5, v);
+        let sky = Sky { sun_dir: Vec3::Z, ..Sky::default() };
+        let r = Radiance::inject(&scene, &sky, 1).unwrap();
+        let got = r.cone(&scene.octree, Vec3::new(16.5, 16.5, 20.5), Vec3::Z, 0.3);
+        // The ceiling is black from below; what leaked would be the lit face's albedo * sun / pi.
+        assert!(got.max_element() < 1e-3, "{got}");
+    }
+
+    /// Between two levels, colours blend weighted by their opacity: an empty fine cell makes the
+    /// sample less opaque, not darker.
+    #[test]
+    fn blending_levels_weights_colour_by_opacity() {
+        let coarse = Entry { color: Vec3::new(0.8, 0.4, 0.2), opacity: Vec3::new(1.0, 0.5, 0.5) };
+        let (c, o) = blend(&Entry::ZERO, &coarse, 0.25, Vec3::X);
+        assert!((c - coarse.color).abs().max_element() < 1e-6 && (o - 0.25).abs() < 1e-6, "{c} {o}");
+        let fine = Entry::solid(Vec3::new(0.0, 1.0, 0.0));
+        let (c, o) = blend(&fine, &coarse, 0.5, Vec3::Y);
+        // Weights 0.5 * 1 and 0.5 * 0.5.
+        let expect = (fine.color * 0.5 + coarse.color * 0.25) / 0.75;
+        assert!((c - expect).abs().max_element() < 1e-6 && (o - 0.75).abs() < 1e-6, "{c} {o}");
+        assert_eq!(blend(&Entry::ZERO, &Entry::ZERO, 0.5, Vec3::Z), (Vec3::ZERO, 0.0));
     }
 
     /// A cone of tiny aperture returns the radiance of the first voxel a ray would hit (here a
