@@ -7,7 +7,7 @@
 //! here in Rust, emitted as a WGSL struct from its field table (whose offsets come from the Rust
 //! struct itself; svo-gpu's tests check naga lays the WGSL struct out at the same offsets).
 
-use crate::{Mode, Sky};
+use crate::{ConeFilter, Mode, Sky};
 use std::mem::offset_of;
 use svo_scene::CameraBasis;
 
@@ -39,8 +39,8 @@ pub struct FrameConstants {
     pub depth: u32,
     /// Sun irradiance.
     pub sun: [f32; 3],
-    /// Unused.
-    pub pad0: u32,
+    /// How cones read the radiance: [`ConeFilter::index`].
+    pub cone_filter: u32,
     /// Sky at the zenith.
     pub zenith: [f32; 3],
     /// Unused.
@@ -99,7 +99,7 @@ pub const FRAME_FIELDS: [(&str, &str, usize); 16] = [
     ("sun_dir", "vec3<f32>", offset_of!(FrameConstants, sun_dir)),
     ("depth", "u32", offset_of!(FrameConstants, depth)),
     ("sun", "vec3<f32>", offset_of!(FrameConstants, sun)),
-    ("pad0", "u32", offset_of!(FrameConstants, pad0)),
+    ("cone_filter", "u32", offset_of!(FrameConstants, cone_filter)),
     ("zenith", "vec3<f32>", offset_of!(FrameConstants, zenith)),
     ("pad1", "u32", offset_of!(FrameConstants, pad1)),
     ("horizon", "vec3<f32>", offset_of!(FrameConstants, horizon)),
@@ -146,6 +146,13 @@ impl Mode {
     }
 }
 
+impl ConeFilter {
+    /// The filter's id in the shaders (`CONE_FILTER_*`, [`FrameConstants::cone_filter`]).
+    pub const fn index(self) -> u32 {
+        self as u32
+    }
+}
+
 /// The contract as WGSL.
 pub fn wgsl() -> String {
     let mut out = String::from(
@@ -157,6 +164,9 @@ pub fn wgsl() -> String {
     // A material's kind is the first float of its record (`svo_scene::Surface::record`).
     for (id, name) in svo_scene::Surface::KINDS.iter().enumerate() {
         out += &format!("const MATERIAL_{name}: u32 = {id}u;\n");
+    }
+    for f in ConeFilter::ALL {
+        out += &format!("const CONE_FILTER_{}: u32 = {}u;\n", f.name().to_ascii_uppercase(), f.index());
     }
     out += &format!("const CELL_BINDINGS: u32 = {CELL_BINDINGS}u;\n");
     out += &format!("const RAY_EPS: f32 = {:?};\n", RAY_EPS);

@@ -37,7 +37,7 @@ pub use backend::{
 pub use frame::{Frame, FrameStats};
 pub use light::{SUN_COS, Sky, depth_range, steps_scale};
 pub use options::{
-    ABSORPTION_LENGTH, AtrousParams, DEFAULT_GATHER_BLOCK, Denoiser, Features, GiSettings, MAX_GATHER_BLOCK,
-    MAX_PIXELS, RenderError, RenderOptions, SHARE_RADIUS, SKY_DEPTH, SvgfParams, check_size,
+    ABSORPTION_LENGTH, AtrousParams, ConeFilter, DEFAULT_GATHER_BLOCK, Denoiser, Features, GiSettings,
+    MAX_GATHER_BLOCK, MAX_PIXELS, RenderError, RenderOptions, SHARE_RADIUS, SKY_DEPTH, SvgfParams, check_size,
 };
 pub use technique::{Mode, Technique};

@@ -31,6 +31,39 @@ pub struct RenderOptions {
     /// voxels of it, takes that gather's diffuse light instead of marching its own six cones.
     /// 1 gathers at every pixel, as the GPU always does.
     pub gather_block: u32,
+    /// The cone-traced modes: how a cone's samples read the pre-filtered radiance.
+    pub cone_filter: ConeFilter,
+}
+
+/// How a cone's samples read a level of the pre-filtered radiance (docs/CONE_TRACING.md has
+/// what each costs and what it gets right).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ConeFilter {
+    /// The cell that holds the sample: one read per level. The light steps where neighbouring
+    /// cones' samples fall in different coarse cells (blocks of light from a lamp in a room).
+    #[default]
+    Nearest,
+    /// Trilinear between the eight cells around the sample, at both levels: continuous light
+    /// for about twice the frame.
+    Smooth,
+}
+
+impl ConeFilter {
+    /// Every filter, in the order `--cone-filter` lists them.
+    pub const ALL: [ConeFilter; 2] = [ConeFilter::Nearest, ConeFilter::Smooth];
+
+    /// The name `--cone-filter` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            ConeFilter::Nearest => "nearest",
+            ConeFilter::Smooth => "smooth",
+        }
+    }
+
+    /// The filter called `name`, if any.
+    pub fn from_name(name: &str) -> Option<ConeFilter> {
+        Self::ALL.into_iter().find(|f| f.name() == name)
+    }
 }
 
 /// How far apart, in voxels, two primary hits on one face may be for the diffuse light gathered
@@ -57,6 +90,7 @@ impl Default for RenderOptions {
             linear: false,
             float_traversal: false,
             gather_block: DEFAULT_GATHER_BLOCK,
+            cone_filter: ConeFilter::Nearest,
         }
     }
 }

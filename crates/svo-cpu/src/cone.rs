@@ -13,6 +13,7 @@ use crate::sampling::{fresnel, reflect, refract};
 use glam::Vec3;
 use std::f32::consts::PI;
 use svo::{Hit, Ray, Span};
+use svo_core::ConeFilter;
 use svo_core::color::rgb_to_linear;
 use svo_core::contract::RAY_EPS;
 use svo_light::indirect;
@@ -20,6 +21,22 @@ pub use svo_light::{INJECTED_BOUNCES, Radiance};
 use svo_scene::{Scene, Surface};
 
 use svo_core::contract::VCT_MAX_INTERNAL;
+
+/// The scene's pre-filtered radiance and how cones read it ([`ConeFilter`]).
+#[derive(Clone, Copy)]
+pub struct Cones<'a> {
+    /// The injected radiance.
+    pub radiance: &'a Radiance,
+    /// How the cones' samples read it.
+    pub filter: ConeFilter,
+}
+
+impl Cones<'_> {
+    /// [`Radiance::cone_from_face`] with this filter.
+    fn leaving_face(&self, scene: &Scene, p: Vec3, n: Vec3, dir: Vec3, tan_half: f32) -> Vec3 {
+        self.radiance.cone_from_face(&scene.octree, p, n, dir, tan_half, self.filter)
+    }
+}
 
 /// The diffuse light gathered at a primary hit (the six cones of [`indirect`]), to be shared
 /// with neighbouring pixels on the same face ([`Gathered::serves`]).
@@ -36,7 +53,7 @@ pub struct Gathered {
 impl Gathered {
     /// The gather at primary ray `ray`'s hit `h`: `None` where [`shade`] does not gather there
     /// as at an opaque surface (transparent glass, the eye inside a voxel).
-    pub fn at(radiance: &Radiance, scene: &Scene, ray: &Ray, h: &Hit) -> Option<Gathered> {
+    pub fn at(cones: &Cones, scene: &Scene, ray: &Ray, h: &Hit) -> Option<Gathered> {
         if h.normal == glam::IVec3::ZERO {
             return None;
         }
@@ -46,7 +63,8 @@ impl Gathered {
             return None;
         }
         let at = h.point(ray);
-        Some(Gathered { at, normal: h.normal, light: indirect(radiance, &scene.octree, at, h.normal.as_vec3()) })
+        let light = indirect(cones.radiance, &scene.octree, at, h.normal.as_vec3(), cones.filter);
+        Some(Gathered { at, normal: h.normal, light })
     }
 
     /// Whether this gather stands for one at hit `h` of ray `ray`: the same face direction, the
@@ -66,7 +84,7 @@ impl Gathered {
 /// alone; `rays` counts the shadow and glass rays. `shared`: the diffuse light gathered at a
 /// neighbouring hit that serves this one ([`Gathered::serves`]), used instead of gathering.
 pub fn shade(
-    radiance: &Radiance,
+    cones: &Cones,
     scene: &Scene,
     ray: &Ray,
     h: &Hit,
@@ -77,17 +95,16 @@ pub fn shade(
     let material = scene.materials.get(h.voxel.material);
     let n = h.normal.as_vec3();
     let Surface::Glass { ior, roughness, transparency } = material.surface else {
-        return surface(radiance, scene, ray, h, indirect_only, shared, rays);
+        return surface(cones, scene, ray, h, indirect_only, shared, rays);
     };
     if n == Vec3::ZERO || transparency <= 0.0 {
-        return surface(radiance, scene, ray, h, indirect_only, shared, rays);
+        return surface(cones, scene, ray, h, indirect_only, shared, rays);
     }
-    let opaque =
-        if transparency < 1.0 { surface(radiance, scene, ray, h, indirect_only, None, rays) } else { Vec3::ZERO };
+    let opaque = if transparency < 1.0 { surface(cones, scene, ray, h, indirect_only, None, rays) } else { Vec3::ZERO };
     let d = ray.dir.normalize();
     let p = h.point(ray);
     let f = fresnel(-d.dot(n), 1.0, ior);
-    let reflected = radiance.cone_from_face(&scene.octree, p, n, reflect(d, n), roughness.max(0.05));
+    let reflected = cones.leaving_face(scene, p, n, reflect(d, n), roughness.max(0.05));
     let albedo = rgb_to_linear(h.voxel.color);
     let inside = refract(d, n, 1.0 / ior).unwrap_or_else(|| reflect(d, n));
     // The walk out leaves wherever refraction allows (no Fresnel choice at the exit).
@@ -101,8 +118,8 @@ pub fn shade(
         Some((out, tint, entered)) => {
             *rays += 1;
             tint * match entered.or_else(|| scene.octree.trace(&out, Span::default())) {
-                Some(behind) => surface(radiance, scene, &out, &behind, indirect_only, None, rays),
-                None => radiance.sky().background(out.dir),
+                Some(behind) => surface(cones, scene, &out, &behind, indirect_only, None, rays),
+                None => cones.radiance.sky().background(out.dir),
             }
         }
     };
@@ -111,7 +128,7 @@ pub fn shade(
 
 /// [`shade`] of an opaque surface (glass as diffuse).
 fn surface(
-    radiance: &Radiance,
+    cones: &Cones,
     scene: &Scene,
     ray: &Ray,
     h: &Hit,
@@ -130,7 +147,7 @@ fn surface(
     let p = h.point(ray);
     let gathered = match shared {
         Some(g) => g.light,
-        None => indirect(radiance, octree, p, n),
+        None => indirect(cones.radiance, octree, p, n, cones.filter),
     };
     let diffuse = albedo * gathered;
     let (metal, roughness) = match material.surface {
@@ -140,7 +157,7 @@ fn surface(
     let specular = if metal > 0.0 {
         let d = ray.dir.normalize();
         let r = d - 2.0 * d.dot(n) * n;
-        albedo * radiance.cone_from_face(octree, p, n, r, roughness.max(0.05))
+        albedo * cones.leaving_face(scene, p, n, r, roughness.max(0.05))
     } else {
         Vec3::ZERO
     };
@@ -148,7 +165,7 @@ fn surface(
     if indirect_only {
         return indirect;
     }
-    let sky = radiance.sky();
+    let sky = cones.radiance.sky();
     let sun_dir = sky.sun_direction();
     let cos = n.dot(sun_dir);
     let mut direct = albedo * material.emission;

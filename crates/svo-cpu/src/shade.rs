@@ -39,6 +39,8 @@ pub(crate) struct Context<'a> {
     /// Whether the frame keeps linear values ([`RenderOptions::linear`]).
     linear: bool,
     float_traversal: bool,
+    /// How the cone-traced modes' cones read the radiance.
+    cone_filter: svo_core::ConeFilter,
     sky: Sky,
     sun_dir: Vec3,
     /// Depth mode's range.
@@ -71,6 +73,7 @@ impl<'a> Context<'a> {
             mode: opts.mode,
             linear: opts.linear,
             float_traversal: opts.float_traversal,
+            cone_filter: opts.cone_filter,
             sky: opts.sky,
             sun_dir: opts.sky.sun_direction(),
             near,
@@ -219,8 +222,9 @@ impl<'a> Context<'a> {
     ) -> ([u8; 3], Vec3) {
         let radiance = match (hit, self.radiance) {
             (None, _) => self.sky.background(ray.dir),
-            (Some(h), Some(r)) => {
-                cone::shade(r, self.scene, ray, h, self.mode == Mode::VctIndirect, shared, &mut stats.rays)
+            (Some(h), Some(radiance)) => {
+                let cones = cone::Cones { radiance, filter: self.cone_filter };
+                cone::shade(&cones, self.scene, ray, h, self.mode == Mode::VctIndirect, shared, &mut stats.rays)
             }
             (Some(_), None) => unreachable!("the cone-traced modes are rendered with their radiance"),
         };
@@ -230,7 +234,7 @@ impl<'a> Context<'a> {
     /// The light gathered at primary hit `h`, to share with its neighbours
     /// ([`Context::shade_cones`]).
     pub(crate) fn gather(&self, ray: &Ray, h: &Hit) -> Option<cone::Gathered> {
-        cone::Gathered::at(self.radiance?, self.scene, ray, h)
+        cone::Gathered::at(&cone::Cones { radiance: self.radiance?, filter: self.cone_filter }, self.scene, ray, h)
     }
 
     /// [`Context::shade_with`] without counting the primary ray (shadow rays are counted).

@@ -79,6 +79,96 @@ fn cone_pair(p: vec3<u32>, j: u32, depth: u32) -> ConePair {
     return ConePair(fine, cone_entry(index));
 }
 
+// The grid holding voxel p's cell of size 2^j as an octant (at level depth - 1 - j), or
+// 0xffffffff where an empty cell above it holds p.
+fn cone_grid_at(p: vec3<u32>, j: u32, depth: u32) -> u32 {
+    var grid = 0u;
+    for (var l = 0u; l < depth - 1u - j; l++) {
+        let o = octant_at(p, depth - 1u - l);
+        let c = cell_at(grid * 9u + 1u + o);
+        if !is_branch(c) {
+            return 0xffffffffu;
+        }
+        grid = child_of(grid, o, c);
+    }
+    return grid;
+}
+
+// Two levels' samples mixed f of the way, colours weighted by their opacity (svo_light's
+// mix_levels): .xyz radiance, .w opacity along the cone.
+fn cone_mix(fine: vec4<f32>, coarse: vec4<f32>, f: f32) -> vec4<f32> {
+    let wf = fine.w * (1.0 - f);
+    let wc = coarse.w * f;
+    let o = wf + wc;
+    if o > 0.0 {
+        return vec4<f32>((fine.xyz * wf + coarse.xyz * wc) / o, o);
+    }
+    return vec4<f32>(0.0);
+}
+
+// Radiance::smooth_sample: trilinear over the eight cells of size 2^j around p, and the same
+// weights over their parents; cells outside the cube, or holding the face's layer, left out.
+fn cone_smooth(p: vec3<f32>, j: u32, f: f32, dir: vec3<f32>, depth: u32, axis: u32, layer: u32) -> vec4<f32> {
+    let sq = dir * dir;
+    if j >= depth {
+        let r = cone_root();
+        return cone_mix(vec4<f32>(r.color, dot(r.opacity, sq)), vec4<f32>(r.color, dot(r.opacity, sq)), f);
+    }
+    let per_side = i32((1u << depth) >> j);
+    let q = p / f32(1u << j) - 0.5;
+    let base_f = floor(q);
+    let frac = q - base_f;
+    let base = vec3<i32>(base_f);
+    var sum_c = array<vec3<f32>, 2>(vec3<f32>(0.0), vec3<f32>(0.0));
+    var sum_a = array<f32, 2>(0.0, 0.0);
+    var sum_w = array<f32, 2>(0.0, 0.0);
+    for (var corner = 0u; corner < 8u; corner++) {
+        let bits = vec3<u32>(corner & 1u, (corner >> 1u) & 1u, (corner >> 2u) & 1u);
+        let cell = base + vec3<i32>(bits);
+        if any(cell < vec3<i32>(0)) || any(cell >= vec3<i32>(per_side)) {
+            continue;
+        }
+        let wv = select(1.0 - frac, frac, bits == vec3<u32>(1u));
+        let w = wv.x * wv.y * wv.z;
+        let c = u32(cell[axis]);
+        let clear = vec2<bool>(c != (layer >> j), (c >> 1u) != (layer >> (j + 1u)));
+        if w == 0.0 || !any(clear) {
+            continue;
+        }
+        let uc = vec3<u32>(cell);
+        let grid = cone_grid_at(uc << vec3<u32>(j), j, depth);
+        for (var level = 0u; level < 2u; level++) {
+            if !clear[level] {
+                continue;
+            }
+            sum_w[level] += w;
+            if grid == 0xffffffffu {
+                continue;
+            }
+            var e: ConeEntry;
+            if level == 0u {
+                let octant = (uc.x & 1u) | ((uc.y & 1u) << 1u) | ((uc.z & 1u) << 2u);
+                e = cone_entry(grid * 9u + 1u + octant);
+            } else if j + 1u >= depth {
+                e = cone_root();
+            } else {
+                // The parent's entry is its child grid's filter, in the grid's mip cell.
+                e = cone_entry(grid * 9u);
+            }
+            let a = dot(e.opacity, sq) * w;
+            sum_c[level] += e.color * a;
+            sum_a[level] += a;
+        }
+    }
+    var out = array<vec4<f32>, 2>(vec4<f32>(0.0), vec4<f32>(0.0));
+    for (var level = 0u; level < 2u; level++) {
+        if sum_a[level] > 0.0 {
+            out[level] = vec4<f32>(sum_c[level] / sum_a[level], sum_a[level] / sum_w[level]);
+        }
+    }
+    return cone_mix(out[0], out[1], f);
+}
+
 // The highest level whose cell around coordinate `c` does not reach `layer`
 // (svo_light's Leaving::level_cap).
 fn cone_level_cap(c: u32, layer: u32) -> u32 {
@@ -139,13 +229,18 @@ fn cone_march_from(origin: vec3<f32>, dir: vec3<f32>, tan_half: f32, depth: u32,
         }
         let j0 = u32(k);
         let f = k - f32(j0);
-        let pair = cone_pair(q, j0, depth);
-        // svo_light's blend: colours weighted by their opacity along the cone.
-        let wf = dot(pair.fine.opacity, dir * dir) * (1.0 - f);
-        let wc = dot(pair.coarse.opacity, dir * dir) * f;
-        let opacity = wf + wc;
+        var s: vec4<f32>;
+        if params.frame.cone_filter == CONE_FILTER_SMOOTH {
+            s = cone_smooth(p, j0, f, dir, depth, axis, layer);
+        } else {
+            let pair = cone_pair(q, j0, depth);
+            // svo_light's blend: colours weighted by their opacity along the cone.
+            s = cone_mix(vec4<f32>(pair.fine.color, dot(pair.fine.opacity, dir * dir)),
+                         vec4<f32>(pair.coarse.color, dot(pair.coarse.opacity, dir * dir)), f);
+        }
+        let opacity = s.w;
         if opacity > 0.0 {
-            let c = (pair.fine.color * wf + pair.coarse.color * wc) / opacity;
+            let c = s.xyz;
             let a = 1.0 - sqrt(1.0 - min(opacity, 1.0));
             color += (1.0 - alpha) * c * a;
             alpha += (1.0 - alpha) * a;

@@ -223,7 +223,10 @@ impl GpuRenderer {
         let t0 = Instant::now();
         let (near, far) = depth_range(uploaded.extent, basis.eye());
         let params = Params {
-            frame: FrameConstants::new(&basis, &opts.sky, uploaded.depth),
+            frame: FrameConstants {
+                cone_filter: opts.cone_filter.index(),
+                ..FrameConstants::new(&basis, &opts.sky, uploaded.depth)
+            },
             near,
             far,
             steps_scale: steps_scale(uploaded.depth),

@@ -242,26 +242,32 @@ fn cone_tracing_agrees_within_tolerance() {
     for (scene, cam) in with_room {
         let scene = std::sync::Arc::new(scene);
         let uploaded = Backend::upload(&g, scene.clone()).unwrap();
-        for mode in [Mode::Vct, Mode::VctIndirect] {
+        let smooth = svo_core::ConeFilter::Smooth;
+        for (mode, cone_filter) in
+            [(Mode::Vct, Default::default()), (Mode::VctIndirect, Default::default()), (Mode::Vct, smooth)]
+        {
             // The GPU gathers at every pixel; the CPU shares gathers by default.
-            let opts = RenderOptions { width: 320, height: 200, mode, gather_block: 1, ..Default::default() };
+            let opts =
+                RenderOptions { width: 320, height: 200, mode, gather_block: 1, cone_filter, ..Default::default() };
             let cpu = svo_cpu::render(&scene, &cam, &opts).unwrap();
             let gpu = uploaded.render(&cam, &opts).unwrap().frame;
             let first = &cpu.rgb[..3];
             assert!(cpu.rgb.chunks_exact(3).any(|p| p != first), "{} {}: uniform", scene.name, mode.name());
             let (d0, d2) = (differing(&cpu.rgb, &gpu.rgb, 0), differing(&cpu.rgb, &gpu.rgb, 2));
             eprintln!(
-                "{} {}: {:.3}% differ at all, {:.3}% by more than 2",
+                "{} {} {}: {:.3}% differ at all, {:.3}% by more than 2",
                 scene.name,
                 mode.name(),
+                cone_filter.name(),
                 100.0 * d0,
                 100.0 * d2
             );
             assert!(
                 d0 <= 0.002 && d2 <= 0.0001,
-                "{} {}: {:.3}% of pixels differ, {:.3}% by more than 2",
+                "{} {} {}: {:.3}% of pixels differ, {:.3}% by more than 2",
                 scene.name,
                 mode.name(),
+                cone_filter.name(),
                 100.0 * d0,
                 100.0 * d2
             );

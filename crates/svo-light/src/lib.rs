@@ -35,7 +35,12 @@
 //! ([`Radiance::cone_from_face`]) never samples a cell that holds the voxels behind the face it
 //! leaves: the level is capped where a cell would reach back to that layer, and the step
 //! shrinks to half the capped cell (otherwise a coarse cell holding the surface itself hides the
-//! sky: on an open plane the six diffuse cones saw 9-30% of it).
+//! sky: on an open plane the six diffuse cones saw 9-30% of it). How a sample reads a level is the
+//! frame's [`ConeFilter`]: the cell holding it (`Nearest`, one read for both levels), or
+//! (`Smooth`) trilinear between the eight cells around it and the same weights over their
+//! parents, leaving out cells outside the cube and cells holding the face's layer: light
+//! without steps at cell boundaries, for about twice the frame. Injection's own gathers read
+//! the nearest cell.
 //!
 //! **A pixel** (`svo_cpu::cone::shade`, and `cone.wgsl` on the GPU): the primary hit's emission, the sun exact (a shadow ray, as the path
 //! tracer's next-event estimation), and the indirect light of six 60-degree cones over the
@@ -53,7 +58,7 @@ use svo::format::{CELLS_PER_GRID, Cell, decode, octant_cell, octant_of};
 use svo::{GridCursor, PackedOctree, Ray, Span};
 use svo_core::color::rgb_to_linear;
 use svo_core::contract::RAY_EPS;
-use svo_core::{RenderError, Sky};
+use svo_core::{ConeFilter, RenderError, Sky};
 use svo_scene::Scene;
 
 use svo_core::contract::{
@@ -93,9 +98,14 @@ impl Entry {
 /// so an empty fine cell dims nothing: the sample has the coarse cell's colour at `f` of its
 /// opacity.
 fn blend(fine: &Entry, coarse: &Entry, f: f32, dir: Vec3) -> (Vec3, f32) {
-    let (wf, wc) = (fine.opacity_along(dir) * (1.0 - f), coarse.opacity_along(dir) * f);
+    mix_levels((fine.color, fine.opacity_along(dir)), (coarse.color, coarse.opacity_along(dir)), f)
+}
+
+/// [`blend`] of two samples given as (radiance, opacity along the cone).
+fn mix_levels(fine: (Vec3, f32), coarse: (Vec3, f32), f: f32) -> (Vec3, f32) {
+    let (wf, wc) = (fine.1 * (1.0 - f), coarse.1 * f);
     let opacity = wf + wc;
-    if opacity > 0.0 { ((fine.color * wf + coarse.color * wc) / opacity, opacity) } else { (Vec3::ZERO, 0.0) }
+    if opacity > 0.0 { ((fine.0 * wf + coarse.0 * wc) / opacity, opacity) } else { (Vec3::ZERO, 0.0) }
 }
 
 /// The face a cone leaves: the axis of its normal and the coordinate along it of the voxels
@@ -186,9 +196,12 @@ impl Radiance {
             let bounced: Vec<Vec3> = lit
                 .par_iter()
                 .map(|l| {
-                    let gathered: Vec3 =
-                        l.faces.iter().map(|&n| indirect(&pass, octree, l.at + 0.5 + n * 0.5, n)).sum::<Vec3>()
-                            / l.faces.len() as f32;
+                    let gathered: Vec3 = l
+                        .faces
+                        .iter()
+                        .map(|&n| indirect(&pass, octree, l.at + 0.5 + n * 0.5, n, ConeFilter::Nearest))
+                        .sum::<Vec3>()
+                        / l.faces.len() as f32;
                     l.albedo * gathered
                 })
                 .collect();
@@ -279,23 +292,125 @@ impl Radiance {
         (fine, coarse)
     }
 
+    /// [`ConeFilter::Smooth`]'s sample at `p` between sizes `2^j` and `2^(j+1)`, `f` of the way
+    /// (radiance and opacity along `dir`): at the fine level trilinear between the eight cells
+    /// whose centres surround `p`, at the coarse level the same weights over those cells'
+    /// parents (continuous in `p`, one descent per distinct parent). Cells outside the cube do
+    /// not count (a wall on its face stays opaque), nor, for a cone leaving a face, cells that
+    /// hold the face's layer.
+    #[allow(clippy::too_many_arguments)]
+    fn smooth_sample(
+        &self,
+        octree: &PackedOctree,
+        cursor: &mut GridCursor,
+        p: Vec3,
+        j: u32,
+        f: f32,
+        dir: Vec3,
+        leaving: Option<Leaving>,
+    ) -> (Vec3, f32) {
+        let depth = octree.depth();
+        if j >= depth {
+            return blend(&self.root, &self.root, f, dir);
+        }
+        let per_side = (octree.side() >> j) as i64;
+        let q = p / (1u32 << j) as f32 - 0.5;
+        let base = q.floor();
+        let frac = q - base;
+        let base = [base.x as i64, base.y as i64, base.z as i64];
+        let squared = dir * dir;
+        // Per level: premultiplied radiance, opacity and weight summed over the cells that count.
+        let mut sums = [(Vec3::ZERO, 0.0f32, 0.0f32); 2];
+        // The parents' grids found so far: the fine cells' grid, holding them as octants.
+        let mut parents: [([i64; 3], Option<u32>); 8] = [([0; 3], None); 8];
+        let mut found = 0;
+        for corner in 0..8 {
+            let bit = |a: usize| (corner >> a) & 1;
+            let cell: [i64; 3] = std::array::from_fn(|a| base[a] + bit(a) as i64);
+            if cell.iter().any(|&c| c < 0 || c >= per_side) {
+                continue;
+            }
+            let w: f32 = (0..3).map(|a| if bit(a) == 1 { frac[a] } else { 1.0 - frac[a] }).product();
+            // Whether the fine cell and its parent keep clear of the face's layer.
+            let clear = match leaving {
+                Some(l) => {
+                    let c = cell[l.axis] as u32;
+                    [c != l.layer >> j, c >> 1 != l.layer >> (j + 1)]
+                }
+                None => [true; 2],
+            };
+            if w == 0.0 || clear == [false; 2] {
+                continue;
+            }
+            let parent = cell.map(|c| c >> 1);
+            let grid = match parents[..found].iter().find(|e| e.0 == parent) {
+                Some(e) => e.1,
+                None => {
+                    let [x, y, z] = cell.map(|c| (c as u32) << j);
+                    let g = octree.grid_at_from(cursor, x, y, z, depth - 1 - j);
+                    parents[found] = (parent, g);
+                    found += 1;
+                    g
+                }
+            };
+            for (level, sum) in sums.iter_mut().enumerate() {
+                if !clear[level] {
+                    continue;
+                }
+                sum.2 += w;
+                let Some(grid) = grid else { continue };
+                let e = match level {
+                    0 => {
+                        let octant = (cell[0] & 1) | (cell[1] & 1) << 1 | (cell[2] & 1) << 2;
+                        &self.cells[grid as usize * CELLS_PER_GRID + octant_cell(octant as u32)]
+                    }
+                    // The parent's entry is its child grid's filter, in the grid's mip cell.
+                    _ if j + 1 >= depth => &self.root,
+                    _ => &self.cells[grid as usize * CELLS_PER_GRID],
+                };
+                let a = e.opacity.dot(squared) * w;
+                sum.0 += e.color * a;
+                sum.1 += a;
+            }
+        }
+        let [fine, coarse] = sums.map(|(c, a, w)| if a > 0.0 { (c / a, a / w) } else { (Vec3::ZERO, 0.0) });
+        mix_levels(fine, coarse, f)
+    }
+
     /// The radiance a cone gathers from `origin` along unit `dir`, whose radius grows by
     /// `tan_half` per unit of distance: composited front to back from [`START`] voxels out, the
     /// sky's background behind whatever it leaves transparent.
     pub fn cone(&self, octree: &PackedOctree, origin: Vec3, dir: Vec3, tan_half: f32) -> Vec3 {
-        self.march(octree, origin, dir, tan_half, None)
+        self.march(octree, origin, dir, tan_half, None, ConeFilter::Nearest)
     }
 
     /// [`Radiance::cone`] leaving a surface: from half a voxel off the face at `p` with
     /// axis-aligned unit normal `n`. Its samples never take a cell that holds the voxels behind
     /// the face (a coarse cell holding the surface would hide the sky from a cone that leaves it:
     /// on an open plane the six diffuse cones saw 9-30% of the sky); where that caps the level
-    /// below the diameter's, the steps shrink to half the capped cell.
-    pub fn cone_from_face(&self, octree: &PackedOctree, p: Vec3, n: Vec3, dir: Vec3, tan_half: f32) -> Vec3 {
-        self.march(octree, p + n * 0.5, dir, tan_half, Some(Leaving::face(p, n)))
+    /// below the diameter's, the steps shrink to half the capped cell. `filter`: how its samples
+    /// read each level.
+    pub fn cone_from_face(
+        &self,
+        octree: &PackedOctree,
+        p: Vec3,
+        n: Vec3,
+        dir: Vec3,
+        tan_half: f32,
+        filter: ConeFilter,
+    ) -> Vec3 {
+        self.march(octree, p + n * 0.5, dir, tan_half, Some(Leaving::face(p, n)), filter)
     }
 
-    fn march(&self, octree: &PackedOctree, origin: Vec3, dir: Vec3, tan_half: f32, leaving: Option<Leaving>) -> Vec3 {
+    fn march(
+        &self,
+        octree: &PackedOctree,
+        origin: Vec3,
+        dir: Vec3,
+        tan_half: f32,
+        leaving: Option<Leaving>,
+        filter: ConeFilter,
+    ) -> Vec3 {
         let side = octree.side() as f32;
         let depth = octree.depth() as f32;
         let (mut color, mut alpha) = (Vec3::ZERO, 0.0f32);
@@ -327,8 +442,13 @@ impl Radiance {
             // k >= 0: truncation is the floor.
             let j0 = k as u32;
             let f = k - j0 as f32;
-            let (fine, coarse) = self.lookup_pair(octree, &mut cursor, p, j0);
-            let (c, opacity) = blend(&fine, &coarse, f, dir);
+            let (c, opacity) = match filter {
+                ConeFilter::Nearest => {
+                    let (fine, coarse) = self.lookup_pair(octree, &mut cursor, p, j0);
+                    blend(&fine, &coarse, f, dir)
+                }
+                ConeFilter::Smooth => self.smooth_sample(octree, &mut cursor, p, j0, f, dir, leaving),
+            };
             if opacity > 0.0 {
                 // Opacity over this step's length relative to the sample's size, STEP = 1/2:
                 // 1 - (1 - a)^(1/2).
@@ -449,8 +569,8 @@ fn diffuse_cones(n: Vec3) -> [(Vec3, f32); 6] {
 
 /// The indirect light a surface at `p` with normal `n` receives (radiance to multiply by its
 /// albedo): the six diffuse cones.
-pub fn indirect(radiance: &Radiance, octree: &PackedOctree, p: Vec3, n: Vec3) -> Vec3 {
-    diffuse_cones(n).iter().map(|&(d, w)| w * radiance.cone_from_face(octree, p, n, d, DIFFUSE_TAN)).sum()
+pub fn indirect(radiance: &Radiance, octree: &PackedOctree, p: Vec3, n: Vec3, filter: ConeFilter) -> Vec3 {
+    diffuse_cones(n).iter().map(|&(d, w)| w * radiance.cone_from_face(octree, p, n, d, DIFFUSE_TAN, filter)).sum()
 }
 
 #[cfg(test)]
@@ -577,13 +697,39 @@ mod tests {
             let r = Radiance::inject(&scene, &sky, 1).unwrap();
             for i in 0..16 {
                 let p = Vec3::new(24.0 + (i % 4) as f32 * 4.3 + 0.37, 24.0 + (i / 4) as f32 * 3.7 + 0.61, h as f32);
-                let got = indirect(&r, &scene.octree, p, Vec3::Z);
-                assert!(
-                    (got - open).abs().max_element() < 1e-3 * open.max_element(),
-                    "slab {h} at {p}: {got} of {open}"
-                );
+                for filter in ConeFilter::ALL {
+                    let got = indirect(&r, &scene.octree, p, Vec3::Z, filter);
+                    let err = (got - open).abs().max_element();
+                    assert!(err < 1e-3 * open.max_element(), "slab {h} at {p}, {filter:?}: {got} of {open}");
+                }
             }
         }
+    }
+
+    /// Along a wall the smooth filter's light changes in far smaller steps than the nearest
+    /// cell's (the room's back wall, lit by the lamp through coarse cells): its largest step and
+    /// the variation it makes in steps of over 2% of the mean are at most half the nearest
+    /// cell's (measured: 0.10 against 0.34 of the mean, 0.58 against 1.79; what is left is the
+    /// march's own: where a cone's last sample before the cube's face falls).
+    #[test]
+    fn the_smooth_filter_has_smaller_steps_along_a_wall() {
+        let scene = svo_scene::procedural::room(32, &svo_scene::Budget::machine_default()).unwrap();
+        let r = Radiance::inject(&scene, &Sky::default(), INJECTED_BOUNCES).unwrap();
+        // Across the back wall's inner face (y = 31, facing -y), 1/32 of a voxel at a time.
+        let steps = |filter| {
+            let light: Vec<f32> = (0..32 * 16)
+                .map(|i| {
+                    let p = Vec3::new(8.0 + i as f32 / 32.0, 31.0, 14.3);
+                    indirect(&r, &scene.octree, p, Vec3::NEG_Y, filter).element_sum()
+                })
+                .collect();
+            let mean = light.iter().sum::<f32>() / light.len() as f32;
+            let jumps: Vec<f32> = light.windows(2).map(|w| (w[1] - w[0]).abs() / mean).collect();
+            (jumps.iter().copied().fold(0.0, f32::max), jumps.iter().filter(|&&j| j > 0.02).sum::<f32>())
+        };
+        let (nearest, smooth) = (steps(ConeFilter::Nearest), steps(ConeFilter::Smooth));
+        assert!(nearest.0 > 0.1, "the nearest cell's light should step here: {nearest:?}");
+        assert!(smooth.0 < 0.5 * nearest.0 && smooth.1 < 0.5 * nearest.1, "nearest {nearest:?}, smooth {smooth:?}");
     }
 
     /// A wall on the cube's boundary, sunlit on its outer face, lends that light to nothing:

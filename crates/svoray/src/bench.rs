@@ -57,6 +57,7 @@ struct Timed {
     denoiser: Denoiser,
     float: bool,
     gather_block: u32,
+    cone_filter: svo_core::ConeFilter,
 }
 
 impl Timed {
@@ -66,11 +67,12 @@ impl Timed {
             denoiser: Denoiser::None,
             float: false,
             gather_block: svo_core::DEFAULT_GATHER_BLOCK,
+            cone_filter: svo_core::ConeFilter::Nearest,
         }
     }
 
     fn gi(denoiser: Denoiser) -> Self {
-        Timed { technique: Technique::PathTrace, denoiser, float: false, gather_block: svo_core::DEFAULT_GATHER_BLOCK }
+        Timed { technique: Technique::PathTrace, denoiser, ..Self::direct(Mode::Shaded) }
     }
 }
 
@@ -112,6 +114,7 @@ fn time_frames(
                     mode,
                     float_traversal: config.float,
                     gather_block: config.gather_block,
+                    cone_filter: config.cone_filter,
                     ..Default::default()
                 };
                 let out = uploaded.render(cam, &opts).map_err(boxed)?;
@@ -171,6 +174,7 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scene
         denoiser: config.denoiser,
         float: config.render.float_traversal,
         gather_block: config.render.gather_block,
+        cone_filter: config.render.cone_filter,
     };
     let t = time_frames(uploaded.as_ref(), cam, timed, config.size, args.frames)?;
     // An octree file's cells were taken on trust (its frames ran as its pages came in): they

@@ -112,6 +112,11 @@ pub struct RenderArgs {
     /// GPU does).
     #[arg(long, default_value_t = svo_core::DEFAULT_GATHER_BLOCK, value_parser = clap::value_parser!(u32).range(1..=svo_core::MAX_GATHER_BLOCK as i64))]
     pub gather_block: u32,
+    /// Cone-traced modes: how cones read the pre-filtered light: nearest (the cell holding each
+    /// sample) or smooth (trilinear between the cells around it: continuous light, about twice
+    /// the frame).
+    #[arg(long, default_value = "nearest", value_parser = parse_cone_filter)]
+    pub cone_filter: svo_core::ConeFilter,
     /// Direction towards the sun, X,Y,Z (shaded mode).
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub sun: Option<Vec3>,
@@ -167,6 +172,11 @@ pub struct BenchArgs {
     /// GPU does).
     #[arg(long, default_value_t = svo_core::DEFAULT_GATHER_BLOCK, value_parser = clap::value_parser!(u32).range(1..=svo_core::MAX_GATHER_BLOCK as i64))]
     pub gather_block: u32,
+    /// Cone-traced modes: how cones read the pre-filtered light: nearest (the cell holding each
+    /// sample) or smooth (trilinear between the cells around it: continuous light, about twice
+    /// the frame).
+    #[arg(long, default_value = "nearest", value_parser = parse_cone_filter)]
+    pub cone_filter: svo_core::ConeFilter,
     /// Trace primary rays with the float-coordinate walk instead of fixed point.
     #[arg(long)]
     pub float: bool,
@@ -335,6 +345,13 @@ pub struct InfoArgs {
 fn parse_mode(s: &str) -> Result<svo_core::Technique, String> {
     svo_core::Technique::from_name(s)
         .ok_or_else(|| format!("unknown mode '{s}' (one of: {})", svo_core::Technique::names()))
+}
+
+fn parse_cone_filter(s: &str) -> Result<svo_core::ConeFilter, String> {
+    svo_core::ConeFilter::from_name(s).ok_or_else(|| {
+        let names: Vec<_> = svo_core::ConeFilter::ALL.iter().map(|f| f.name()).collect();
+        format!("unknown cone filter '{s}' (one of: {})", names.join(", "))
+    })
 }
 
 fn parse_denoiser(s: &str) -> Result<svo_core::Denoiser, String> {

@@ -182,6 +182,7 @@ impl Config {
                 sky,
                 linear,
                 gather_block: args.gather_block,
+                cone_filter: args.cone_filter,
                 ..RenderOptions::default()
             },
             gi: GiSettings { max_bounces: g.bounces, seed: g.seed, sky, ..GiSettings::default() },
@@ -215,6 +216,7 @@ impl Config {
                 mode: mode_of(args.mode),
                 float_traversal: args.float,
                 gather_block: args.gather_block,
+                cone_filter: args.cone_filter,
                 ..RenderOptions::default()
             },
             gi: GiSettings::default(),

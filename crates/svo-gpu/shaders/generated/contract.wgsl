@@ -11,6 +11,8 @@ const MODE_VCT_INDIRECT: u32 = 8u;
 const MATERIAL_DIFFUSE: u32 = 0u;
 const MATERIAL_METAL: u32 = 1u;
 const MATERIAL_GLASS: u32 = 2u;
+const CONE_FILTER_NEAREST: u32 = 0u;
+const CONE_FILTER_SMOOTH: u32 = 1u;
 const CELL_BINDINGS: u32 = 4u;
 const RAY_EPS: f32 = 0.001;
 const ABSORPTION_LENGTH: f32 = 8.0;
@@ -44,7 +46,7 @@ struct FrameConstants {
     sun_dir: vec3<f32>,
     depth: u32,
     sun: vec3<f32>,
-    pad0: u32,
+    cone_filter: u32,
     zenith: vec3<f32>,
     pad1: u32,
     horizon: vec3<f32>,
