@@ -7,7 +7,7 @@ built with `--features oidn`). Prints mean FLIP (NVIDIA's FLIP on the tone-mappe
 `pip install flip-evaluator`) and relative MSE (on the linear EXRs: mean of (t - r)^2 /
 (r^2 + 0.01), `svoray compare`) per image, and writes the images and FLIP error maps into OUT.
 
-    python3 tools/compare-vct.py OUT [--spp 1024] [--size 320x180] [--bin target/release/svoray]
+    python3 tools/compare-vct.py OUT [--spp 1024] [--size 320x180] [--bin target/release/svoray] [--smooth]
 
 Needs numpy and flip-evaluator. Scenes come from ../shared/vox (SVORAY_VOX_CORPUS).
 """
@@ -69,6 +69,7 @@ def main():
     p.add_argument("--scenes", default=",".join(s[0] for s in SCENES))
     p.add_argument("--oidn", action="store_true", help="also OIDN (a binary built with --features oidn)")
     p.add_argument("--reuse", action="store_true", help="keep references already in OUT (same --spp and --size)")
+    p.add_argument("--smooth", action="store_true", help="also vct with --cone-filter smooth (timed on its own)")
     a = p.parse_args()
     os.makedirs(a.out, exist_ok=True)
     oidn = a.oidn
@@ -86,6 +87,12 @@ def main():
         ms = bench["median_ms"]
         run(base + ["--mode", "vct", "-o", f"{stem}-vct.png", "-o", f"{stem}-vct.exr"])
         images = [("vct", f"{stem}-vct", f"{ms:.0f} ms")]
+        if a.smooth:
+            smooth = ["--cone-filter", "smooth"]
+            sms = json.loads(run([a.bin, "bench", scene, "--size", a.size, "--device", "cpu", "--mode", "vct",
+                                  "--frames", "3", "--json", *smooth, *cam]).strip().splitlines()[-1])["median_ms"]
+            run(base + ["--mode", "vct", *smooth, "-o", f"{stem}-vct-smooth.png", "-o", f"{stem}-vct-smooth.exr"])
+            images.append(("vct, smooth", f"{stem}-vct-smooth", f"{sms:.0f} ms"))
         denoisers = ["none", "atrous"] + (["oidn"] if oidn else [])
         for d in denoisers:
             # The path tracer traces for the vct frame's time; the denoiser's time comes on top
