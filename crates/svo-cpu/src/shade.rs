@@ -1,6 +1,6 @@
 //! What a pixel shows: one function per [`Mode`], all from the first hit of the pixel's ray.
 
-use crate::cone::{self, Radiance};
+use crate::cone;
 use glam::Vec3;
 use svo::{Hit, PackedOctree, Ray, Span};
 use svo_core::color::{aces, linear_to_rgb, rgb_to_linear, turbo};
@@ -30,8 +30,8 @@ pub(crate) enum Shadow {
 /// Per-frame constants.
 pub(crate) struct Context<'a> {
     scene: &'a Scene,
-    /// The pre-filtered radiance of the cone-traced modes.
-    radiance: Option<&'a Radiance>,
+    /// The pre-filtered radiance of the cone-traced modes and how their cones read it.
+    cones: Option<cone::Cones<'a>>,
     octree: &'a PackedOctree,
     materials: &'a MaterialTable,
     basis: &'a CameraBasis,
@@ -39,8 +39,6 @@ pub(crate) struct Context<'a> {
     /// Whether the frame keeps linear values ([`RenderOptions::linear`]).
     linear: bool,
     float_traversal: bool,
-    /// How the cone-traced modes' cones read the radiance.
-    cone_filter: svo_core::ConeFilter,
     sky: Sky,
     sun_dir: Vec3,
     /// Depth mode's range.
@@ -66,14 +64,13 @@ impl<'a> Context<'a> {
         let (near, far) = depth_range(scene.extent, basis.eye());
         Context {
             scene,
-            radiance: None,
+            cones: None,
             octree: &scene.octree,
             materials: &scene.materials,
             basis,
             mode: opts.mode,
             linear: opts.linear,
             float_traversal: opts.float_traversal,
-            cone_filter: opts.cone_filter,
             sky: opts.sky,
             sun_dir: opts.sky.sun_direction(),
             near,
@@ -108,9 +105,9 @@ impl<'a> Context<'a> {
         self.basis.ray_through(self.screen_x[x as usize], self.screen_y[y as usize])
     }
 
-    /// The context with the pre-filtered radiance the cone-traced modes read.
-    pub(crate) fn with_radiance(self, radiance: &'a Radiance) -> Self {
-        Context { radiance: Some(radiance), ..self }
+    /// The context with the pre-filtered radiance the cone-traced modes read, and its filter.
+    pub(crate) fn with_cones(self, cones: cone::Cones<'a>) -> Self {
+        Context { cones: Some(cones), ..self }
     }
 
     /// The primary rays of pixels `x0..x1` of row `y` ([`Context::ray`] of each), appended to `out`.
@@ -170,10 +167,7 @@ impl<'a> Context<'a> {
         shadow: Shadow,
         stats: &mut FrameStats,
     ) -> ([u8; 3], Vec3) {
-        stats.rays += 1;
-        if let Some(h) = hit {
-            Self::count_hit(h, stats);
-        }
+        Self::count_primary(hit, stats);
         self.look(ray, hit, shadow, stats)
     }
 
@@ -185,6 +179,15 @@ impl<'a> Context<'a> {
         let axis = usize::from(n.y) + 2 * usize::from(n.z) + 3 * usize::from(!n.any());
         let table = &self.primary_table[axis];
         h.voxel.color.map(|c| table[c as usize])
+    }
+
+    /// Counts a primary ray and its hit, if any.
+    #[inline(always)]
+    fn count_primary(hit: Option<&Hit>, stats: &mut FrameStats) {
+        stats.rays += 1;
+        if let Some(h) = hit {
+            Self::count_hit(h, stats);
+        }
     }
 
     /// Adds a primary hit to the frame's counts.
@@ -205,10 +208,7 @@ impl<'a> Context<'a> {
         shared: Option<&cone::Gathered>,
         stats: &mut FrameStats,
     ) -> ([u8; 3], Vec3) {
-        stats.rays += 1;
-        if let Some(h) = hit {
-            Self::count_hit(h, stats);
-        }
+        Self::count_primary(hit, stats);
         self.cone_pixel(ray, hit, shared, stats)
     }
 
@@ -220,11 +220,10 @@ impl<'a> Context<'a> {
         shared: Option<&cone::Gathered>,
         stats: &mut FrameStats,
     ) -> ([u8; 3], Vec3) {
-        let radiance = match (hit, self.radiance) {
+        let radiance = match (hit, &self.cones) {
             (None, _) => self.sky.background(ray.dir),
-            (Some(h), Some(radiance)) => {
-                let cones = cone::Cones { radiance, filter: self.cone_filter };
-                cone::shade(&cones, self.scene, ray, h, self.mode == Mode::VctIndirect, shared, &mut stats.rays)
+            (Some(h), Some(cones)) => {
+                cone::shade(cones, self.scene, ray, h, self.mode == Mode::VctIndirect, shared, &mut stats.rays)
             }
             (Some(_), None) => unreachable!("the cone-traced modes are rendered with their radiance"),
         };
@@ -234,7 +233,7 @@ impl<'a> Context<'a> {
     /// The light gathered at primary hit `h`, to share with its neighbours
     /// ([`Context::shade_cones`]).
     pub(crate) fn gather(&self, ray: &Ray, h: &Hit) -> Option<cone::Gathered> {
-        cone::Gathered::at(&cone::Cones { radiance: self.radiance?, filter: self.cone_filter }, self.scene, ray, h)
+        cone::Gathered::at(self.cones.as_ref()?, self.scene, ray, h)
     }
 
     /// [`Context::shade_with`] without counting the primary ray (shadow rays are counted).
