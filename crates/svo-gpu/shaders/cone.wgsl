@@ -43,14 +43,9 @@ fn cone_lookup(p: vec3<u32>, j: u32, depth: u32) -> ConeEntry {
     if j >= depth {
         return cone_root();
     }
-    var grid = 0u;
-    for (var l = 0u; l < depth - 1u - j; l++) {
-        let o = octant_at(p, depth - 1u - l);
-        let c = cell_at(grid * 9u + 1u + o);
-        if !is_branch(c) {
-            return cone_zero();
-        }
-        grid = child_of(grid, o, c);
+    let grid = cone_grid_at(p, j, depth);
+    if grid == CONE_NO_GRID {
+        return cone_zero();
     }
     return cone_entry(grid * 9u + 1u + octant_at(p, j));
 }
@@ -60,14 +55,10 @@ fn cone_pair(p: vec3<u32>, j: u32, depth: u32) -> ConePair {
     if j + 1u >= depth {
         return ConePair(cone_lookup(p, j, depth), cone_root());
     }
-    var grid = 0u;
-    for (var l = 0u; l < depth - 2u - j; l++) {
-        let o = octant_at(p, depth - 1u - l);
-        let c = cell_at(grid * 9u + 1u + o);
-        if !is_branch(c) {
-            return ConePair(cone_zero(), cone_zero());
-        }
-        grid = child_of(grid, o, c);
+    // Down to the grid whose octants are of size 2^(j+1), then one more step.
+    let grid = cone_grid_at(p, j + 1u, depth);
+    if grid == CONE_NO_GRID {
+        return ConePair(cone_zero(), cone_zero());
     }
     let o = octant_at(p, j + 1u);
     let index = grid * 9u + 1u + o;
@@ -79,15 +70,18 @@ fn cone_pair(p: vec3<u32>, j: u32, depth: u32) -> ConePair {
     return ConePair(fine, cone_entry(index));
 }
 
-// The grid holding voxel p's cell of size 2^j as an octant (at level depth - 1 - j), or
-// 0xffffffff where an empty cell above it holds p.
+// No grid: cone_grid_at's answer where an empty cell holds the point.
+const CONE_NO_GRID: u32 = 0xffffffffu;
+
+// The grid holding voxel p's cell of size 2^j (j < depth) as an octant (at level depth - 1 - j),
+// or CONE_NO_GRID where an empty cell above it holds p.
 fn cone_grid_at(p: vec3<u32>, j: u32, depth: u32) -> u32 {
     var grid = 0u;
     for (var l = 0u; l < depth - 1u - j; l++) {
         let o = octant_at(p, depth - 1u - l);
         let c = cell_at(grid * 9u + 1u + o);
         if !is_branch(c) {
-            return 0xffffffffu;
+            return CONE_NO_GRID;
         }
         grid = child_of(grid, o, c);
     }
@@ -142,7 +136,7 @@ fn cone_smooth(p: vec3<f32>, j: u32, f: f32, dir: vec3<f32>, depth: u32, axis: u
                 continue;
             }
             sum_w[level] += w;
-            if grid == 0xffffffffu {
+            if grid == CONE_NO_GRID {
                 continue;
             }
             var e: ConeEntry;
