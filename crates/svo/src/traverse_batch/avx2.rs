@@ -2,7 +2,7 @@
 //! AVX2 lacks unsigned conversions, leading-zero counts and scatters; the helpers below build
 //! them from what it has, exactly where exactness matters.
 
-use super::lanes::{Lanes, NO_AXIS, PACKETS, Starts};
+use super::lanes::{Chain, Lanes, NO_AXIS, PACKETS, Queue, Starts};
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::{PackedOctree, cell_at};
 use crate::ray::{Hit, Ray, Span};
@@ -34,6 +34,115 @@ impl super::lanes::Kernel<LANES> for Kernel {
         // SAFETY: the caller guarantees AVX2.
         unsafe { put(field, lane, v) }
     }
+
+    #[inline]
+    unsafe fn refill(s: &mut Lanes<LANES>, done: u32, queue: &mut Queue, starts: &Starts, chain: &Chain) -> u32 {
+        // SAFETY: the caller guarantees AVX2.
+        unsafe { refill(s, done, queue, starts, chain) }
+    }
+}
+
+/// Refills of up to this many lanes whose rays are not consecutive go lane by lane.
+const LANE_BY_LANE: usize = 2;
+
+/// For each mask of eight lanes, one byte per lane: the lane's rank among the mask's lanes
+/// (what AVX-512's expanding loads do in one instruction, done here by a permutation).
+const EXPAND: [u64; 256] = {
+    let mut table = [0u64; 256];
+    let mut mask = 0;
+    while mask < 256 {
+        let (mut rank, mut lane) = (0u64, 0);
+        while lane < 8 {
+            if mask & (1 << lane) != 0 {
+                table[mask] |= rank << (8 * lane);
+                rank += 1;
+            }
+            lane += 1;
+        }
+        mask += 1;
+    }
+    table
+};
+
+/// Gives the lanes of `done` the queue's next rays, as the AVX-512 kernel does: the lanes'
+/// ranks among `done` permute the next `n` values of each field into place (loaded as they
+/// lie when the rays are consecutive, gathered otherwise). A lane or two of rays apart go
+/// lane by lane. Lanes left over go idle; returns how many.
+#[target_feature(enable = "avx2")]
+fn refill(s: &mut Lanes<LANES>, done: u32, queue: &mut Queue, starts: &Starts, chain: &Chain) -> u32 {
+    let (fill, next, consecutive) = super::lanes::refill_plan(done, &queue.rays, queue.next);
+    let n = next.len();
+    if !consecutive && n <= LANE_BY_LANE {
+        // SAFETY: compiled with AVX2.
+        return unsafe { super::lanes::refill_lane_by_lane::<Kernel, LANES>(s, done, queue, starts, chain) };
+    }
+    queue.next += n;
+    let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    let bits = _mm256_sllv_epi32(splat(1), lane);
+    let of_mask = |m: u32| _mm256_cmpeq_epi32(_mm256_and_si256(splat(m), bits), bits);
+    let (fillv, donev) = (of_mask(fill), of_mask(done));
+    let rank = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(EXPAND[fill as usize] as i64));
+    let first_n = _mm256_cmpgt_epi32(splat(n as u32), lane);
+    // The `n` values of `field` from `from` on, in the lanes of `fill`.
+    let head = |field: &[u32], from: usize| {
+        debug_assert!(from + n <= field.len());
+        // SAFETY: loads only the first `n` lanes, `field[from..from + n]`.
+        let v = unsafe { _mm256_maskload_epi32(field.as_ptr().add(from).cast(), first_n) };
+        _mm256_permutevar8x32_epi32(v, rank)
+    };
+    let index = head(next, 0);
+    let first = next.first().map_or(0, |&r| r as usize);
+    // Every index is a ray of the batch, inside every field of `starts`.
+    let get = |old: &U, field: &[u32]| {
+        let v = if consecutive {
+            head(field, first)
+        } else {
+            // SAFETY: the lanes of `fill` hold ray indices below `field.len()`.
+            unsafe { _mm256_mask_i32gather_epi32::<4>(ld(old), field.as_ptr().cast(), index, fillv) }
+        };
+        select(fillv, v, ld(old))
+    };
+    let bits_f = |field: &[f32]| {
+        // SAFETY: `f32` and `u32` have the same size and alignment.
+        unsafe { std::slice::from_raw_parts(field.as_ptr().cast::<u32>(), field.len()) }
+    };
+    for a in 0..3 {
+        let fx = get(&s.pos[a], &starts.fx[a]);
+        st(&mut s.pos[a], fx);
+        let origin = select(fillv, fx, ld(&s.origin[a]));
+        st(&mut s.origin[a], origin);
+        let dfx = get(super::lanes::bits_of(&mut s.dfx[a]), bits_f(&starts.dfx[a]));
+        st(super::lanes::bits_of(&mut s.dfx[a]), dfx);
+        let inv = get(super::lanes::bits_of(&mut s.inv[a]), bits_f(&starts.inv[a]));
+        st(super::lanes::bits_of(&mut s.inv[a]), inv);
+    }
+    let mirror = get(&s.mirror, &starts.mirror);
+    st(&mut s.mirror, mirror);
+    let t_max = get(super::lanes::bits_of(&mut s.t_max), bits_f(&starts.t_max));
+    st(super::lanes::bits_of(&mut s.t_max), t_max);
+    let axis = get(&s.axis, &starts.axis);
+    st(&mut s.axis, axis);
+    let ray = select(fillv, index, ld(&s.ray));
+    st(&mut s.ray, ray);
+    // The start level, its grid, and the chain's grids above it.
+    let level = get(&s.level, &starts.level);
+    st(&mut s.level, level);
+    // SAFETY: start levels are at most `chain.level < STACK_ROWS`.
+    let grid = unsafe { _mm256_mask_i32gather_epi32::<4>(ld(&s.grid), chain.grid.as_ptr().cast(), level, fillv) };
+    st(&mut s.grid, grid);
+    for row in 1..=chain.level as usize {
+        let below = _mm256_and_si256(fillv, _mm256_cmpgt_epi32(level, splat(row as u32 - 1)));
+        let v = select(below, splat(chain.grid[row]), ld(&s.stack[row]));
+        st(&mut s.stack[row], v);
+    }
+    let zero = _mm256_setzero_si256();
+    for field in [&mut s.steps, super::lanes::bits_of(&mut s.t)] {
+        let v = select(fillv, zero, ld(field));
+        st(field, v);
+    }
+    let busy = select(fillv, splat(u32::MAX), _mm256_andnot_si256(donev, ld(&s.busy)));
+    st(&mut s.busy, busy);
+    (done & !fill).count_ones()
 }
 
 /// The batch walk with this kernel.
@@ -253,8 +362,10 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
         }
     }
 
-    // Advance: leave the cell of side 2^(31 - level) through its exit face.
-    from_fn(|k| {
+    // Advance: leave the cell of side 2^(31 - level) through its exit face. (A loop, not
+    // `from_fn`: LLVM kept that closure out of line.)
+    let mut out = [(0, 0, [0; LANES]); PACKETS];
+    for (k, out) in out.iter_mut().enumerate() {
         let (pos, origin, level, grid, busy) = (pos[k], origin[k], level[k], grid[k], busy[k]);
         let s = &mut s[k];
         let is_voxel = _mm256_cmpgt_epi32(_mm256_srli_epi32::<{ TYPE_SHIFT as i32 }>(cell[k]), splat(TYPE_FAR));
@@ -314,8 +425,9 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
         st(&mut s.axis, axis);
         let mut cell_out = [0u32; LANES];
         st(&mut cell_out, cell[k]);
-        (mask_bits(_mm256_or_si256(stops, leaves)), mask_bits(stops), cell_out)
-    })
+        *out = (mask_bits(_mm256_or_si256(stops, leaves)), mask_bits(stops), cell_out);
+    }
+    out
 }
 
 /// [`setup`] of eight rays at once, for rays whose origin and direction are finite and

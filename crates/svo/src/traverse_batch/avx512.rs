@@ -84,17 +84,10 @@ unsafe fn retire(s: &Lanes<LANES>, hit: __mmask16, cell: &U, found: &mut Found) 
 /// how many.
 #[target_feature(enable = "avx512f")]
 fn refill(s: &mut Lanes<LANES>, done: __mmask16, queue: &mut Queue, starts: &Starts, chain: &Chain) -> u32 {
-    let left = queue.rays.len() - queue.next;
-    let mut fill = done;
-    while fill.count_ones() as usize > left {
-        fill &= !(1 << (15 - fill.leading_zeros()));
-    }
-    let n = fill.count_ones() as usize;
-    let next = &queue.rays[queue.next..queue.next + n];
-    // The queue is in ray order; when the next rays are consecutive (every ray of the stretch
-    // reaches the cube), each field's values are consecutive too, and one expanding load per
-    // field puts them into the lanes.
-    let consecutive = n > 0 && (next[n - 1] - next[0]) as usize == n - 1;
+    // When the next rays are consecutive, each field's values are consecutive too, and one
+    // expanding load per field puts them into the lanes.
+    let (fill, next, consecutive) = super::lanes::refill_plan(u32::from(done), &queue.rays, queue.next);
+    let (fill, n) = (fill as __mmask16, next.len());
     if !consecutive && n <= LANE_BY_LANE {
         // A lane or two: cheaper one by one than with a gather per field (measured: going lane
         // by lane up to 5 lanes, or always, was slower).

@@ -328,6 +328,22 @@ pub(super) trait Kernel<const N: usize> {
     }
 }
 
+/// What a vector refill of the lanes of `done` from a queue of `rays` at `next` takes: the
+/// lanes that get a ray (the lowest ones, as many as the queue has rays left), those rays (the
+/// queue's next, in ray order), and whether they are consecutive rays of the batch (every ray
+/// of the stretch reaches the cube).
+#[inline(always)]
+pub(super) fn refill_plan(done: u32, rays: &[u32], next: usize) -> (u32, &[u32], bool) {
+    let left = rays.len() - next;
+    let mut fill = done;
+    while fill.count_ones() as usize > left {
+        fill &= !(1 << (31 - fill.leading_zeros()));
+    }
+    let n = fill.count_ones() as usize;
+    let next = &rays[next..next + n];
+    (fill, next, n > 0 && (next[n - 1] - next[0]) as usize == n - 1)
+}
+
 /// [`Kernel::refill`] one lane at a time, each field written with [`Kernel::put`].
 ///
 /// # Safety
