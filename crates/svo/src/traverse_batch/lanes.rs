@@ -12,6 +12,9 @@ pub(super) const PACKETS: usize = 2;
 pub(super) const NO_AXIS: u32 = 3;
 /// Rows of the lane stacks: one more than the deepest grid level.
 pub(super) const STACK_ROWS: usize = MAX_DEPTH as usize + 1;
+/// The row after the stack's: where the AVX2 kernel's lanes that do not push write, so that
+/// its push has no branch.
+pub(super) const SINK_ROW: usize = STACK_ROWS;
 
 /// The instruction sets there is a kernel for (the tests run each).
 #[cfg(test)]
@@ -42,8 +45,8 @@ pub(super) struct Lanes<const N: usize> {
     /// All ones for a lane with a ray, zero for an idle one.
     pub busy: [u32; N],
     /// `stack[level][lane]`: the grids holding the lane's current cell, root first (row 0 is
-    /// the root for every lane, always).
-    pub stack: [[u32; N]; STACK_ROWS],
+    /// the root for every lane, always), then [`SINK_ROW`].
+    pub stack: [[u32; N]; STACK_ROWS + 1],
 }
 
 impl<const N: usize> Lanes<N> {
@@ -62,7 +65,7 @@ impl<const N: usize> Lanes<N> {
             t_max: [0.0; N],
             ray: [0; N],
             busy: [0; N],
-            stack: [[0; N]; STACK_ROWS],
+            stack: [[0; N]; STACK_ROWS + 1],
         }
     }
 }
