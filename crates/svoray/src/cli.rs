@@ -237,6 +237,10 @@ pub struct ViewArgs {
     /// With --frames: save the last frame, as presented, to this PNG.
     #[arg(long, requires = "frames")]
     pub screenshot: Option<PathBuf>,
+    /// Cone-traced modes: how cones read the pre-filtered light, as render's --cone-filter
+    /// (key C switches).
+    #[arg(long, default_value = "nearest", value_parser = parse_cone_filter)]
+    pub cone_filter: svo_core::ConeFilter,
 }
 
 /// `svoray build`.

@@ -243,7 +243,13 @@ impl Config {
             technique: args.mode,
             orbit,
             camera,
-            render: RenderOptions { width, height, mode: mode_of(args.mode), ..RenderOptions::default() },
+            render: RenderOptions {
+                width,
+                height,
+                mode: mode_of(args.mode),
+                cone_filter: args.cone_filter,
+                ..RenderOptions::default()
+            },
             gi: GiSettings::default(),
             denoiser: if args.denoise { Denoiser::Atrous } else { Denoiser::None },
             device: args.device.clone(),

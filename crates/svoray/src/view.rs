@@ -8,7 +8,8 @@
 //! sample a frame while the camera moves, history reprojected from frame to frame; the tracer
 //! keeps accumulating while it stays, and the filtered image tends to the accumulated one. `T`
 //! toggles it, `N` toggles à-trous (without it), `-` and `=` change the exposure, `[` and `]`
-//! turn the sun. The title shows the frame time split into trace, filter and present.
+//! turn the sun. `C` switches the cone filter of `vct` and `vct-indirect` (nearest, smooth).
+//! The title shows the frame time split into trace, filter and present.
 
 use crate::backend::Chosen;
 use crate::cli::ViewArgs;
@@ -117,6 +118,8 @@ struct Viewer<'b> {
     split: Option<(f64, f64, f64)>,
     /// The sun's azimuth from the default sun's, in degrees (`[` and `]` turn it).
     sun_turn: f32,
+    /// How the cone-traced modes read the pre-filtered light (key C).
+    cone_filter: svo_core::ConeFilter,
     /// The view changed since gi last accumulated.
     restart: bool,
     keys: std::collections::HashSet<KeyCode>,
@@ -191,7 +194,7 @@ impl Viewer<'_> {
         let sky = self.sky();
         let shot = match self.mode {
             Technique::Direct(mode) => {
-                let opts = RenderOptions { mode, sky, ..Default::default() };
+                let opts = RenderOptions { mode, sky, cone_filter: self.cone_filter, ..Default::default() };
                 match self.uploaded.draw(&cam, &opts, self.screen.as_mut(), screenshot) {
                     Ok(shot) => shot,
                     // A mode this backend lacks (vct on the GPU): say so and go back to shaded.
@@ -256,10 +259,12 @@ impl Viewer<'_> {
     fn status(&self) -> (String, Vec<String>) {
         let gi = self.mode == Technique::PathTrace;
         let spp = self.tracer.as_ref().map(|t| t.spp()).filter(|_| gi);
+        let cones = matches!(self.mode, Technique::Direct(m) if m.cone_traced());
         let denoise = match (gi, self.temporal, self.denoise) {
-            (true, true, _) => " + svgf",
-            (true, false, true) => " + à-trous",
-            _ => "",
+            (true, true, _) => " + svgf".to_string(),
+            (true, false, true) => " + à-trous".to_string(),
+            _ if cones => format!(", {} cones", self.cone_filter.name()),
+            _ => String::new(),
         };
         let split = self.split.filter(|_| gi);
         let fps = 1e3 / self.frame_ms.max(1e-3);
@@ -306,6 +311,11 @@ impl Viewer<'_> {
         match code {
             KeyCode::KeyN => self.denoise = !self.denoise,
             KeyCode::KeyT => self.temporal = !self.temporal,
+            KeyCode::KeyC => {
+                let all = svo_core::ConeFilter::ALL;
+                let at = all.iter().position(|&f| f == self.cone_filter).unwrap_or(0);
+                self.cone_filter = all[(at + 1) % all.len()];
+            }
             KeyCode::KeyH => self.overlay = !self.overlay,
             KeyCode::Minus => self.exposure -= 0.5,
             KeyCode::Equal => self.exposure += 0.5,
@@ -441,6 +451,7 @@ impl App<'_> {
             spin: self.spin,
             split: None,
             sun_turn: 0.0,
+            cone_filter: self.config.render.cone_filter,
             restart: false,
             keys: Default::default(),
             drag: None,

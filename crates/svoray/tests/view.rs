@@ -34,14 +34,22 @@ fn screenshots_match_headless_renders() {
     let devices: &[&str] = if adapter { &["--gpu", "--cpu"] } else { &["--cpu"] };
     for device in devices {
         // gi shows the spatiotemporal filter by default: a still camera's 3 frames are the
-        // filter on 3 samples, as `render --spp 3 --denoise svgf`.
-        for (mode, extra) in [("shaded", vec![]), ("steps", vec![]), ("gi", vec!["--spp", "3", "--denoise", "svgf"])] {
+        // filter on 3 samples, as `render --spp 3 --denoise svgf`. vct with the smooth cone
+        // filter: the viewer passes `--cone-filter` on to the renderer.
+        let smooth = ["--cone-filter", "smooth"];
+        for (mode, extra, view_extra) in [
+            ("shaded", vec![], vec![]),
+            ("steps", vec![], vec![]),
+            ("gi", vec!["--spp", "3", "--denoise", "svgf"], vec![]),
+            ("vct", smooth.to_vec(), smooth.to_vec()),
+        ] {
             let shot = dir.join(format!("{mode}{device}-view.png"));
             let o = Command::new("xvfb-run")
                 .args(["-a", "-s", "-screen 0 1024x768x24"])
                 .arg(env!("CARGO_BIN_EXE_svoray"))
                 .args(["view", "terrain:64:4", "--mode", mode, "--size", "240x160", "--yaw", "120", "--frames", "3"])
                 .arg(device)
+                .args(&view_extra)
                 .arg("--screenshot")
                 .arg(&shot)
                 .env("XDG_RUNTIME_DIR", std::env::temp_dir())
