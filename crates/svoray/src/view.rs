@@ -260,7 +260,8 @@ impl Viewer<'_> {
         let gi = self.mode == Technique::PathTrace;
         let spp = self.tracer.as_ref().map(|t| t.spp()).filter(|_| gi);
         let cones = matches!(self.mode, Technique::Direct(m) if m.cone_traced());
-        let denoise = match (gi, self.temporal, self.denoise) {
+        // The filter on what the mode shows: gi's denoiser, or the cones' filter.
+        let filter = match (gi, self.temporal, self.denoise) {
             (true, true, _) => " + svgf".to_string(),
             (true, false, true) => " + à-trous".to_string(),
             _ if cones => format!(", {} cones", self.cone_filter.name()),
@@ -270,7 +271,7 @@ impl Viewer<'_> {
         let fps = 1e3 / self.frame_ms.max(1e-3);
         let exposure = (gi && self.exposure != 0.0).then(|| format!("{:+.1} EV", self.exposure));
         let mut title =
-            format!("svoray — {} — {}{denoise} — {:.1} ms", self.scene.name, self.mode.name(), self.frame_ms);
+            format!("svoray — {} — {}{filter} — {:.1} ms", self.scene.name, self.mode.name(), self.frame_ms);
         if let Some((t, f, p)) = split {
             title += &format!(" (trace {t:.1}, filter {f:.1}, present {p:.1})");
         }
@@ -283,7 +284,7 @@ impl Viewer<'_> {
         }
         title += &format!(" — {}", self.backend.label());
         let mut lines = vec![
-            format!("{} — {}{denoise}", self.scene.name, self.mode.name()),
+            format!("{} — {}{filter}", self.scene.name, self.mode.name()),
             format!("frame   {:7.1} ms  {fps:5.1} fps", self.frame_ms),
         ];
         if let Some((t, f, p)) = split {
