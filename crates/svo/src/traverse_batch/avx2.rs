@@ -2,7 +2,7 @@
 //! AVX2 lacks unsigned conversions, leading-zero counts and scatters; the helpers below build
 //! them from what it has, exactly where exactness matters.
 
-use super::lanes::{Chain, Lanes, NO_AXIS, PACKETS, Queue, SINK_ROW, Starts};
+use super::lanes::{Chain, Lanes, NO_AXIS, Queue, SINK_ROW, Starts};
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::{PackedOctree, cell_at};
 use crate::ray::{Hit, Ray, Span};
@@ -10,13 +10,16 @@ use glam::Vec3;
 use std::arch::x86_64::*;
 
 const LANES: usize = 8;
+/// Packets stepped in turn: four (Zen 3, minimum of 20 frames, four alternating rounds against
+/// two: menger 0.9 5-11% faster, monu1 0.7 2-7%, monu3 0.9 1-6%).
+const PACKETS: usize = 4;
 type U = [u32; LANES];
 type F = [f32; LANES];
 
 /// The AVX2 kernel.
 pub(super) struct Kernel;
 
-impl super::lanes::Kernel<LANES> for Kernel {
+impl super::lanes::Kernel<LANES, PACKETS> for Kernel {
     #[inline]
     unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
         // SAFETY: the caller guarantees the features.
@@ -74,7 +77,7 @@ fn refill(s: &mut Lanes<LANES>, done: u32, queue: &mut Queue, starts: &Starts, c
     let n = next.len();
     if !consecutive && n <= LANE_BY_LANE {
         // SAFETY: compiled with AVX2.
-        return unsafe { super::lanes::refill_lane_by_lane::<Kernel, LANES>(s, done, queue, starts, chain) };
+        return unsafe { super::lanes::refill_lane_by_lane::<Kernel, LANES, PACKETS>(s, done, queue, starts, chain) };
     }
     queue.next += n;
     let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
@@ -150,7 +153,7 @@ fn refill(s: &mut Lanes<LANES>, done: u32, queue: &mut Queue, starts: &Starts, c
 pub(super) fn trace_all(oct: &PackedOctree, rays: &[Ray], span: Span, found_hit: impl FnMut(usize, Hit)) {
     // SAFETY: compiled for (and only called on CPUs with) the kernel's features; the caller
     // checked the buffer's size.
-    unsafe { super::lanes::drive::<Kernel, LANES>(oct, rays, span, found_hit) }
+    unsafe { super::lanes::drive::<Kernel, LANES, PACKETS>(oct, rays, span, found_hit) }
 }
 
 #[target_feature(enable = "avx2")]

@@ -3,13 +3,16 @@
 //! scatters, mask registers for every selection), so this step is the AVX2 one with each
 //! emulation replaced by the instruction it emulates.
 
-use super::lanes::{Chain, Found, Lanes, NO_AXIS, PACKETS, Queue, STACK_ROWS, Starts};
+use super::lanes::{Chain, Found, Lanes, NO_AXIS, Queue, STACK_ROWS, Starts};
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
 use std::arch::x86_64::*;
 
 const LANES: usize = 16;
+/// Packets stepped in turn: two (on the AVX-512 machine it was tuned on, one or three were
+/// slower).
+const PACKETS: usize = 2;
 /// Refills of up to this many lanes go lane by lane.
 const LANE_BY_LANE: usize = 2;
 type U = [u32; LANES];
@@ -18,7 +21,7 @@ type F = [f32; LANES];
 /// The AVX-512 kernel.
 pub(super) struct Kernel;
 
-impl super::lanes::Kernel<LANES> for Kernel {
+impl super::lanes::Kernel<LANES, PACKETS> for Kernel {
     #[inline]
     unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
         // SAFETY: the caller guarantees the features.
@@ -92,7 +95,9 @@ fn refill(s: &mut Lanes<LANES>, done: __mmask16, queue: &mut Queue, starts: &Sta
         // A lane or two: cheaper one by one than with a gather per field (measured: going lane
         // by lane up to 5 lanes, or always, was slower).
         // SAFETY: the caller guarantees AVX-512 F.
-        return unsafe { super::lanes::refill_lane_by_lane::<Kernel, LANES>(s, u32::from(done), queue, starts, chain) };
+        return unsafe {
+            super::lanes::refill_lane_by_lane::<Kernel, LANES, PACKETS>(s, u32::from(done), queue, starts, chain)
+        };
     }
     // SAFETY: reads exactly `n` indices, from `next`.
     let index = unsafe { _mm512_maskz_expandloadu_epi32(fill, next.as_ptr().cast()) };
@@ -262,7 +267,7 @@ fn setup16(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at: usize) ->
 pub(super) fn trace_all(oct: &PackedOctree, rays: &[Ray], span: Span, found_hit: impl FnMut(usize, Hit)) {
     // SAFETY: compiled for (and only called on CPUs with) the kernel's features; the caller
     // checked the buffer's size.
-    unsafe { super::lanes::drive::<Kernel, LANES>(oct, rays, span, found_hit) }
+    unsafe { super::lanes::drive::<Kernel, LANES, PACKETS>(oct, rays, span, found_hit) }
 }
 
 /// `v`, hidden from the optimiser, so that a store of it stays a whole-vector store. (LLVM would

@@ -6,8 +6,6 @@ use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
 use crate::traverse::{Setup, axis_normal, descend, setup, voxel_coord};
 
-/// Packets of lanes stepped in turn.
-pub(super) const PACKETS: usize = 2;
 /// `axis` of a lane whose ray has not crossed a face yet.
 pub(super) const NO_AXIS: u32 = 3;
 /// Rows of the lane stacks: one more than the deepest grid level.
@@ -270,8 +268,9 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::new());
 }
 
-/// A SIMD kernel of `N` lanes.
-pub(super) trait Kernel<const N: usize> {
+/// A SIMD kernel of `N` lanes, stepped `P` packets of them in turn (the packets' operations
+/// interleaved, so that one packet's gathers wait while another's compute).
+pub(super) trait Kernel<const N: usize, const P: usize> {
     /// One step of every busy lane of every packet: `traverse::march`'s loop body, its branches
     /// turned into selections. Returns, per packet, the lanes that finished (bit `i` for lane
     /// `i`), those of them that stopped on a voxel, and the cell each lane stood on.
@@ -279,7 +278,7 @@ pub(super) trait Kernel<const N: usize> {
     /// # Safety
     /// The CPU has the kernel's instruction set; `cells.len() <= i32::MAX`. No lane descends
     /// below level `leaf` (the octree's depth - 1), whatever the cells hold.
-    unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<N>; PACKETS]) -> [(u32, u32, [u32; N]); PACKETS];
+    unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<N>; P]) -> [(u32, u32, [u32; N]); P];
 
     /// Sets up rays `rays` (at most `N`, the batch's rays `at..`) into `out`; returns the mask of
     /// those that reach the cube within `span`. The same starts as the scalar `setup`, bit for
@@ -327,7 +326,7 @@ pub(super) trait Kernel<const N: usize> {
     /// The CPU has the kernel's instruction set.
     unsafe fn refill(s: &mut Lanes<N>, done: u32, queue: &mut Queue, starts: &Starts, chain: &Chain) -> u32 {
         // SAFETY: passed on from the caller.
-        unsafe { refill_lane_by_lane::<Self, N>(s, done, queue, starts, chain) }
+        unsafe { refill_lane_by_lane::<Self, N, P>(s, done, queue, starts, chain) }
     }
 }
 
@@ -352,7 +351,7 @@ pub(super) fn refill_plan(done: u32, rays: &[u32], next: usize) -> (u32, &[u32],
 /// # Safety
 /// The CPU has the kernel's instruction set.
 #[inline(always)]
-pub(super) unsafe fn refill_lane_by_lane<K: Kernel<N> + ?Sized, const N: usize>(
+pub(super) unsafe fn refill_lane_by_lane<K: Kernel<N, P> + ?Sized, const N: usize, const P: usize>(
     s: &mut Lanes<N>,
     done: u32,
     queue: &mut Queue,
@@ -413,7 +412,7 @@ pub(super) fn bits_of<const N: usize>(field: &mut [f32; N]) -> &mut [u32; N] {
 /// The CPU has AVX2 and the kernel's instruction set; `oct.cells().len() <= i32::MAX`. Inlined
 /// into each kernel's `trace_all`, compiled for that kernel's instruction set.
 #[inline(always)]
-pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(
+pub(super) unsafe fn drive<K: Kernel<N, P>, const N: usize, const P: usize>(
     oct: &PackedOctree,
     rays: &[Ray],
     span: Span,
@@ -421,10 +420,10 @@ pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(
 ) {
     SCRATCH.with(|cell| match cell.try_borrow_mut() {
         // SAFETY: passed on from the caller.
-        Ok(mut scratch) => unsafe { drive_with::<K, N>(oct, rays, span, found_hit, &mut scratch) },
+        Ok(mut scratch) => unsafe { drive_with::<K, N, P>(oct, rays, span, found_hit, &mut scratch) },
         // A batch traced from inside another's `found_hit`: buffers of its own.
         // SAFETY: as above.
-        Err(_) => unsafe { drive_with::<K, N>(oct, rays, span, found_hit, &mut Scratch::new()) },
+        Err(_) => unsafe { drive_with::<K, N, P>(oct, rays, span, found_hit, &mut Scratch::new()) },
     })
 }
 
@@ -433,7 +432,7 @@ pub(super) unsafe fn drive<K: Kernel<N>, const N: usize>(
 /// # Safety
 /// As for [`drive`].
 #[inline(always)]
-unsafe fn drive_with<K: Kernel<N>, const N: usize>(
+unsafe fn drive_with<K: Kernel<N, P>, const N: usize, const P: usize>(
     oct: &PackedOctree,
     rays: &[Ray],
     span: Span,
@@ -463,8 +462,8 @@ unsafe fn drive_with<K: Kernel<N>, const N: usize>(
     }
     let chain = Chain::new(cells, depth, &queue.rays, rays.len(), starts);
     found.make_room(queue.rays.len());
-    let mut packets: [Lanes<N>; PACKETS] = std::array::from_fn(|_| Lanes::new());
-    let mut busy = (PACKETS * N) as u32;
+    let mut packets: [Lanes<N>; P] = std::array::from_fn(|_| Lanes::new());
+    let mut busy = (P * N) as u32;
     for lanes in &mut packets {
         // SAFETY: the caller checked the kernel's features.
         busy -= unsafe { K::refill(lanes, u32::MAX >> (32 - N), queue, starts, &chain) };
