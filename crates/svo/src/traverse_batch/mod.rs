@@ -15,8 +15,9 @@
 //! - a lane that finishes (hit, left the cube, span over) takes the batch's next ray at once, so
 //!   lanes do not wait for the slowest ray of a packet; only the last few rays of a batch run
 //!   with idle lanes beside them;
-//! - two packets of lanes are stepped together, their operations interleaved, so that the core
-//!   overlaps one packet's latencies (the cell gathers, above all) with the other's work;
+//! - packets of lanes are stepped together (two with AVX-512, four with AVX2), their operations
+//!   interleaved, so that the core overlaps one packet's latencies (the cell gathers, above
+//!   all) with the others' work;
 //! - the ancestor stacks live side by side (`stack[level][lane]`); a lane only ever reads
 //!   levels at or below its own.
 //!
