@@ -186,9 +186,18 @@ pub fn render_with(
                     }
                 } else {
                     // Every pixel shaded as a miss, then the hits shaded over them as the batch
-                    // finds them (no array of hits).
-                    for (i, ray) in rays.iter().enumerate() {
-                        put(i, ctx.shade(ray, None, &mut stats));
+                    // finds them (no array of hits). Where a miss looks the same from every ray,
+                    // the tile is filled with it (shading each miss through the mode's match was
+                    // a tenth of a close-up `primary` frame).
+                    if let Some(miss) = ctx.uniform_miss() {
+                        stats.rays += rays.len() as u64;
+                        for i in 0..rays.len() {
+                            put(i, miss);
+                        }
+                    } else {
+                        for (i, ray) in rays.iter().enumerate() {
+                            put(i, ctx.shade(ray, None, &mut stats));
+                        }
                     }
                     let span = shade::Context::span(start);
                     if start == shade::TileStart::Empty {

@@ -236,6 +236,19 @@ impl<'a> Context<'a> {
         cone::Gathered::at(self.cones.as_ref()?, self.scene, ray, h)
     }
 
+    /// The pixel of a primary ray that misses, where it is the same for every ray: every mode but
+    /// those that show the sky (`shaded` and the cone-traced ones) and the heat map. A renderer
+    /// fills a tile with it instead of shading each miss.
+    pub(crate) fn uniform_miss(&self) -> Option<([u8; 3], Vec3)> {
+        match self.mode {
+            Mode::Shaded | Mode::Vct | Mode::VctIndirect | Mode::Steps => None,
+            Mode::Primary | Mode::Mask | Mode::Albedo | Mode::Normals | Mode::Depth => {
+                let any = Ray::new(Vec3::ZERO, Vec3::Z);
+                Some(self.look(&any, None, Shadow::Trace, &mut FrameStats::default()))
+            }
+        }
+    }
+
     /// [`Context::shade_with`] without counting the primary ray (shadow rays are counted).
     #[inline(always)]
     pub(crate) fn look(&self, ray: &Ray, hit: Option<&Hit>, shadow: Shadow, stats: &mut FrameStats) -> ([u8; 3], Vec3) {
@@ -338,5 +351,33 @@ mod tests {
                 assert_eq!(bits(ray), bits(&single), "pixel ({x}, {y})");
             }
         }
+    }
+
+    /// Where a mode claims that every miss looks the same, shading misses one by one gives that
+    /// pixel for rays in every direction; the modes that show the sky make no such claim.
+    #[test]
+    fn a_uniform_miss_is_every_rays_miss() {
+        let scene = svo_scene::load(&svo_scene::SceneSpec::Terrain { size: 16, seed: 1 }).unwrap();
+        let camera = svo_scene::Camera::orbit(scene.extent, svo_scene::Orbit::default());
+        let basis = camera.basis(64, 48).unwrap();
+        let mut uniform = 0;
+        for (name, mode) in Mode::ALL {
+            for linear in [false, true] {
+                let opts = RenderOptions { width: 64, height: 48, mode, linear, ..RenderOptions::default() };
+                let ctx = Context::new(&scene, &basis, &opts);
+                let Some(miss) = ctx.uniform_miss() else {
+                    assert!(matches!(mode, Mode::Shaded | Mode::Vct | Mode::VctIndirect | Mode::Steps), "{name}");
+                    continue;
+                };
+                uniform += 1;
+                for (x, y) in [(0, 0), (63, 0), (31, 24), (0, 47), (63, 47)] {
+                    let ray = ctx.ray(x, y);
+                    let one = ctx.shade(&ray, None, &mut FrameStats::default());
+                    assert_eq!(one.0, miss.0, "{name}, linear {linear}, pixel ({x}, {y})");
+                    assert_eq!(one.1.to_array().map(f32::to_bits), miss.1.to_array().map(f32::to_bits), "{name}");
+                }
+            }
+        }
+        assert_eq!(uniform, 10, "five modes, with and without linear values");
     }
 }
