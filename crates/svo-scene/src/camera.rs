@@ -194,13 +194,25 @@ impl CameraBasis {
 
     /// The rays [`CameraBasis::ray_through`] gives for screen coordinates `(sx, sy)`, each `sx` of
     /// `xs` in turn, appended to `out`: the same rays bit for bit, in a loop the compiler can
-    /// vectorise (a renderer's row of pixels).
+    /// vectorise (a renderer's row of pixels): four rays at a time in `Vec4`s, component by
+    /// component, with the same operations in the same order (IEEE square roots and divisions
+    /// round alike in vector and scalar form). A loop over `Ray`s, or over arrays, stayed scalar:
+    /// 6% of a close-up frame.
     pub fn rays_through(&self, xs: &[f32], sy: f32, out: &mut Vec<Ray>) {
+        use glam::Vec4;
         let up = self.up * sy;
-        out.extend(xs.iter().map(|&sx| {
-            let d = self.forward + self.right * sx + up;
-            Ray::new(self.eye, d * (1.0 / d.length()))
-        }));
+        let s = |v: Vec3, a: usize| Vec4::splat(v[a]);
+        out.reserve(xs.len());
+        for chunk in xs.chunks(4) {
+            let mut sx = [0f32; 4];
+            sx[..chunk.len()].copy_from_slice(chunk);
+            let sx = Vec4::from_array(sx);
+            let d = |a| s(self.forward, a) + s(self.right, a) * sx + s(up, a);
+            let (x, y, z) = (d(0), d(1), d(2));
+            let inv = Vec4::ONE / (x * x + y * y + z * z).sqrt();
+            let (x, y, z) = ((x * inv).to_array(), (y * inv).to_array(), (z * inv).to_array());
+            out.extend((0..chunk.len()).map(|i| Ray::new(self.eye, Vec3::new(x[i], y[i], z[i]))));
+        }
     }
 
     /// Where point `p` appears on the image, in pixels (`(0, 0)` the top-left corner, as
