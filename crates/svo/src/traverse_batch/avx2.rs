@@ -5,7 +5,7 @@
 use super::lanes::{Chain, Lanes, NO_AXIS, Queue, SINK_ROW, Starts};
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::{PackedOctree, cell_at};
-use crate::ray::{Hit, Ray, Span};
+use crate::ray::{Ray, Span};
 use glam::Vec3;
 use std::arch::x86_64::*;
 
@@ -148,12 +148,12 @@ fn refill(s: &mut Lanes<LANES>, done: u32, queue: &mut Queue, starts: &Starts, c
     (done & !fill).count_ones()
 }
 
-/// The batch walk with this kernel.
+/// The batch walk with this kernel, its hits left in `scratch` (`lanes::hit_of`).
 #[target_feature(enable = "avx2")]
-pub(super) fn trace_all(oct: &PackedOctree, rays: &[Ray], span: Span, found_hit: impl FnMut(usize, Hit)) {
+pub(super) fn walk_all(oct: &PackedOctree, rays: &[Ray], span: Span, scratch: &mut super::lanes::Scratch) {
     // SAFETY: compiled for (and only called on CPUs with) the kernel's features; the caller
     // checked the buffer's size.
-    unsafe { super::lanes::drive::<Kernel, LANES, PACKETS>(oct, rays, span, found_hit) }
+    unsafe { super::lanes::walk::<Kernel, LANES, PACKETS>(oct, rays, span, scratch) }
 }
 
 #[target_feature(enable = "avx2")]

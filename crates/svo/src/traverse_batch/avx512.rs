@@ -6,7 +6,7 @@
 use super::lanes::{Chain, Found, Lanes, NO_AXIS, Queue, STACK_ROWS, Starts};
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::PackedOctree;
-use crate::ray::{Hit, Ray, Span};
+use crate::ray::{Ray, Span};
 use std::arch::x86_64::*;
 
 const LANES: usize = 16;
@@ -262,12 +262,12 @@ fn setup16(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at: usize) ->
     super::lanes::set_up_the_rest(rays, span, depth, out, at, usual, reached)
 }
 
-/// The batch walk with this kernel.
+/// The batch walk with this kernel, its hits left in `scratch` (`lanes::hit_of`).
 #[target_feature(enable = "avx512f,avx512cd")]
-pub(super) fn trace_all(oct: &PackedOctree, rays: &[Ray], span: Span, found_hit: impl FnMut(usize, Hit)) {
+pub(super) fn walk_all(oct: &PackedOctree, rays: &[Ray], span: Span, scratch: &mut super::lanes::Scratch) {
     // SAFETY: compiled for (and only called on CPUs with) the kernel's features; the caller
     // checked the buffer's size.
-    unsafe { super::lanes::drive::<Kernel, LANES, PACKETS>(oct, rays, span, found_hit) }
+    unsafe { super::lanes::walk::<Kernel, LANES, PACKETS>(oct, rays, span, scratch) }
 }
 
 /// `v`, hidden from the optimiser, so that a store of it stays a whole-vector store. (LLVM would

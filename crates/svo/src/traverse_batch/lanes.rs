@@ -252,7 +252,7 @@ impl Found {
 
 /// The buffers of a batch, kept per thread from one batch to the next (a renderer traces
 /// thousands of small batches a frame; allocating them each time cost several percent).
-struct Scratch {
+pub(super) struct Scratch {
     starts: Starts,
     queue: Queue,
     found: Found,
@@ -404,39 +404,27 @@ pub(super) fn bits_of<const N: usize>(field: &mut [f32; N]) -> &mut [u32; N] {
     unsafe { &mut *(field as *mut [f32; N]).cast::<[u32; N]>() }
 }
 
-/// Sets up every ray (many at a time where that is exact), then walks them in the kernel's
-/// lanes, each lane taking the next ray as soon as its own ends; `found_hit(i, hit)` for every
-/// ray `i` that hits, in no particular order.
-///
-/// # Safety
-/// The CPU has AVX2 and the kernel's instruction set; `oct.cells().len() <= i32::MAX`. Inlined
-/// into each kernel's `trace_all`, compiled for that kernel's instruction set.
-#[inline(always)]
-pub(super) unsafe fn drive<K: Kernel<N, P>, const N: usize, const P: usize>(
-    oct: &PackedOctree,
-    rays: &[Ray],
-    span: Span,
-    found_hit: impl FnMut(usize, Hit),
-) {
+/// Runs `f` with the thread's batch buffers, or with buffers of its own for a batch traced
+/// from inside another's `found_hit` (a shadow ray per hit, say).
+pub(super) fn with_scratch<R>(f: impl FnOnce(&mut Scratch) -> R) -> R {
     SCRATCH.with(|cell| match cell.try_borrow_mut() {
-        // SAFETY: passed on from the caller.
-        Ok(mut scratch) => unsafe { drive_with::<K, N, P>(oct, rays, span, found_hit, &mut scratch) },
-        // A batch traced from inside another's `found_hit`: buffers of its own.
-        // SAFETY: as above.
-        Err(_) => unsafe { drive_with::<K, N, P>(oct, rays, span, found_hit, &mut Scratch::new()) },
+        Ok(mut scratch) => f(&mut scratch),
+        Err(_) => f(&mut Scratch::new()),
     })
 }
 
-/// [`drive`] with the thread's buffers.
+/// Sets up every ray (many at a time where that is exact), then walks them in the kernel's
+/// lanes, each lane taking the next ray as soon as its own ends; the hits land in
+/// `scratch.found` ([`hit_of`] reads them), in no particular order.
 ///
 /// # Safety
-/// As for [`drive`].
+/// The CPU has AVX2 and the kernel's instruction set; `oct.cells().len() <= i32::MAX`. Inlined
+/// into each kernel's `walk_all`, compiled for that kernel's instruction set.
 #[inline(always)]
-unsafe fn drive_with<K: Kernel<N, P>, const N: usize, const P: usize>(
+pub(super) unsafe fn walk<K: Kernel<N, P>, const N: usize, const P: usize>(
     oct: &PackedOctree,
     rays: &[Ray],
     span: Span,
-    mut found_hit: impl FnMut(usize, Hit),
     scratch: &mut Scratch,
 ) {
     let depth = oct.depth();
@@ -481,22 +469,27 @@ unsafe fn drive_with<K: Kernel<N, P>, const N: usize, const P: usize>(
             }
         }
     }
-    let n = found.len;
-    let fields =
-        found.ray[..n].iter().zip(&found.t[..n]).zip(&found.cell[..n]).zip(&found.axis[..n]).zip(&found.steps[..n]);
-    let positions = found.pos[0][..n].iter().zip(&found.pos[1][..n]).zip(&found.pos[2][..n]);
-    for (((((&i, &t), &cell), &axis), &steps), ((&x, &y), &z)) in fields.zip(positions) {
-        let i = i as usize;
-        let mirror = starts.mirror[i];
-        found_hit(
-            i,
-            Hit {
-                t: (starts.t_start[i] + t) / starts.t_scale[i],
-                voxel: decode_voxel(cell),
-                coord: voxel_coord([x, y, z], mirror, depth),
-                normal: axis_normal((axis != NO_AXIS).then_some(axis as usize), mirror, -1),
-                steps,
-            },
-        );
-    }
+}
+
+/// Hit `k` of the batch [`walk`] left in `scratch`: the ray's index and its [`Hit`], as
+/// [`PackedOctree::trace`] finds it.
+#[inline(always)]
+pub(super) fn hit_of(scratch: &Scratch, depth: u32, k: usize) -> (usize, Hit) {
+    let (found, starts) = (&scratch.found, &scratch.starts);
+    let i = found.ray[k] as usize;
+    let mirror = starts.mirror[i];
+    let axis = found.axis[k];
+    let hit = Hit {
+        t: (starts.t_start[i] + found.t[k]) / starts.t_scale[i],
+        voxel: decode_voxel(found.cell[k]),
+        coord: voxel_coord([found.pos[0][k], found.pos[1][k], found.pos[2][k]], mirror, depth),
+        normal: axis_normal((axis != NO_AXIS).then_some(axis as usize), mirror, -1),
+        steps: found.steps[k],
+    };
+    (i, hit)
+}
+
+/// How many hits [`walk`] left in `scratch`.
+pub(super) fn hits_found(scratch: &Scratch) -> usize {
+    scratch.found.len
 }

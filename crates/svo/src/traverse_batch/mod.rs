@@ -168,14 +168,24 @@ impl PackedOctree {
     /// does not run it, or for a buffer over 2^31 cells, past 32-bit gather indices).
     pub fn trace_batch_using(&self, kernel: Kernel, rays: &[Ray], span: Span, mut found_hit: impl FnMut(usize, Hit)) {
         #[cfg(target_arch = "x86_64")]
-        if self.cells().len() <= i32::MAX as usize && kernel.runs_here() {
-            match kernel {
-                // SAFETY: the kernel's features were detected (`runs_here`).
-                Kernel::Avx512 => return unsafe { avx512::trace_all(self, rays, span, found_hit) },
-                // SAFETY: as above.
-                Kernel::Avx2 => return unsafe { avx2::trace_all(self, rays, span, found_hit) },
-                Kernel::Scalar => {}
-            }
+        if self.cells().len() <= i32::MAX as usize && kernel.runs_here() && kernel != Kernel::Scalar {
+            lanes::with_scratch(|scratch| {
+                match kernel {
+                    // SAFETY: the kernel's features were detected (`runs_here`).
+                    Kernel::Avx512 => unsafe { avx512::walk_all(self, rays, span, scratch) },
+                    // SAFETY: as above.
+                    Kernel::Avx2 => unsafe { avx2::walk_all(self, rays, span, scratch) },
+                    Kernel::Scalar => unreachable!("the scalar walk needs no buffers"),
+                }
+                // The one place that calls `found_hit` after a SIMD walk (so LLVM inlines it,
+                // and drops what of the hit it does not read: a call per hit, with the whole
+                // `Hit` built for it, was several percent of a primary frame).
+                for k in 0..lanes::hits_found(scratch) {
+                    let (i, hit) = lanes::hit_of(scratch, self.depth(), k);
+                    found_hit(i, hit);
+                }
+            });
+            return;
         }
         for (i, ray) in rays.iter().enumerate() {
             if let Some(hit) = self.trace(ray, span) {
@@ -321,13 +331,19 @@ mod tests {
                     for &isa in &isas {
                         for len in [rays.len(), 5] {
                             let mut got = vec![None; len];
-                            // SAFETY: the features were detected above; the buffers are small.
-                            unsafe {
-                                match isa {
-                                    Isa::Avx512 => avx512::trace_all(oct, &rays[..len], span, |i, h| got[i] = Some(h)),
-                                    Isa::Avx2 => avx2::trace_all(oct, &rays[..len], span, |i, h| got[i] = Some(h)),
+                            super::lanes::with_scratch(|scratch| {
+                                // SAFETY: the features were detected above; the buffers are small.
+                                unsafe {
+                                    match isa {
+                                        Isa::Avx512 => avx512::walk_all(oct, &rays[..len], span, scratch),
+                                        Isa::Avx2 => avx2::walk_all(oct, &rays[..len], span, scratch),
+                                    }
                                 }
-                            }
+                                for k in 0..super::lanes::hits_found(scratch) {
+                                    let (i, hit) = super::lanes::hit_of(scratch, oct.depth(), k);
+                                    got[i] = Some(hit);
+                                }
+                            });
                             for i in 0..len {
                                 assert_eq!(got[i], want[i], "{isa:?}, depth {depth}, ray {i} {:?} {span:?}", rays[i]);
                             }
