@@ -415,8 +415,11 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
         }
     }
 
-    // Advance: leave the cell of side 2^(31 - level) through its exit face.
-    from_fn(|k| {
+    // Advance: leave the cell of side 2^(31 - level) through its exit face. (A loop, not
+    // `from_fn`: LLVM kept that closure out of line, called once per packet, as it did in the
+    // AVX2 kernel.)
+    let mut out = [(0, 0, [0; LANES]); PACKETS];
+    for (k, out) in out.iter_mut().enumerate() {
         let s = &mut s[k];
         let (pos, origin, level, grid, busy) = (pos[k], origin[k], level[k], grid[k], busy[k]);
         let is_voxel = _mm512_cmpgt_epu32_mask(_mm512_srli_epi32::<{ TYPE_SHIFT }>(cell[k]), splat(TYPE_FAR));
@@ -477,6 +480,7 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
         st(&mut s.axis, axis);
         let mut cell_out = [0u32; LANES];
         st(&mut cell_out, cell[k]);
-        (u32::from(stops | leaves), u32::from(stops), cell_out)
-    })
+        *out = (u32::from(stops | leaves), u32::from(stops), cell_out);
+    }
+    out
 }
