@@ -2,11 +2,10 @@
 //! AVX2 lacks unsigned conversions, leading-zero counts and scatters; the helpers below build
 //! them from what it has, exactly where exactness matters.
 
-use super::lanes::{Chain, Lanes, NO_AXIS, Queue, SINK_ROW, Starts};
+use super::lanes::{Chain, Found, Lanes, NO_AXIS, Queue, SINK_ROW, Starts};
 use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::{PackedOctree, cell_at};
 use crate::ray::{Ray, Span};
-use glam::Vec3;
 use std::arch::x86_64::*;
 
 const LANES: usize = 8;
@@ -21,7 +20,7 @@ pub(super) struct Kernel;
 
 impl super::lanes::Kernel<LANES, PACKETS> for Kernel {
     #[inline]
-    unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
+    unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32); PACKETS] {
         // SAFETY: the caller guarantees the features.
         unsafe { step(cells, leaf, s) }
     }
@@ -43,6 +42,42 @@ impl super::lanes::Kernel<LANES, PACKETS> for Kernel {
         // SAFETY: the caller guarantees AVX2.
         unsafe { refill(s, done, queue, starts, chain) }
     }
+
+    #[inline]
+    unsafe fn retire(s: &Lanes<LANES>, hit: u32, found: &mut Found) {
+        // SAFETY: the caller guarantees AVX2 and room in `found`.
+        unsafe { retire(s, hit, found) }
+    }
+}
+
+/// For each mask of eight lanes, one byte per position: the lane whose value goes there, the
+/// mask's lanes first, in order (AVX-512's compressing store, done by a permutation).
+const COMPRESS: [u64; 256] = lane_table(true);
+
+/// Appends the lanes of `hit` to `found`: each field's lanes permuted to the front and stored
+/// as a whole vector (the lanes past the hits land in the fields' slack, and the next retire
+/// writes over them), with no branch on the hits.
+///
+/// # Safety
+/// `found` has room for `hit.count_ones()` more hits.
+#[target_feature(enable = "avx2")]
+unsafe fn retire(s: &Lanes<LANES>, hit: u32, found: &mut Found) {
+    let at = found.len;
+    let order = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(COMPRESS[hit as usize & 0xFF] as i64));
+    let put = |field: &mut [u32], v: &U| {
+        let room: &mut U = (&mut field[at..at + LANES]).try_into().expect("eight lanes of slack");
+        st(room, _mm256_permutevar8x32_epi32(ld(v), order));
+    };
+    put(&mut found.ray, &s.ray);
+    put(&mut found.cell, &s.cell);
+    for a in 0..3 {
+        put(&mut found.pos[a], &s.pos[a]);
+    }
+    put(&mut found.axis, &s.axis);
+    put(&mut found.steps, &s.steps);
+    let (t, s_t): (&mut [u32], &U) = (bytemuck::cast_slice_mut(&mut found.t[..]), bytemuck::cast_ref(&s.t));
+    put(t, s_t);
+    found.len += hit.count_ones() as usize;
 }
 
 /// Refills of up to this many lanes whose rays are not consecutive go lane by lane.
@@ -50,14 +85,18 @@ const LANE_BY_LANE: usize = 2;
 
 /// For each mask of eight lanes, one byte per lane: the lane's rank among the mask's lanes
 /// (what AVX-512's expanding loads do in one instruction, done here by a permutation).
-const EXPAND: [u64; 256] = {
+const EXPAND: [u64; 256] = lane_table(false);
+
+/// [`EXPAND`] (`compress` false: byte `lane` holds the lane's rank) or [`COMPRESS`] (true:
+/// byte `rank` holds the lane).
+const fn lane_table(compress: bool) -> [u64; 256] {
     let mut table = [0u64; 256];
     let mut mask = 0;
     while mask < 256 {
-        let (mut rank, mut lane) = (0u64, 0);
+        let (mut rank, mut lane) = (0u64, 0u64);
         while lane < 8 {
             if mask & (1 << lane) != 0 {
-                table[mask] |= rank << (8 * lane);
+                table[mask] |= if compress { lane << (8 * rank) } else { rank << (8 * lane) };
                 rank += 1;
             }
             lane += 1;
@@ -65,7 +104,7 @@ const EXPAND: [u64; 256] = {
         mask += 1;
     }
     table
-};
+}
 
 /// Gives the lanes of `done` the queue's next rays, as the AVX-512 kernel does: the lanes'
 /// ranks among `done` permute the next `n` values of each field into place (loaded as they
@@ -130,14 +169,16 @@ fn refill(s: &mut Lanes<LANES>, done: u32, queue: &mut Queue, starts: &Starts, c
     // The start level, its grid, and the chain's grids above it.
     let level = get(&s.level, &starts.level);
     st(&mut s.level, level);
-    // SAFETY: start levels are at most `chain.level < STACK_ROWS`.
-    let grid = unsafe { _mm256_mask_i32gather_epi32::<4>(ld(&s.grid), chain.grid.as_ptr().cast(), level, fillv) };
-    st(&mut s.grid, grid);
+    // Start levels are at most `chain.level`: each lane's grid is the last row it takes (by
+    // selections: a gather from `chain.grid` waited on the loads of `level`).
+    let mut grid = select(fillv, splat(chain.grid[0]), ld(&s.grid));
     for row in 1..=chain.level as usize {
         let below = _mm256_and_si256(fillv, _mm256_cmpgt_epi32(level, splat(row as u32 - 1)));
         let v = select(below, splat(chain.grid[row]), ld(&s.stack[row]));
         st(&mut s.stack[row], v);
+        grid = select(below, splat(chain.grid[row]), grid);
     }
+    st(&mut s.grid, grid);
     let zero = _mm256_setzero_si256();
     for field in [&mut s.steps, super::lanes::bits_of(&mut s.t)] {
         let v = select(fillv, zero, ld(field));
@@ -281,7 +322,7 @@ fn leading_zeros_at_most(v: __m256i) -> __m256i {
 /// masked gathers that runs while some lane still stands on a branch), then every lane on an
 /// empty leaf advances; the packets' operations interleaved statement by statement.
 #[target_feature(enable = "avx2")]
-fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
+fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32); PACKETS] {
     use std::array::from_fn;
     let one = splat(1);
     let mask_bits = |m: __m256i| _mm256_movemask_ps(_mm256_castsi256_ps(m)) as u32;
@@ -366,7 +407,7 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
 
     // Advance: leave the cell of side 2^(31 - level) through its exit face. (A loop, not
     // `from_fn`: LLVM kept that closure out of line.)
-    let mut out = [(0, 0, [0; LANES]); PACKETS];
+    let mut out = [(0, 0); PACKETS];
     for (k, out) in out.iter_mut().enumerate() {
         let (pos, origin, level, grid, busy) = (pos[k], origin[k], level[k], grid[k], busy[k]);
         let s = &mut s[k];
@@ -425,11 +466,36 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
         stf(&mut s.t, t);
         let axis = select(advances, axis, ld(&s.axis));
         st(&mut s.axis, axis);
-        let mut cell_out = [0u32; LANES];
-        st(&mut cell_out, cell[k]);
-        *out = (mask_bits(_mm256_or_si256(stops, leaves)), mask_bits(stops), cell_out);
+        st(&mut s.cell, cell[k]);
+        *out = (mask_bits(_mm256_or_si256(stops, leaves)), mask_bits(stops));
     }
     out
+}
+
+/// The origins and directions of eight rays (each six floats: origin, then direction), one
+/// vector per axis. Each 128-bit half of the quarters loaded below holds four floats of the
+/// first four rays (low) and the same four of the last four (high), so that one pattern of
+/// shuffles serves both halves.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn transpose_rays(rays: &[Ray]) -> ([__m256; 3], [__m256; 3]) {
+    assert_eq!(rays.len(), LANES);
+    let base = rays.as_ptr().cast::<f32>();
+    // SAFETY: eight rays are 48 floats; quarter `q` reads floats `4q..4q + 4` and `24 + 4q..`.
+    let quarter = |q: usize| unsafe {
+        let lo = _mm_loadu_ps(base.add(4 * q));
+        let hi = _mm_loadu_ps(base.add(24 + 4 * q));
+        _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(lo), hi)
+    };
+    let q: [__m256; 6] = std::array::from_fn(quarter);
+    // With `o` the origin and `d` the direction, in each half: q0 = [ox0 oy0 oz0 dx0],
+    // q1 = [dy0 dz0 ox1 oy1], q2 = [oz1 dx1 dy1 dz1], and q3..q5 the same for rays 2 and 3.
+    let x_y = (_mm256_shuffle_ps::<0xE4>(q[0], q[1]), _mm256_shuffle_ps::<0xE4>(q[3], q[4]));
+    let z_dx = (_mm256_shuffle_ps::<0x4E>(q[0], q[2]), _mm256_shuffle_ps::<0x4E>(q[3], q[5]));
+    let dy_dz = (_mm256_shuffle_ps::<0xE4>(q[1], q[2]), _mm256_shuffle_ps::<0xE4>(q[4], q[5]));
+    let even = |(a, b): (__m256, __m256)| _mm256_shuffle_ps::<0x88>(a, b);
+    let odd = |(a, b): (__m256, __m256)| _mm256_shuffle_ps::<0xDD>(a, b);
+    ([even(x_y), odd(x_y), even(z_dx)], [odd(z_dx), even(dy_dz), odd(dy_dz)])
 }
 
 /// [`setup`] of eight rays at once, for rays whose origin and direction are finite and
@@ -442,17 +508,14 @@ pub(super) fn setup8(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at:
     let scale_fx = (1u64 << (32 - depth)) as f32;
     let inf = _mm256_set1_ps(f32::INFINITY);
     let abs = |v: __m256| _mm256_and_ps(v, _mm256_castsi256_ps(splat(0x7FFF_FFFF)));
-    // The rays' components, one vector per axis: gathered straight from the rays (stride one
-    // ray) for a full group, copied lane by lane for the last, shorter one.
+    // The rays' components, one vector per axis: for a full group, loaded as they lie and
+    // transposed (six gathers of them were a quarter of the setup), copied lane by lane for
+    // the last, shorter one.
     let (o, d) = if rays.len() == LANES {
-        const STRIDE: usize = size_of::<Ray>() / 4;
-        const _: () = assert!(size_of::<Ray>().is_multiple_of(4) && size_of::<Vec3>() == 12);
-        let index = _mm256_mullo_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), splat(STRIDE as u32));
-        let base = rays.as_ptr().cast::<f32>();
-        // SAFETY: `index` picks component `a` of each of the eight rays, inside `rays`.
-        let component = |offset: usize, a: usize| unsafe { _mm256_i32gather_ps::<4>(base.add(offset / 4 + a), index) };
-        let (oo, od) = (std::mem::offset_of!(Ray, origin), std::mem::offset_of!(Ray, dir));
-        ([component(oo, 0), component(oo, 1), component(oo, 2)], [component(od, 0), component(od, 1), component(od, 2)])
+        const _: () = assert!(
+            size_of::<Ray>() == 24 && std::mem::offset_of!(Ray, origin) == 0 && std::mem::offset_of!(Ray, dir) == 12
+        );
+        transpose_rays(rays)
     } else {
         let (o, d) = super::lanes::components::<LANES>(rays);
         ([ldf(&o[0]), ldf(&o[1]), ldf(&o[2])], [ldf(&d[0]), ldf(&d[1]), ldf(&d[2])])

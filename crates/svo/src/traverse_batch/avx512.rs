@@ -23,7 +23,7 @@ pub(super) struct Kernel;
 
 impl super::lanes::Kernel<LANES, PACKETS> for Kernel {
     #[inline]
-    unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
+    unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32); PACKETS] {
         // SAFETY: the caller guarantees the features.
         unsafe { step(cells, leaf, s) }
     }
@@ -41,9 +41,9 @@ impl super::lanes::Kernel<LANES, PACKETS> for Kernel {
     }
 
     #[inline]
-    unsafe fn retire(s: &Lanes<LANES>, hit: u32, cell: &U, found: &mut Found) {
+    unsafe fn retire(s: &Lanes<LANES>, hit: u32, found: &mut Found) {
         // SAFETY: the caller guarantees AVX-512 F and room in `found`.
-        unsafe { retire(s, hit as __mmask16, cell, found) }
+        unsafe { retire(s, hit as __mmask16, found) }
     }
 
     #[inline]
@@ -58,7 +58,7 @@ impl super::lanes::Kernel<LANES, PACKETS> for Kernel {
 /// # Safety
 /// `found` has room for `hit.count_ones()` more hits.
 #[target_feature(enable = "avx512f")]
-unsafe fn retire(s: &Lanes<LANES>, hit: __mmask16, cell: &U, found: &mut Found) {
+unsafe fn retire(s: &Lanes<LANES>, hit: __mmask16, found: &mut Found) {
     if hit == 0 {
         return;
     }
@@ -70,7 +70,7 @@ unsafe fn retire(s: &Lanes<LANES>, hit: __mmask16, cell: &U, found: &mut Found) 
         unsafe { _mm512_mask_compressstoreu_epi32(room.as_mut_ptr().cast(), hit, v) }
     };
     put(&mut found.ray, ld(&s.ray));
-    put(&mut found.cell, ld(cell));
+    put(&mut found.cell, ld(&s.cell));
     for a in 0..3 {
         put(&mut found.pos[a], ld(&s.pos[a]));
     }
@@ -345,7 +345,7 @@ fn lane_index() -> __m512i {
 /// The packets' operations are interleaved, statement by statement, so that the core overlaps
 /// one packet's latencies (gathers, conversions) with the other's work.
 #[target_feature(enable = "avx512f,avx512cd")]
-fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32, U); PACKETS] {
+fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32); PACKETS] {
     use std::array::from_fn;
     let one = splat(1);
     let busy: [__mmask16; PACKETS] = from_fn(|k| _mm512_test_epi32_mask(ld(&s[k].busy), ld(&s[k].busy)));
@@ -418,7 +418,7 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
     // Advance: leave the cell of side 2^(31 - level) through its exit face. (A loop, not
     // `from_fn`: LLVM kept that closure out of line, called once per packet, as it did in the
     // AVX2 kernel.)
-    let mut out = [(0, 0, [0; LANES]); PACKETS];
+    let mut out = [(0, 0); PACKETS];
     for (k, out) in out.iter_mut().enumerate() {
         let s = &mut s[k];
         let (pos, origin, level, grid, busy) = (pos[k], origin[k], level[k], grid[k], busy[k]);
@@ -478,9 +478,8 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
         stf(&mut s.t, t);
         let axis = _mm512_mask_mov_epi32(ld(&s.axis), advances, axis);
         st(&mut s.axis, axis);
-        let mut cell_out = [0u32; LANES];
-        st(&mut cell_out, cell[k]);
-        *out = (u32::from(stops | leaves), u32::from(stops), cell_out);
+        st(&mut s.cell, cell[k]);
+        *out = (u32::from(stops | leaves), u32::from(stops));
     }
     out
 }

@@ -32,6 +32,8 @@ pub(super) struct Lanes<const N: usize> {
     pub t: [f32; N],
     pub axis: [u32; N],
     pub steps: [u32; N],
+    /// The cell each lane stood on in the last step (a finished lane's voxel or empty leaf).
+    pub cell: [u32; N],
     // Set when a ray is loaded.
     pub origin: [[u32; N]; 3],
     pub dfx: [[f32; N]; 3],
@@ -56,6 +58,7 @@ impl<const N: usize> Lanes<N> {
             t: [0.0; N],
             axis: [NO_AXIS; N],
             steps: [0; N],
+            cell: [0; N],
             origin: [[0; N]; 3],
             dfx: [[0.0; N]; 3],
             inv: [[0.0; N]; 3],
@@ -197,16 +200,19 @@ pub(super) fn set_up_the_rest(
     usual: u32,
     reached: u32,
 ) -> u32 {
+    let lanes = u32::MAX >> (32 - rays.len().max(1));
     let mut reached = reached & usual;
-    for (i, ray) in rays.iter().enumerate() {
-        if usual >> i & 1 == 0
-            && let Some(s) = setup(ray, span, depth)
-        {
+    // Only the rays outside `usual` (most groups have none).
+    let mut rest = !usual & lanes;
+    while rest != 0 {
+        let i = rest.trailing_zeros() as usize;
+        rest &= rest - 1;
+        if let Some(s) = setup(&rays[i], span, depth) {
             out.set(at + i, &s, depth);
             reached |= 1 << i;
         }
     }
-    reached & (u32::MAX >> (32 - rays.len().max(1)))
+    reached & lanes
 }
 
 /// The rays that reach the cube, in the order lanes take them.
@@ -214,6 +220,9 @@ pub(super) struct Queue {
     pub rays: Vec<u32>,
     pub next: usize,
 }
+
+/// Values past room for the hits in each field of [`Found`]: a vector's lanes.
+pub(super) const FOUND_SLACK: usize = 16;
 
 /// The hits found so far, in the order lanes found them, field by field.
 pub(super) struct Found {
@@ -239,8 +248,10 @@ impl Found {
         }
     }
 
-    /// Empty, with room for `n` hits.
+    /// Empty, with room for `n` hits and [`FOUND_SLACK`] more values (a kernel may store a
+    /// whole vector of lanes past the last hit).
     fn make_room(&mut self, n: usize) {
+        let n = n + FOUND_SLACK;
         let [x, y, z] = &mut self.pos;
         for v in [&mut self.ray, &mut self.cell, x, y, z, &mut self.axis, &mut self.steps] {
             v.resize(n, 0);
@@ -273,12 +284,13 @@ thread_local! {
 pub(super) trait Kernel<const N: usize, const P: usize> {
     /// One step of every busy lane of every packet: `traverse::march`'s loop body, its branches
     /// turned into selections. Returns, per packet, the lanes that finished (bit `i` for lane
-    /// `i`), those of them that stopped on a voxel, and the cell each lane stood on.
+    /// `i`) and those of them that stopped on a voxel; the cell each lane stood on is left in
+    /// its `cell`.
     ///
     /// # Safety
     /// The CPU has the kernel's instruction set; `cells.len() <= i32::MAX`. No lane descends
     /// below level `leaf` (the octree's depth - 1), whatever the cells hold.
-    unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<N>; P]) -> [(u32, u32, [u32; N]); P];
+    unsafe fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<N>; P]) -> [(u32, u32); P];
 
     /// Sets up rays `rays` (at most `N`, the batch's rays `at..`) into `out`; returns the mask of
     /// those that reach the cube within `span`. The same starts as the scalar `setup`, bit for
@@ -300,7 +312,7 @@ pub(super) trait Kernel<const N: usize, const P: usize> {
     ///
     /// # Safety
     /// The CPU has the kernel's instruction set; `found` has room for the lanes.
-    unsafe fn retire(s: &Lanes<N>, hit: u32, cell: &[u32; N], found: &mut Found) {
+    unsafe fn retire(s: &Lanes<N>, hit: u32, found: &mut Found) {
         let mut hit = hit;
         while hit != 0 {
             let lane = hit.trailing_zeros() as usize;
@@ -308,7 +320,7 @@ pub(super) trait Kernel<const N: usize, const P: usize> {
             let at = found.len;
             found.ray[at] = s.ray[lane];
             found.t[at] = s.t[lane];
-            found.cell[at] = cell[lane];
+            found.cell[at] = s.cell[lane];
             for a in 0..3 {
                 found.pos[a][at] = s.pos[a][lane];
             }
@@ -431,8 +443,12 @@ pub(super) unsafe fn walk<K: Kernel<N, P>, const N: usize, const P: usize>(
     let cells = oct.cells();
     let Scratch { starts, queue, found } = scratch;
     starts.make_room(rays.len());
+    // Room for every ray: each is written, and kept (the count moves on) if it reaches the
+    // cube, without a branch (a branch per ray mispredicted on the edges of the scene).
     queue.rays.clear();
+    queue.rays.resize(rays.len(), 0);
     queue.next = 0;
+    let mut queued = 0;
     for (c, chunk) in rays.chunks(N).enumerate() {
         let at = c * N;
         let reached = if span.t_min.is_finite() && !span.t_max.is_nan() {
@@ -443,11 +459,11 @@ pub(super) unsafe fn walk<K: Kernel<N, P>, const N: usize, const P: usize>(
             set_up_the_rest(chunk, span, depth, starts, at, 0, 0)
         };
         for i in 0..chunk.len() {
-            if reached >> i & 1 == 1 {
-                queue.rays.push((c * N + i) as u32);
-            }
+            queue.rays[queued] = (c * N + i) as u32;
+            queued += (reached >> i & 1) as usize;
         }
     }
+    queue.rays.truncate(queued);
     let chain = Chain::new(cells, depth, &queue.rays, rays.len(), starts);
     found.make_room(queue.rays.len());
     let mut packets: [Lanes<N>; P] = std::array::from_fn(|_| Lanes::new());
@@ -459,11 +475,11 @@ pub(super) unsafe fn walk<K: Kernel<N, P>, const N: usize, const P: usize>(
     while busy > 0 {
         // SAFETY: the caller checked the features and the buffer's size.
         let stepped = unsafe { K::step(cells, depth - 1, &mut packets) };
-        for (lanes, (done, hit, cell)) in packets.iter_mut().zip(stepped) {
+        for (lanes, (done, hit)) in packets.iter_mut().zip(stepped) {
             if done != 0 {
                 // SAFETY: as above; every ray is found at most once, so `found` has room.
                 unsafe {
-                    K::retire(lanes, hit, &cell, found);
+                    K::retire(lanes, hit, found);
                     busy -= K::refill(lanes, done, queue, starts, &chain);
                 }
             }
