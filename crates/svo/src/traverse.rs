@@ -90,12 +90,14 @@ pub(crate) fn setup(ray: &Ray, span: Span, depth: u32) -> Option<Setup> {
     let mut start_fx = [0u32; 3];
     for a in 0..3 {
         // Negative positions clamp to 0 either way; for w >= 0, truncation is floor, and ceil
-        // is one more unless w is whole (no libm calls on the hot path).
+        // is one more unless w is whole (no libm calls on the hot path). `0 <= w <= 2^32`, so
+        // the conversions go through `i64`, which x86-64 converts in one instruction (its
+        // `u64` conversions are branchy sequences: a third of this function).
         let w = ((f64::from(o[a]) + f64::from(dn[a]) * f64::from(t_start)) * scale).clamp(0.0, full);
-        let floor = w as u64;
+        let floor = w as i64 as u64;
         let fx = if dn[a] < 0.0 {
             mirror |= 1 << a;
-            let ceil = if (floor as f64) < w { floor + 1 } else { floor };
+            let ceil = if (floor as i64 as f64) < w { floor + 1 } else { floor };
             (1u64 << 32).saturating_sub(ceil)
         } else {
             floor
@@ -240,8 +242,13 @@ impl PackedOctree {
     /// The first voxel along the ray within `span`.
     #[inline]
     pub fn trace(&self, ray: &Ray, span: Span) -> Option<Hit> {
-        let s = setup(ray, span, self.depth())?;
-        match march(self, &s, is_voxel) {
+        self.trace_from(&setup(ray, span, self.depth())?)
+    }
+
+    /// [`PackedOctree::trace`] of a ray already set up.
+    #[inline]
+    pub(crate) fn trace_from(&self, s: &Setup) -> Option<Hit> {
+        match march(self, s, is_voxel) {
             (Outcome::Stopped { t, cell, pos, axis }, steps) => Some(Hit {
                 t: t / s.t_scale,
                 voxel: decode_voxel(cell),

@@ -33,6 +33,10 @@
 
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
+use crate::traverse::{Setup, setup};
+
+/// Rays the scalar batch walk sets up before it walks them.
+const SCALAR_SETUPS: usize = 32;
 use std::sync::atomic::{AtomicU8, Ordering};
 
 #[cfg(target_arch = "x86_64")]
@@ -187,9 +191,17 @@ impl PackedOctree {
             });
             return;
         }
-        for (i, ray) in rays.iter().enumerate() {
-            if let Some(hit) = self.trace(ray, span) {
-                found_hit(i, hit);
+        // The scalar walk: the rays set up a stretch at a time, then walked, so that the setups'
+        // long chains of divisions overlap from ray to ray (set up between two walks, each waited
+        // for the one before: a fifth of a frame).
+        let depth = self.depth();
+        for (c, chunk) in rays.chunks(SCALAR_SETUPS).enumerate() {
+            let setups: [Option<Setup>; SCALAR_SETUPS] =
+                std::array::from_fn(|i| chunk.get(i).and_then(|ray| setup(ray, span, depth)));
+            for (i, s) in setups.iter().enumerate() {
+                if let Some(hit) = s.as_ref().and_then(|s| self.trace_from(s)) {
+                    found_hit(c * SCALAR_SETUPS + i, hit);
+                }
             }
         }
     }
