@@ -74,13 +74,17 @@ pub(crate) fn setup(ray: &Ray, span: Span, depth: u32) -> Option<Setup> {
                 near = tn;
                 near_axis = Some(a);
             }
-            far = far.min(tf);
+            // Not `f32::min`/`max`, which may return either zero of a tie: these choices are
+            // the SIMD setups' selections, exactly.
+            if tf < far {
+                far = tf;
+            }
         } else if !(o[a] >= 0.0 && o[a] < n) {
             return None;
         }
     }
     let entry_axis = if near >= t_lo { near_axis } else { None };
-    let t_start = near.max(t_lo);
+    let t_start = if near > t_lo { near } else { t_lo };
     if t_start.is_nan() || t_start >= far || t_start > t_hi {
         return None;
     }

@@ -22,21 +22,22 @@
 //!   levels at or below its own.
 //!
 //! Files: `lanes.rs` (lane state, per-ray records, the driver), `avx2.rs` and `avx512.rs` (the
-//! kernels: setup, step, refill). `docs/PERFORMANCE.md` has what each part bought.
+//! kernels: setup, step, refill), `sse2.rs` (the scalar walk's setup, four rays at a time).
+//! `docs/PERFORMANCE.md` has what each part bought.
 //!
 //! The kernel is chosen at run time (x86-64 only): [`Kernel::current`] is the one
 //! `SVORAY_SIMD` forces, else the one a renderer preferred after timing them all on its own rays
 //! ([`PackedOctree::time_kernels`], [`Kernel::prefer`]: the widest is not the fastest on every
 //! CPU), else the widest. Without AVX2, or for a buffer over 2^31 cells (past 32-bit gather
-//! indices), the rays are traced one by one with [`PackedOctree::trace`]: the same hits either
-//! way.
+//! indices), the scalar walk runs: a stretch of 32 rays set up at once (four at a time in SSE2
+//! on x86-64), then each walked as [`PackedOctree::trace`] walks it: the same hits either way.
 
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
 use crate::traverse::{Setup, setup};
 
 /// Rays the scalar batch walk sets up before it walks them.
-const SCALAR_SETUPS: usize = 32;
+const STRETCH: usize = 32;
 use std::sync::atomic::{AtomicU8, Ordering};
 
 #[cfg(target_arch = "x86_64")]
@@ -45,6 +46,8 @@ mod avx2;
 mod avx512;
 #[cfg(target_arch = "x86_64")]
 mod lanes;
+#[cfg(target_arch = "x86_64")]
+mod sse2;
 
 /// A walk for batches of rays: the scalar walk, one ray at a time, or a SIMD kernel. Every
 /// kernel finds the same hits; which is fastest depends on the CPU (gathers are slow on some),
@@ -195,12 +198,15 @@ impl PackedOctree {
         // long chains of divisions overlap from ray to ray (set up between two walks, each waited
         // for the one before: a fifth of a frame).
         let depth = self.depth();
-        for (c, chunk) in rays.chunks(SCALAR_SETUPS).enumerate() {
-            let setups: [Option<Setup>; SCALAR_SETUPS] =
-                std::array::from_fn(|i| chunk.get(i).and_then(|ray| setup(ray, span, depth)));
-            for (i, s) in setups.iter().enumerate() {
-                if let Some(hit) = s.as_ref().and_then(|s| self.trace_from(s)) {
-                    found_hit(c * SCALAR_SETUPS + i, hit);
+        let mut stretch = Stretch::new();
+        for (c, chunk) in rays.chunks(STRETCH).enumerate() {
+            set_up_stretch(chunk, span, depth, &mut stretch);
+            let mut reached = stretch.reached;
+            while reached != 0 {
+                let i = reached.trailing_zeros() as usize;
+                reached &= reached - 1;
+                if let Some(hit) = self.trace_from(&stretch.setup(i)) {
+                    found_hit(c * STRETCH + i, hit);
                 }
             }
         }
@@ -225,6 +231,78 @@ impl PackedOctree {
         }
         best.sort_by(|a, b| a.ms.total_cmp(&b.ms));
         best
+    }
+}
+
+/// The setups of a stretch of up to [`STRETCH`] rays, field by field (so that the SSE2 setup
+/// stores them as whole vectors), and which of the rays reach the cube.
+pub(super) struct Stretch {
+    /// Bit `i` for ray `i` of the stretch that reaches the cube within the span.
+    pub reached: u32,
+    pub mirror: [u32; STRETCH],
+    pub dir: [[f32; STRETCH]; 3],
+    pub t_scale: [f32; STRETCH],
+    pub t_start: [f32; STRETCH],
+    pub t_max: [f32; STRETCH],
+    pub start_fx: [[u32; STRETCH]; 3],
+    /// The entry axis, or 3 for none.
+    pub entry: [u32; STRETCH],
+}
+
+impl Stretch {
+    fn new() -> Self {
+        let (u, f) = ([0; STRETCH], [0.0; STRETCH]);
+        Stretch { reached: 0, mirror: u, dir: [f; 3], t_scale: f, t_start: f, t_max: f, start_fx: [u; 3], entry: u }
+    }
+
+    /// Stores ray `i`'s setup (`None`: it misses the cube).
+    pub(super) fn set(&mut self, i: usize, s: Option<Setup>) {
+        let Some(s) = s else {
+            self.reached &= !(1 << i);
+            return;
+        };
+        self.reached |= 1 << i;
+        self.mirror[i] = s.mirror;
+        for a in 0..3 {
+            self.dir[a][i] = s.dir[a];
+            self.start_fx[a][i] = s.start_fx[a];
+        }
+        (self.t_scale[i], self.t_start[i], self.t_max[i]) = (s.t_scale, s.t_start, s.t_max);
+        self.entry[i] = s.entry_axis.map_or(3, |a| a as u32);
+    }
+
+    /// The setup of ray `i`, which reaches the cube.
+    fn setup(&self, i: usize) -> Setup {
+        Setup {
+            mirror: self.mirror[i],
+            dir: [self.dir[0][i], self.dir[1][i], self.dir[2][i]],
+            t_scale: self.t_scale[i],
+            t_start: self.t_start[i],
+            t_max: self.t_max[i],
+            start_fx: [self.start_fx[0][i], self.start_fx[1][i], self.start_fx[2][i]],
+            entry_axis: (self.entry[i] != 3).then_some(self.entry[i] as usize),
+        }
+    }
+
+    /// The setup of ray `i`, or `None` where it misses.
+    #[cfg(all(test, target_arch = "x86_64"))]
+    pub(super) fn get(&self, i: usize) -> Option<Setup> {
+        (self.reached >> i & 1 == 1).then(|| self.setup(i))
+    }
+}
+
+/// The [`setup`]s of up to [`STRETCH`] rays into `out`: four at a time in SSE2 on x86-64
+/// ([`sse2::setup4`], the same setups bit for bit).
+fn set_up_stretch(rays: &[Ray], span: Span, depth: u32, out: &mut Stretch) {
+    out.reached = 0;
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    for four in rays.chunks_exact(4) {
+        sse2::setup4(four.try_into().expect("four rays"), span, depth, out, done);
+        done += 4;
+    }
+    for (i, ray) in rays.iter().enumerate().skip(done) {
+        out.set(i, setup(ray, span, depth));
     }
 }
 
@@ -340,6 +418,13 @@ mod tests {
                 for span in [Span::default(), clipped, Span { t_min: f32::NEG_INFINITY, t_max: f32::NAN }] {
                     let want: Vec<Option<Hit>> = rays.iter().map(|r| oct.trace(r, span)).collect();
                     hits += want.iter().flatten().count();
+                    // The scalar batch walk (its setups four at a time) as well.
+                    for len in [rays.len(), 5] {
+                        let mut got = vec![None; len];
+                        oct.trace_batch_using(super::Kernel::Scalar, &rays[..len], span, |i, h| got[i] = Some(h));
+                        assert_eq!(got, want[..len], "scalar batch, depth {depth}, {span:?}");
+                        checked += len;
+                    }
                     for &isa in &isas {
                         for len in [rays.len(), 5] {
                             let mut got = vec![None; len];
