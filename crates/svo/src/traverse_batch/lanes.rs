@@ -14,14 +14,6 @@ pub(super) const STACK_ROWS: usize = MAX_DEPTH as usize + 1;
 /// its push has no branch.
 pub(super) const SINK_ROW: usize = STACK_ROWS;
 
-/// The instruction sets there is a kernel for (the tests run each).
-#[cfg(test)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(super) enum Isa {
-    Avx512,
-    Avx2,
-}
-
 /// The walk state of `N` rays, one per lane, as arrays that load into vector registers.
 #[repr(C, align(64))]
 pub(super) struct Lanes<const N: usize> {
@@ -308,38 +300,19 @@ pub(super) trait Kernel<const N: usize, const P: usize> {
     /// The CPU has the kernel's instruction set.
     unsafe fn put(field: &mut [u32; N], lane: usize, v: u32);
 
-    /// Appends the lanes of `hit` to `found` (lane by lane; kernels may do better).
+    /// Appends the lanes of `hit` to `found`.
     ///
     /// # Safety
     /// The CPU has the kernel's instruction set; `found` has room for the lanes.
-    unsafe fn retire(s: &Lanes<N>, hit: u32, found: &mut Found) {
-        let mut hit = hit;
-        while hit != 0 {
-            let lane = hit.trailing_zeros() as usize;
-            hit &= hit - 1;
-            let at = found.len;
-            found.ray[at] = s.ray[lane];
-            found.t[at] = s.t[lane];
-            found.cell[at] = s.cell[lane];
-            for a in 0..3 {
-                found.pos[a][at] = s.pos[a][lane];
-            }
-            found.axis[at] = s.axis[lane];
-            found.steps[at] = s.steps[lane];
-            found.len += 1;
-        }
-    }
+    unsafe fn retire(s: &Lanes<N>, hit: u32, found: &mut Found);
 
     /// Gives the lanes of `done` the queue's next rays, at their start level of `chain`; lanes
-    /// left over go idle.
-    /// Returns how many went idle (lane by lane; kernels may do better).
+    /// left over go idle ([`refill_lane_by_lane`] does it one lane at a time). Returns how many
+    /// went idle.
     ///
     /// # Safety
     /// The CPU has the kernel's instruction set.
-    unsafe fn refill(s: &mut Lanes<N>, done: u32, queue: &mut Queue, starts: &Starts, chain: &Chain) -> u32 {
-        // SAFETY: passed on from the caller.
-        unsafe { refill_lane_by_lane::<Self, N, P>(s, done, queue, starts, chain) }
-    }
+    unsafe fn refill(s: &mut Lanes<N>, done: u32, queue: &mut Queue, starts: &Starts, chain: &Chain) -> u32;
 }
 
 /// What a vector refill of the lanes of `done` from a queue of `rays` at `next` takes: the

@@ -35,10 +35,10 @@
 use crate::packed::PackedOctree;
 use crate::ray::{Hit, Ray, Span};
 use crate::traverse::{Setup, setup};
+use std::sync::atomic::{AtomicU8, Ordering};
 
 /// Rays the scalar batch walk sets up before it walks them.
 const STRETCH: usize = 32;
-use std::sync::atomic::{AtomicU8, Ordering};
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -308,21 +308,22 @@ fn set_up_stretch(rays: &[Ray], span: Span, depth: u32, out: &mut Stretch) {
 
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
-    use super::lanes::Isa;
-    use super::{avx2, avx512};
+    use super::Kernel;
     use crate::{Hit, Octree, PackOptions, PackedOctree, Ray, Span, Voxel};
     use glam::Vec3;
 
-    struct Rng(u64);
+    /// A xorshift generator for the tests of this module and its kernels.
+    pub(super) struct Rng(pub u64);
 
     impl Rng {
-        fn next(&mut self) -> u64 {
+        pub(super) fn next(&mut self) -> u64 {
             self.0 ^= self.0 << 13;
             self.0 ^= self.0 >> 7;
             self.0 ^= self.0 << 17;
             self.0
         }
-        fn unit(&mut self) -> f32 {
+        /// Uniform in `[0, 1)`.
+        pub(super) fn unit(&mut self) -> f32 {
             (self.next() >> 40) as f32 / (1u64 << 24) as f32
         }
     }
@@ -382,16 +383,9 @@ mod tests {
     /// Every kernel this CPU runs finds, bit for bit, the hits `trace` finds ray by ray.
     #[test]
     fn every_kernel_matches_single_rays() {
-        let isas: Vec<Isa> = [Isa::Avx512, Isa::Avx2]
-            .into_iter()
-            .filter(|isa| match isa {
-                Isa::Avx512 => {
-                    std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512cd")
-                }
-                Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
-            })
-            .filter(|_| std::arch::is_x86_feature_detected!("avx2"))
-            .collect();
+        // The scalar batch walk (its setups four at a time) and every SIMD kernel this CPU runs,
+        // through the one entry point renderers call.
+        let kernels = Kernel::available();
         let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
         let (mut checked, mut hits) = (0, 0);
         for scene in 0..24 {
@@ -418,31 +412,16 @@ mod tests {
                 for span in [Span::default(), clipped, Span { t_min: f32::NEG_INFINITY, t_max: f32::NAN }] {
                     let want: Vec<Option<Hit>> = rays.iter().map(|r| oct.trace(r, span)).collect();
                     hits += want.iter().flatten().count();
-                    // The scalar batch walk (its setups four at a time) as well.
-                    for len in [rays.len(), 5] {
-                        let mut got = vec![None; len];
-                        oct.trace_batch_using(super::Kernel::Scalar, &rays[..len], span, |i, h| got[i] = Some(h));
-                        assert_eq!(got, want[..len], "scalar batch, depth {depth}, {span:?}");
-                        checked += len;
-                    }
-                    for &isa in &isas {
+                    for &kernel in &kernels {
                         for len in [rays.len(), 5] {
                             let mut got = vec![None; len];
-                            super::lanes::with_scratch(|scratch| {
-                                // SAFETY: the features were detected above; the buffers are small.
-                                unsafe {
-                                    match isa {
-                                        Isa::Avx512 => avx512::walk_all(oct, &rays[..len], span, scratch),
-                                        Isa::Avx2 => avx2::walk_all(oct, &rays[..len], span, scratch),
-                                    }
-                                }
-                                for k in 0..super::lanes::hits_found(scratch) {
-                                    let (i, hit) = super::lanes::hit_of(scratch, oct.depth(), k);
-                                    got[i] = Some(hit);
-                                }
-                            });
+                            oct.trace_batch_using(kernel, &rays[..len], span, |i, h| got[i] = Some(h));
                             for i in 0..len {
-                                assert_eq!(got[i], want[i], "{isa:?}, depth {depth}, ray {i} {:?} {span:?}", rays[i]);
+                                assert_eq!(
+                                    got[i], want[i],
+                                    "{kernel:?}, depth {depth}, ray {i} {:?} {span:?}",
+                                    rays[i]
+                                );
                             }
                             checked += len;
                         }
@@ -451,7 +430,7 @@ mod tests {
             }
         }
         assert!(hits > 5000, "only {hits} hits to compare");
-        assert!(isas.is_empty() || checked > 0);
+        assert!(checked > 0);
     }
 
     /// Every kernel this CPU runs is timed, fastest first; a preferred kernel becomes the

@@ -150,17 +150,11 @@ mod tests {
     /// everywhere (inside, outside, on faces, along axes, degenerate) and spans of every kind.
     #[test]
     fn four_at_once_match_the_scalar_setup() {
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut rng = super::super::tests::Rng(0x2545_f491_4f6c_dd1d);
         let special = [0.0, -0.0, 1.0, -1.0, 8.0, 16.0, 1e-30, -1e-30, 1e30, f32::INFINITY, f32::NAN, 1e-40];
         let mut value = |scale: f32| {
-            let r = next();
-            if r % 7 == 0 {
+            let r = rng.next();
+            if r.is_multiple_of(7) {
                 special[(r >> 8) as usize % special.len()]
             } else {
                 ((r >> 11) as f32 / (1u64 << 53) as f32 * 2.0 - 0.5) * scale
