@@ -544,7 +544,7 @@ pub(super) fn setup8(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at:
         negative[a] = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LT_OQ>(dn[a], zero));
         let tn = select_ps(up, t0, t1);
         let tf = select_ps(up, t1, t0);
-        // `tn > near` and `far.min(tf)` as the scalar code has them, NaN included.
+        // `tn > near` and `tf < far` as the scalar code compares them, NaN included.
         let nearer = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(tn, near));
         near = select_ps(nearer, tn, near);
         near_axis = select(nearer, splat(a as u32), near_axis);

@@ -206,7 +206,7 @@ fn setup16(rays: &[Ray], span: Span, depth: u32, out: &mut Starts, at: usize) ->
         negative[a] = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(dn[a], zero);
         let tn = _mm512_mask_blend_ps(up, t1, t0);
         let tf = _mm512_mask_blend_ps(up, t0, t1);
-        // `tn > near` and `far.min(tf)` as the scalar code has them, NaN included.
+        // `tn > near` and `tf < far` as the scalar code compares them, NaN included.
         let nearer = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(tn, near);
         near = _mm512_mask_mov_ps(near, nearer, tn);
         near_axis = _mm512_mask_mov_epi32(near_axis, nearer, splat(a as u32));

@@ -92,7 +92,7 @@ pub(super) fn setup4(rays: &[Ray; 4], span: Span, depth: u32, out: &mut Stretch,
             let up = _mm_cmpgt_ps(dn[a], zero);
             negative[a] = _mm_castps_si128(_mm_cmplt_ps(dn[a], zero));
             let (tn, tf) = (select(up, t0, t1), select(up, t1, t0));
-            // `tn > near` and `far.min(tf)` as the scalar code has them, NaN included.
+            // `tn > near` and `tf < far` as the scalar code compares them, NaN included.
             let nearer = _mm_cmpgt_ps(tn, near);
             near = select(nearer, tn, near);
             near_axis = select_i(_mm_castps_si128(nearer), _mm_set1_epi32(a as i32), near_axis);
@@ -107,19 +107,15 @@ pub(super) fn setup4(rays: &[Ray; 4], span: Span, depth: u32, out: &mut Stretch,
         let scale = f64::from(1u32 << (31 - depth)) * 2.0;
         let high = |v: __m128| _mm_movehl_ps(v, v);
         let high_i = |v: __m128i| _mm_unpackhi_epi64(v, v);
-        let mut fx = [[0u32; 4]; 3];
+        let put = |field: &mut [f32; STRETCH], v: __m128| _mm_storeu_ps(field[at..at + 4].as_mut_ptr(), v);
+        let put_i = |field: &mut [u32; STRETCH], v: __m128i| _mm_storeu_si128(field[at..at + 4].as_mut_ptr().cast(), v);
         for a in 0..3 {
             let lo = start_coordinate(o[a], dn[a], t_start, negative[a], scale);
             let hi = start_coordinate(high(o[a]), high(dn[a]), high(t_start), high_i(negative[a]), scale);
             // The entry face's coordinate is exactly the cube's boundary.
             let v = _mm_andnot_si128(_mm_cmpeq_epi32(entry, _mm_set1_epi32(a as i32)), _mm_unpacklo_epi64(lo, hi));
-            _mm_storeu_si128(fx[a].as_mut_ptr().cast(), v);
-        }
-        let put = |field: &mut [f32; STRETCH], v: __m128| _mm_storeu_ps(field[at..at + 4].as_mut_ptr(), v);
-        let put_i = |field: &mut [u32; STRETCH], v: __m128i| _mm_storeu_si128(field[at..at + 4].as_mut_ptr().cast(), v);
-        for a in 0..3 {
+            put_i(&mut out.start_fx[a], v);
             put(&mut out.dir[a], abs(dn[a]));
-            put_i(&mut out.start_fx[a], _mm_loadu_si128(fx[a].as_ptr().cast()));
         }
         let one = _mm_set1_epi32(1);
         let mirror = _mm_or_si128(
@@ -132,7 +128,8 @@ pub(super) fn setup4(rays: &[Ray; 4], span: Span, depth: u32, out: &mut Stretch,
         put(&mut out.t_max, t_hi);
         put_i(&mut out.entry, entry);
         let (usual, hits) = (_mm_movemask_ps(usual) as u32, _mm_movemask_ps(hits) as u32);
-        out.reached = out.reached & !(0xF << at) | (hits & usual) << at;
+        // `hits` lie within `usual`; the rest are set up below.
+        out.reached = out.reached & !(0xF << at) | hits << at;
         for (i, ray) in rays.iter().enumerate() {
             if usual >> i & 1 == 0 {
                 out.set(at + i, setup(ray, span, depth));
