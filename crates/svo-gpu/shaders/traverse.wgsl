@@ -165,8 +165,17 @@ fn march(s: Setup, depth: u32, mode: u32, stay: u32) -> Outcome {
             return out;
         }
         // advance: leave the cell of side 2^(31 - level) through its exit face
+        // An empty cell's skip code stretches it into a box with no voxel (svo::format::skip_code):
+        // `(1 << code) >> 1` voxels in fixed point (bits past 32 dropped, as on the CPU), added
+        // to the far faces with saturation.
         let mask = 0xffffffffu >> (level + 1u);
-        let hi = pos | vec3<u32>(mask);
+        var code = 0u;
+        if (cell >> TYPE_SHIFT) == TYPE_EMPTY {
+            code = (cell >> (SKIP_BITS * s.mirror)) & ((1u << SKIP_BITS) - 1u);
+        }
+        let stretch = ((1u << code) >> 1u) << (32u - depth);
+        let near_hi = pos | vec3<u32>(mask);
+        let hi = select(near_hi + vec3<u32>(stretch), vec3<u32>(0xffffffffu), near_hi + vec3<u32>(stretch) < near_hi);
         let tt = (vec3<f32>(hi - origin) + 1.0) * inv;
         var a = 2;
         var t_next = tt.z;

@@ -1,6 +1,7 @@
 //! Traversal speed in rays per second (criterion's "elem/s"): the fixed-point walk against the
 //! float walk and the SIMD batch walk, on coherent camera rays and on random rays, over a 256^3
-//! procedural terrain.
+//! procedural terrain as the builders write it; `+skips`: the same walks over the same tree with
+//! its empty cells' skip codes (`PackedOctree::with_skips`, as every scene svoray loads has them).
 //!
 //! Run with `cargo bench -p svo --bench traversal`.
 
@@ -81,6 +82,7 @@ fn random_rays() -> Vec<Ray> {
 
 fn bench(c: &mut Criterion) {
     let oct = terrain();
+    let skipped = oct.clone().with_skips();
     let mut g = c.benchmark_group("traversal");
     for (name, rays) in [("coherent", camera_rays()), ("random", random_rays())] {
         g.throughput(Throughput::Elements(rays.len() as u64));
@@ -90,16 +92,21 @@ fn bench(c: &mut Criterion) {
         g.bench_with_input(BenchmarkId::new("float", name), &rays, |b, rays| {
             b.iter(|| rays.iter().filter(|r| oct.trace_float(black_box(r), Span::default()).is_some()).count())
         });
-        // The SIMD batch walk (the widest kernel this CPU has; SVORAY_SIMD=avx2|off for less),
-        // in batches of 1024 rays like a renderer's tiles.
-        g.bench_with_input(BenchmarkId::new("batch", name), &rays, |b, rays| {
-            b.iter(|| {
-                let mut hits = 0usize;
-                for chunk in rays.chunks(1024) {
-                    oct.trace_batch_with(black_box(chunk), Span::default(), |_, _| hits += 1);
-                }
-                hits
-            })
+        for (label, oct) in [("", &oct), ("+skips", &skipped)] {
+            // The SIMD batch walk (the widest kernel this CPU has; SVORAY_SIMD=avx2|off for
+            // less), in batches of 1024 rays like a renderer's tiles.
+            g.bench_with_input(BenchmarkId::new(format!("batch{label}"), name), &rays, |b, rays| {
+                b.iter(|| {
+                    let mut hits = 0usize;
+                    for chunk in rays.chunks(1024) {
+                        oct.trace_batch_with(black_box(chunk), Span::default(), |_, _| hits += 1);
+                    }
+                    hits
+                })
+            });
+        }
+        g.bench_with_input(BenchmarkId::new("fixed-point+skips", name), &rays, |b, rays| {
+            b.iter(|| rays.iter().filter(|r| skipped.trace(black_box(r), Span::default()).is_some()).count())
         });
     }
     g.finish();

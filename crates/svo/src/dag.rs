@@ -363,9 +363,10 @@ impl PackedOctree {
     /// only geometry tells subtrees apart (the figure the SVDAG paper reports).
     pub fn shape_dag(&self, opts: PackOptions) -> Result<PackedOctree, SvoError> {
         let grey = encode_voxel(Voxel::rgb(128, 128, 128));
-        self.shared_with(opts, |c| if c == 0 { 0 } else { grey })
+        self.shared_with(opts, |_| grey)
     }
 
+    /// `voxel`: what each voxel cell becomes.
     fn shared_with(&self, opts: PackOptions, voxel: impl Fn(u32) -> u32) -> Result<PackedOctree, SvoError> {
         // A pass over every grid trusts the structure: cells taken on trust are checked first.
         self.check()?;
@@ -382,7 +383,11 @@ impl PackedOctree {
             }
             let base = g * CELLS_PER_GRID;
             let id = if level == leaf {
-                let octants: [u32; 8] = std::array::from_fn(|o| voxel(cells[base + octant_cell(o as u32)]));
+                // Voxels only: empty cells' skip codes depend on where a grid lies (`crate::skip`).
+                let octants: [u32; 8] = std::array::from_fn(|o| {
+                    let c = cells[base + octant_cell(o as u32)];
+                    if is_voxel(c) { voxel(c) } else { 0 }
+                });
                 b.leaf_cells(octants)?
             } else {
                 let mut children = [None; 8];

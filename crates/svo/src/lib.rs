@@ -37,6 +37,7 @@ mod packed;
 mod ray;
 #[cfg(any(test, feature = "reference"))]
 pub mod reference;
+mod skip;
 pub mod traverse;
 mod traverse_batch;
 mod traverse_float;

@@ -5,8 +5,8 @@
 
 use crate::error::SvoError;
 use crate::format::{
-    CELLS_PER_GRID, Cell, MAX_DEPTH, Mip, TYPE_BRANCH, TYPE_FAR, cell_payload, cell_type, decode, decode_mip, is_voxel,
-    octant_cell, octant_of,
+    CELLS_PER_GRID, Cell, MAX_DEPTH, Mip, TYPE_BRANCH, TYPE_EMPTY, TYPE_FAR, cell_payload, cell_type, decode,
+    decode_mip, is_voxel, octant_cell, octant_of,
 };
 use crate::octree::check_depth;
 use crate::voxel::Voxel;
@@ -15,7 +15,7 @@ use crate::voxel::Voxel;
 #[derive(Clone, Debug)]
 pub struct PackedOctree {
     depth: u32,
-    cells: Cells,
+    pub(crate) cells: Cells,
     voxels: u64,
     far_pointers: u64,
     /// Far blocks, when known (the structure check counts them; for a built octree they are
@@ -529,8 +529,9 @@ fn validate(depth: u32, cells: &[u32], shared: bool) -> Result<(u64, u64, u64), 
             let octants = &cells[g as usize * CELLS_PER_GRID + 1..][..8];
             let (mut ok, mut n) = (true, 0u64);
             for &c in octants {
-                ok &= c == 0 || is_voxel(c);
-                n += u64::from(c != 0);
+                // An empty cell (whatever skip codes it holds) or a voxel.
+                ok &= cell_type(c) == TYPE_EMPTY || is_voxel(c);
+                n += u64::from(is_voxel(c));
             }
             if ok {
                 *voxels += n;
@@ -567,9 +568,8 @@ fn validate(depth: u32, cells: &[u32], shared: bool) -> Result<(u64, u64, u64), 
                 if first_visit(gu, ci, next, level)? {
                     children.push(next);
                 }
-            } else if c != 0 {
-                return Err(bad(gu, ci, "an empty cell with a non-zero payload"));
             }
+            // Otherwise empty: any skip codes are safe to walk (`format::skip_code`).
         }
         Ok(())
     };

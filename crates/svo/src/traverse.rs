@@ -10,7 +10,9 @@
 //!    the first cell that is not a voxel it stays in for an exit query);
 //! 3. **advance**: leave the cell through its exit face: the exit axis's coordinate becomes the
 //!    cell's far boundary exactly, the other two follow the ray (clamped into the cell, so the
-//!    walk only ever steps into a face neighbour and cannot slip past a voxel);
+//!    walk only ever steps into a face neighbour and cannot slip past a voxel). An empty cell's
+//!    skip code (`crate::skip`) stretches it first into a larger box that holds no voxel, and
+//!    the walk leaves that;
 //! 4. **pop**: the highest bit that differs between the old and the new position names the
 //!    deepest grid holding both; the walk resumes there instead of at the root.
 //!
@@ -22,6 +24,7 @@
 
 use crate::format::{
     CELLS_PER_GRID, MAX_DEPTH, TYPE_BRANCH, TYPE_FAR, cell_type, decode_voxel, is_voxel, octant_cell, octant_of,
+    skip_code, skip_voxels,
 };
 use crate::packed::{PackedOctree, cell_at, child_of};
 use crate::ray::{Exit, Hit, Ray, Span};
@@ -180,6 +183,7 @@ pub(crate) fn march(oct: &PackedOctree, s: &Setup, mut stop: impl FnMut(u32) -> 
     let mut t = 0f32;
     let mut axis = s.entry_axis;
     let mut steps = 0u32;
+    let fx_shift = 32 - oct.depth();
     loop {
         steps += 1;
         let cell = descend(cells, leaf, &mut stack, &mut level, |l| octant_of(pos[0], pos[1], pos[2], 31 - l) ^ mirror);
@@ -187,8 +191,13 @@ pub(crate) fn march(oct: &PackedOctree, s: &Setup, mut stop: impl FnMut(u32) -> 
             return (Outcome::Stopped { t: s.t_start + t, cell, pos, axis }, steps);
         }
         // Leave the cell of side 2^(31 - level) through its exit face.
+        // An empty cell's skip code for this direction stretches the cell into a box that
+        // holds no voxel (`crate::skip`): the walk leaves the box. The stretch in fixed point
+        // drops what passes 32 bits, as the SIMD walks' shifts do; the box's far faces saturate
+        // at the cube's.
         let mask = u32::MAX >> (level + 1);
-        let hi = [pos[0] | mask, pos[1] | mask, pos[2] | mask];
+        let stretch = skip_voxels(skip_code(cell, mirror)) << fx_shift;
+        let hi = pos.map(|p| (p | mask).saturating_add(stretch));
         // `hi >= origin` always; `+ 1` in float so that the far face (2^32) needs no 64 bits,
         // exactly as the shader computes it.
         let tx = ((hi[0] - origin[0]) as f32 + 1.0) * inv[0];

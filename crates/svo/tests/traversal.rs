@@ -347,6 +347,13 @@ proptest! {
         }
         let grids = |o: &PackedOctree| o.grid_count() - o.stats().far_blocks.unwrap();
         prop_assert!(grids(&mono_dag) <= grids(&mono), "sharing added grids");
+        // Empty-space skips: the same voxels and structure, the same hits in at most as many
+        // steps; the shared form drops them (its grids stand in many places).
+        let (skipped, far_skipped) = (packed.clone().with_skips(), far.clone().with_skips());
+        skipped.validate().unwrap();
+        far_skipped.validate().unwrap();
+        prop_assert_eq!(skipped.to_dag(PackOptions::default()).unwrap(), dag.clone(), "skips reach the shared form");
+        let (mut steps, mut skipped_steps, mut differ) = (0u64, 0u64, 0usize);
         let n = f64::from(dense.side());
         let mut rng = Rng(seed ^ 0x5eed);
         let (mut ties, mut generic) = (0, 0);
@@ -359,6 +366,25 @@ proptest! {
                 .map_err(|e| TestCaseError::fail(format!("ray {i} {ray:?} {span:?}: {e}")))?;
             ties += usize::from(verdict == Agreement::Tie && is_generic);
             prop_assert_eq!(far.trace(&ray, span), h, "far pointers change the walk");
+            // A skip leaves a box, not a cell: where the ray crosses an edge or corner inside the
+            // box, it moves on from where it is rather than from the cell it left, so a tie (a
+            // voxel touched at a corner, say) may go the other way. The DDA judges both walks.
+            for (oct, what) in [(&skipped, "skips"), (&far_skipped, "skips with far pointers")] {
+                let s = oct.trace(&ray, span);
+                compare(&ray, span, &dense, r, s)
+                    .map_err(|e| TestCaseError::fail(format!("{what}, ray {i} {ray:?} {span:?}: {e}")))?;
+                let unstepped = |h: Option<Hit>| h.map(|h| Hit { steps: 0, ..h });
+                if unstepped(s) == unstepped(h) {
+                    prop_assert!(oct.trace_steps(&ray, span) <= packed.trace_steps(&ray, span), "{} add steps", what);
+                } else {
+                    // Both right by the DDA (an edge entered through the other face, a `t` within
+                    // its precision, a tie): rare on generic rays, counted below.
+                    differ += usize::from(is_generic);
+                }
+                prop_assert_eq!(oct.occluded(&ray, span), s.is_some());
+            }
+            steps += u64::from(packed.trace_steps(&ray, span));
+            skipped_steps += u64::from(skipped.trace_steps(&ray, span));
             prop_assert_eq!(dag.trace(&ray, span), h, "the shared form changes the walk");
             prop_assert_eq!(mono_dag.trace(&ray, span), mono.trace(&ray, span), "the shared form changes the walk");
             prop_assert_eq!(mono_dag.occluded(&ray, span), mono.trace(&ray, span).is_some());
@@ -368,7 +394,14 @@ proptest! {
                 .map_err(|e| TestCaseError::fail(format!("float walk, ray {i} {ray:?} {span:?}: {e}")))?;
         }
         prop_assert!(ties * 100 <= generic.max(100), "{} of {} generic rays were ties", ties, generic);
+        prop_assert!(differ * 100 <= 2 * generic.max(100), "skips changed {} of {} generic rays' hits", differ, generic);
+        // Skips must shorten walks: over 250 rays through a scene of much empty space (one voxel,
+        // a few boxes; dense noise may leave no empty cell a voxel's width from every voxel).
+        if depth >= 4 && (kind == 0 || kind == 3) {
+            prop_assert!(skipped_steps < steps, "skips saved no step: {} against {}", skipped_steps, steps);
+        }
         batch_matches_single_rays(&packed, &far, n, seed)?;
+        batch_matches_single_rays(&skipped, &far_skipped, n, seed)?;
         batch_matches_single_rays(&dag, &mono_dag, n, seed)?;
     }
 
@@ -440,30 +473,35 @@ fn no_ray_slips_between_adjacent_voxels() {
             tree.insert(20, y, z, Voxel::rgb(200, 10, 10)).unwrap();
         }
     }
-    let packed = PackedOctree::from_octree(&tree).unwrap();
-    let mut rng = Rng(42);
-    for i in 0..20_000 {
-        // Aim at a seam line or a corner of the wall's front face x = 20.
-        let seam_y = rng.below(n - 1) as f32 + 1.0;
-        let seam_z = rng.below(n - 1) as f32 + 1.0;
-        let target = match i % 3 {
-            0 => Vec3::new(20.0, seam_y, rng.f64() as f32 * n as f32),
-            1 => Vec3::new(20.0, rng.f64() as f32 * n as f32, seam_z),
-            _ => Vec3::new(20.0, seam_y, seam_z),
-        };
-        let dir = Vec3::new(1.0, (rng.f64() as f32 - 0.5) * 4.0, (rng.f64() as f32 - 0.5) * 4.0);
-        let origin = target - dir * (1.0 + rng.f64() as f32 * 15.0);
-        let ray = Ray::new(origin, dir);
-        let hit = packed.trace(&ray, Span::default());
-        if hit.is_none() {
-            // Only a ray that reaches the wall's plane outside the cube may miss.
-            let inside = (0.0..n as f32).contains(&target.y) && (0.0..n as f32).contains(&target.z);
-            let ahead = origin.y >= 0.0 && origin.y < n as f32 && origin.z >= 0.0 && origin.z < n as f32;
-            assert!(!(inside && ahead), "ray {i} slipped through the wall: {ray:?}");
-            continue;
+    let plain = PackedOctree::from_octree(&tree).unwrap();
+    // With skips too: rays arrive from boxes of empty space, not cell by cell.
+    let skipped = plain.clone().with_skips();
+    assert_ne!(skipped.cells(), plain.cells());
+    for packed in [&plain, &skipped] {
+        let mut rng = Rng(42);
+        for i in 0..20_000 {
+            // Aim at a seam line or a corner of the wall's front face x = 20.
+            let seam_y = rng.below(n - 1) as f32 + 1.0;
+            let seam_z = rng.below(n - 1) as f32 + 1.0;
+            let target = match i % 3 {
+                0 => Vec3::new(20.0, seam_y, rng.f64() as f32 * n as f32),
+                1 => Vec3::new(20.0, rng.f64() as f32 * n as f32, seam_z),
+                _ => Vec3::new(20.0, seam_y, seam_z),
+            };
+            let dir = Vec3::new(1.0, (rng.f64() as f32 - 0.5) * 4.0, (rng.f64() as f32 - 0.5) * 4.0);
+            let origin = target - dir * (1.0 + rng.f64() as f32 * 15.0);
+            let ray = Ray::new(origin, dir);
+            let hit = packed.trace(&ray, Span::default());
+            if hit.is_none() {
+                // Only a ray that reaches the wall's plane outside the cube may miss.
+                let inside = (0.0..n as f32).contains(&target.y) && (0.0..n as f32).contains(&target.z);
+                let ahead = origin.y >= 0.0 && origin.y < n as f32 && origin.z >= 0.0 && origin.z < n as f32;
+                assert!(!(inside && ahead), "ray {i} slipped through the wall: {ray:?}");
+                continue;
+            }
+            let hit = hit.unwrap();
+            assert_eq!(hit.coord.x, 20, "ray {i} hit {hit:?}");
         }
-        let hit = hit.unwrap();
-        assert_eq!(hit.coord.x, 20, "ray {i} hit {hit:?}");
     }
 }
 

@@ -228,3 +228,41 @@ fn lying_cells_never_crash_a_walk_and_fail_the_check() {
     assert!(refused * 10 >= trials * 9, "most lies are structural: {refused} of {trials} refused");
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// Skip codes that lie (any bits in empty cells' payloads, in a file whose structure is sound):
+/// the check accepts them (no code can make a walk loop or read outside the cells, only skip
+/// voxels), every walk ends, every kernel reads them as the scalar walk does, and a file holding
+/// the true codes (`with_skips`) traces the voxels as one without.
+#[test]
+fn skip_codes_of_any_value_are_safe_to_walk() {
+    let d = scratch("skips");
+    let tree = scene();
+    let cells = tree.cells().to_vec();
+    let mut rng = Rng(0x5c1b);
+    let ray_set = rays(&mut rng, 400);
+    let plain = walk_everything(&tree, &ray_set, &mut Rng(3), true);
+    // The true codes, written to a file and opened on trust: the same voxels hit.
+    let skipped = tree.clone().with_skips();
+    assert_ne!(skipped.cells(), tree.cells(), "the scene has empty space to skip");
+    let path = d.join("skipped.svo");
+    file::write(&path, &skipped, &meta()).unwrap();
+    let opened = file::open_deferred(&path).unwrap();
+    opened.check().unwrap();
+    let true_codes = walk_everything(&opened.octree, &ray_set, &mut Rng(3), true);
+    let differ = plain.iter().zip(&true_codes).filter(|(a, b)| a != b).count();
+    assert!(differ <= 4, "true skips changed {differ} of {} hits", ray_set.len());
+    for trial in 0..8u64 {
+        let mut lying = cells.clone();
+        let mut rng = Rng(trial + 11);
+        // The empty octant cells (those the true codes changed: a far block's slots are not
+        // cells, and may look empty), half of them given random codes.
+        for (c, &s) in lying.iter_mut().zip(skipped.cells()) {
+            if s != *c && rng.below(2) == 0 {
+                *c = rng.next() as u32 & PAYLOAD_MASK;
+            }
+        }
+        let lies = PackedOctree::from_cells(DEPTH, lying).expect("skip codes of any value pass the check");
+        walk_everything(&lies, &ray_set, &mut rng, true);
+    }
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -9,3 +9,4 @@ const TYPE_FAR: u32 = 2u;
 const TYPE_VOXEL_BASE: u32 = 3u;
 const MAX_NEAR_OFFSET: u32 = 16777215u;
 const MAX_DEPTH: u32 = 20u;
+const SKIP_BITS: u32 = 3u;

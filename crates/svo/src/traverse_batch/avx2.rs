@@ -332,6 +332,8 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
     let pos: [[__m256i; 3]; PACKETS] = from_fn(|k| from_fn(|a| ld(&s[k].pos[a])));
     let origin: [[__m256i; 3]; PACKETS] = from_fn(|k| from_fn(|a| ld(&s[k].origin[a])));
     let mirror: [__m256i; PACKETS] = from_fn(|k| ld(&s[k].mirror));
+    // Fixed-point units per voxel are `1 << fx_shift`.
+    let fx_shift = 31 - leaf;
     // Indices clamped into the buffer (which `trace_batch` keeps under 2^31 cells), so that
     // idle lanes and damaged buffers cannot read outside it.
     let last = splat((cells.len() - 1) as u32);
@@ -413,7 +415,15 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
         let s = &mut s[k];
         let is_voxel = _mm256_cmpgt_epi32(_mm256_srli_epi32::<{ TYPE_SHIFT as i32 }>(cell[k]), splat(TYPE_FAR));
         let mask = _mm256_srlv_epi32(splat(u32::MAX), _mm256_add_epi32(level, one));
-        let hi = [_mm256_or_si256(pos[0], mask), _mm256_or_si256(pos[1], mask), _mm256_or_si256(pos[2], mask)];
+        // An empty cell's skip code stretches it into a box with no voxel (`format::skip_code`):
+        // `(1 << code) >> 1` voxels, shifted into fixed point (bits past 32 dropped, as the
+        // scalar walk drops them), added to the far faces with saturation.
+        let is_empty = _mm256_cmpeq_epi32(_mm256_srli_epi32::<{ TYPE_SHIFT as i32 }>(cell[k]), _mm256_setzero_si256());
+        let code_at = _mm256_add_epi32(_mm256_slli_epi32::<1>(mirror[k]), mirror[k]);
+        let code = _mm256_and_si256(_mm256_and_si256(_mm256_srlv_epi32(cell[k], code_at), splat(7)), is_empty);
+        let stretch = _mm256_sllv_epi32(_mm256_srli_epi32::<1>(_mm256_sllv_epi32(one, code)), splat(fx_shift));
+        let far_face = |p: __m256i| saturating_add(_mm256_or_si256(p, mask), stretch);
+        let hi = [far_face(pos[0]), far_face(pos[1]), far_face(pos[2])];
         let inv = [ldf(&s.inv[0]), ldf(&s.inv[1]), ldf(&s.inv[2])];
         let exit_t = |a: usize| {
             let d = u32_to_f32(_mm256_sub_epi32(hi[a], origin[a]));

@@ -354,6 +354,8 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
     let pos: [[__m512i; 3]; PACKETS] = from_fn(|k| from_fn(|a| ld(&s[k].pos[a])));
     let origin: [[__m512i; 3]; PACKETS] = from_fn(|k| from_fn(|a| ld(&s[k].origin[a])));
     let mirror: [__m512i; PACKETS] = from_fn(|k| ld(&s[k].mirror));
+    // Fixed-point units per voxel are `1 << fx_shift`.
+    let fx_shift = 31 - leaf;
     let stack: [*mut i32; PACKETS] = from_fn(|k| s[k].stack.as_mut_ptr().cast::<i32>());
     let slot =
         |row: __m512i| _mm512_add_epi32(_mm512_slli_epi32::<4>(_mm512_min_epu32(row, splat(MAX_DEPTH))), lane_index());
@@ -424,7 +426,18 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
         let (pos, origin, level, grid, busy) = (pos[k], origin[k], level[k], grid[k], busy[k]);
         let is_voxel = _mm512_cmpgt_epu32_mask(_mm512_srli_epi32::<{ TYPE_SHIFT }>(cell[k]), splat(TYPE_FAR));
         let mask = _mm512_srlv_epi32(splat(u32::MAX), _mm512_add_epi32(level, one));
-        let hi = [_mm512_or_si512(pos[0], mask), _mm512_or_si512(pos[1], mask), _mm512_or_si512(pos[2], mask)];
+        // An empty cell's skip code stretches it into a box with no voxel (`format::skip_code`):
+        // `(1 << code) >> 1` voxels, shifted into fixed point (bits past 32 dropped, as the
+        // scalar walk drops them), added to the far faces with saturation.
+        let is_empty = _mm512_cmpeq_epi32_mask(_mm512_srli_epi32::<{ TYPE_SHIFT }>(cell[k]), _mm512_setzero_si512());
+        let code_at = _mm512_add_epi32(_mm512_slli_epi32::<1>(mirror[k]), mirror[k]);
+        let code = _mm512_maskz_and_epi32(is_empty, _mm512_srlv_epi32(cell[k], code_at), splat(7));
+        let stretch = _mm512_sllv_epi32(_mm512_srli_epi32::<1>(_mm512_sllv_epi32(one, code)), splat(fx_shift));
+        let far_face = |p: __m512i| {
+            let sum = _mm512_add_epi32(_mm512_or_si512(p, mask), stretch);
+            _mm512_mask_mov_epi32(sum, _mm512_cmplt_epu32_mask(sum, stretch), splat(u32::MAX))
+        };
+        let hi = [far_face(pos[0]), far_face(pos[1]), far_face(pos[2])];
         let inv = [ldf(&s.inv[0]), ldf(&s.inv[1]), ldf(&s.inv[2])];
         let exit_t = |a: usize| {
             let d = _mm512_cvtepu32_ps(_mm512_sub_epi32(hi[a], origin[a]));
