@@ -232,6 +232,16 @@ pub fn load_with(spec: &SceneSpec, budget: &Budget) -> Result<Scene, SceneError>
 /// Makes the scene a spec names, within `budget`, with what the user should be told about it:
 /// warnings met loading (a missing texture) and, for a mesh, what the voxelizer did.
 pub fn load_with_notes(spec: &SceneSpec, budget: &Budget) -> Result<(Scene, Vec<String>), SceneError> {
+    let (mut scene, notes) = make(spec, budget)?;
+    // A plain tree built here gets its empty cells' skip codes (`PackedOctree::with_skips`):
+    // the same hits in fewer steps. An octree file keeps what it holds (`svoray build` wrote
+    // them from a scene made here), the shared form holds none.
+    scene.octree = scene.octree.with_skips();
+    Ok((scene, notes))
+}
+
+/// The scene of `spec`, as its source makes it.
+fn make(spec: &SceneSpec, budget: &Budget) -> Result<(Scene, Vec<String>), SceneError> {
     let scene = match spec {
         // The generators hash-cons as they stream: the tree is never held.
         SceneSpec::InForm { scene, form: Form::Shared } if let SceneSpec::Perlin { size, seed } = **scene => {
@@ -241,7 +251,7 @@ pub fn load_with_notes(spec: &SceneSpec, budget: &Budget) -> Result<(Scene, Vec<
             procedural::terrain_in_form(size, seed, budget, Form::Shared)?
         }
         SceneSpec::InForm { scene, form } => {
-            let (built, mut notes) = load_with_notes(scene, budget)?;
+            let (built, mut notes) = make(scene, budget)?;
             // A conversion walks the whole tree: a file's cells are checked first, named if bad.
             if let Some(p) = scene.octree_file() {
                 crate::check_svo(p, &built)?;
