@@ -11,7 +11,9 @@
 //!   inside solid voxels leaves them), in 32-bit fixed point ([`traverse`]);
 //!   [`PackedOctree::trace_batch`], the same first hits for many rays, walked 16 (AVX-512) or 8
 //!   (AVX2) at a time in SIMD lanes; and
-//!   [`PackedOctree::trace_float`], the float-coordinate variant kept for comparison.
+//!   [`PackedOctree::trace_float`], the float-coordinate variant kept for comparison. Every walk
+//!   but the float one leaves a box of empty space at once where an empty cell's skip codes say
+//!   so ([`PackedOctree::with_skips`] writes them; `format::skip_code`).
 //! - [`dag`]: the shared-subtree form (a sparse voxel DAG): every distinct subtree stored once,
 //!   in the same cells, so the same traversal reads it; built by hash-consing
 //!   ([`DagBuilder`], [`PackedOctree::to_dag`]).

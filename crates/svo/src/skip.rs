@@ -218,6 +218,36 @@ impl PackedOctree {
     }
 }
 
+impl PackedOctree {
+    /// The empty octant cells of a plain octree and how many carry skip codes (`svoray info`
+    /// says whether an octree file was written with them); `None` for the shared form, which
+    /// carries none, or cells that fail the check.
+    pub fn skip_counts(&self) -> Option<(u64, u64)> {
+        if self.is_shared() || self.check().is_err() {
+            return None;
+        }
+        let (cells, depth) = (self.cells(), self.depth());
+        let (mut empty, mut coded) = (0u64, 0u64);
+        let mut stack = vec![(0u32, 0u32)];
+        while let Some((grid, level)) = stack.pop() {
+            for o in 0..8u32 {
+                let cell = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
+                match cell_type(cell) {
+                    TYPE_EMPTY => {
+                        empty += 1;
+                        coded += u64::from(cell != 0);
+                    }
+                    TYPE_BRANCH | TYPE_FAR if level + 1 < depth => {
+                        stack.push((child_of(cells, grid, o, cell), level + 1))
+                    }
+                    _ => {}
+                }
+            }
+        }
+        Some((empty, coded))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -304,6 +334,11 @@ mod tests {
             assert!(long * 10 >= total, "depth {depth}: only {long} of {total} codes skip 4 voxels or more");
             // Asked again, the same codes (they are rewritten, not added to).
             assert_eq!(skipped.clone().with_skips(), skipped);
+            let (empty, coded) = skipped.skip_counts().unwrap();
+            assert_eq!(empty, empty_cells(&skipped).len() as u64);
+            assert!(coded > 0 && coded <= empty);
+            assert_eq!(plain.skip_counts(), Some((empty, 0)));
+            assert_eq!(skipped.to_dag(Default::default()).unwrap().skip_counts(), None);
         }
     }
 }

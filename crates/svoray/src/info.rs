@@ -40,6 +40,16 @@ pub fn run(args: InfoArgs, budget: &svo_scene::Budget, mesh: &crate::cli::SceneA
     println!("far pointers    {} (in {far_blocks} far blocks)", s.far_pointers);
     println!("bytes           {} ({:.1} MiB)", s.bytes, s.bytes as f64 / (1024.0 * 1024.0));
     println!("bytes per voxel {:.3} ({:.3} bits)", s.bytes_per_voxel, s.bytes_per_voxel * 8.0);
+    match scene.octree.skip_counts() {
+        Some((empty, coded)) if coded > 0 => {
+            println!("skip codes      in {coded} of {empty} empty cells (walks leave boxes of empty space at once)")
+        }
+        Some((empty, _)) => println!(
+            "skip codes      none in {empty} empty cells{}",
+            if svo_file.is_some() { " (a file written before them: `svoray build` writes them again)" } else { "" }
+        ),
+        None => {}
+    }
     if scene.octree.is_shared() {
         let tree = scene.octree.tree_size()?;
         println!(
