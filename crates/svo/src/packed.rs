@@ -15,7 +15,7 @@ use crate::voxel::Voxel;
 #[derive(Clone, Debug)]
 pub struct PackedOctree {
     depth: u32,
-    pub(crate) cells: Cells,
+    cells: Cells,
     voxels: u64,
     far_pointers: u64,
     /// Far blocks, when known (the structure check counts them; for a built octree they are
@@ -125,6 +125,14 @@ impl PackedOctree {
             far_blocks: Default::default(),
             shared: false,
             checked: std::sync::OnceLock::from(Ok(())),
+        }
+    }
+
+    /// The cells to write in place, where they are held in memory (not mapped from a file).
+    pub(crate) fn owned_cells_mut(&mut self) -> Option<&mut [u32]> {
+        match &mut self.cells {
+            Cells::Owned(v) => Some(v),
+            Cells::Mapped { .. } => None,
         }
     }
 

@@ -20,7 +20,7 @@
 use crate::format::{
     CELLS_PER_GRID, SKIP_BITS, TYPE_BRANCH, TYPE_EMPTY, TYPE_FAR, cell_type, octant_cell, skip_voxels,
 };
-use crate::packed::{Cells, PackedOctree, child_of};
+use crate::packed::{PackedOctree, child_of};
 use rayon::prelude::*;
 
 /// The largest skip code.
@@ -187,7 +187,7 @@ impl PackedOctree {
             return self;
         }
         let depth = self.depth();
-        let Cells::Owned(cells) = &mut self.cells else { return self };
+        let Some(cells) = self.owned_cells_mut() else { return self };
         let read: &[u32] = cells;
         let occupancy = Occupancy::of(read, depth);
         // The top levels in turn, then the subtrees of one level's grids in parallel, each

@@ -3,7 +3,7 @@
 //! them from what it has, exactly where exactness matters.
 
 use super::lanes::{Chain, Found, Lanes, NO_AXIS, Queue, SINK_ROW, Starts};
-use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
+use crate::format::{MAX_DEPTH, PAYLOAD_MASK, SKIP_BITS, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::{PackedOctree, cell_at};
 use crate::ray::{Ray, Span};
 use std::arch::x86_64::*;
@@ -333,6 +333,8 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
     let origin: [[__m256i; 3]; PACKETS] = from_fn(|k| from_fn(|a| ld(&s[k].origin[a])));
     let mirror: [__m256i; PACKETS] = from_fn(|k| ld(&s[k].mirror));
     // Fixed-point units per voxel are `1 << fx_shift`.
+    const SKIP_CODE_MASK: u32 = (1 << SKIP_BITS) - 1;
+    const _: () = assert!(SKIP_BITS == 3, "the code's place is computed as mirror * 3");
     let fx_shift = 31 - leaf;
     // Indices clamped into the buffer (which `trace_batch` keeps under 2^31 cells), so that
     // idle lanes and damaged buffers cannot read outside it.
@@ -419,8 +421,10 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
         // `(1 << code) >> 1` voxels, shifted into fixed point (bits past 32 dropped, as the
         // scalar walk drops them), added to the far faces with saturation.
         let is_empty = _mm256_cmpeq_epi32(_mm256_srli_epi32::<{ TYPE_SHIFT as i32 }>(cell[k]), _mm256_setzero_si256());
+        // The code's place: `mirror * SKIP_BITS`, as a shift and an add (SKIP_BITS is 3).
         let code_at = _mm256_add_epi32(_mm256_slli_epi32::<1>(mirror[k]), mirror[k]);
-        let code = _mm256_and_si256(_mm256_and_si256(_mm256_srlv_epi32(cell[k], code_at), splat(7)), is_empty);
+        let code =
+            _mm256_and_si256(_mm256_and_si256(_mm256_srlv_epi32(cell[k], code_at), splat(SKIP_CODE_MASK)), is_empty);
         let stretch = _mm256_sllv_epi32(_mm256_srli_epi32::<1>(_mm256_sllv_epi32(one, code)), splat(fx_shift));
         let far_face = |p: __m256i| saturating_add(_mm256_or_si256(p, mask), stretch);
         let hi = [far_face(pos[0]), far_face(pos[1]), far_face(pos[2])];

@@ -4,7 +4,7 @@
 //! emulation replaced by the instruction it emulates.
 
 use super::lanes::{Chain, Found, Lanes, NO_AXIS, Queue, STACK_ROWS, Starts};
-use crate::format::{MAX_DEPTH, PAYLOAD_MASK, TYPE_FAR, TYPE_SHIFT};
+use crate::format::{MAX_DEPTH, PAYLOAD_MASK, SKIP_BITS, TYPE_FAR, TYPE_SHIFT};
 use crate::packed::PackedOctree;
 use crate::ray::{Ray, Span};
 use std::arch::x86_64::*;
@@ -355,6 +355,8 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
     let origin: [[__m512i; 3]; PACKETS] = from_fn(|k| from_fn(|a| ld(&s[k].origin[a])));
     let mirror: [__m512i; PACKETS] = from_fn(|k| ld(&s[k].mirror));
     // Fixed-point units per voxel are `1 << fx_shift`.
+    const SKIP_CODE_MASK: u32 = (1 << SKIP_BITS) - 1;
+    const _: () = assert!(SKIP_BITS == 3, "the code's place is computed as mirror * 3");
     let fx_shift = 31 - leaf;
     let stack: [*mut i32; PACKETS] = from_fn(|k| s[k].stack.as_mut_ptr().cast::<i32>());
     let slot =
@@ -430,8 +432,9 @@ fn step(cells: &[u32], leaf: u32, s: &mut [Lanes<LANES>; PACKETS]) -> [(u32, u32
         // `(1 << code) >> 1` voxels, shifted into fixed point (bits past 32 dropped, as the
         // scalar walk drops them), added to the far faces with saturation.
         let is_empty = _mm512_cmpeq_epi32_mask(_mm512_srli_epi32::<{ TYPE_SHIFT }>(cell[k]), _mm512_setzero_si512());
+        // The code's place: `mirror * SKIP_BITS`, as a shift and an add (SKIP_BITS is 3).
         let code_at = _mm512_add_epi32(_mm512_slli_epi32::<1>(mirror[k]), mirror[k]);
-        let code = _mm512_maskz_and_epi32(is_empty, _mm512_srlv_epi32(cell[k], code_at), splat(7));
+        let code = _mm512_maskz_and_epi32(is_empty, _mm512_srlv_epi32(cell[k], code_at), splat(SKIP_CODE_MASK));
         let stretch = _mm512_sllv_epi32(_mm512_srli_epi32::<1>(_mm512_sllv_epi32(one, code)), splat(fx_shift));
         let far_face = |p: __m512i| {
             let sum = _mm512_add_epi32(_mm512_or_si512(p, mask), stretch);
