@@ -18,10 +18,11 @@
 //! places) carries none: its builders write zeros, and [`PackedOctree::to_dag`] clears them.
 
 use crate::format::{
-    CELLS_PER_GRID, SKIP_BITS, TYPE_BRANCH, TYPE_EMPTY, TYPE_FAR, cell_type, octant_cell, skip_voxels,
+    CELLS_PER_GRID, SKIP_BITS, TYPE_BRANCH, TYPE_EMPTY, TYPE_FAR, cell_payload, cell_type, octant_cell, skip_voxels,
 };
 use crate::packed::{PackedOctree, child_of};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
 /// The largest skip code.
 const MAX_CODE: u32 = (1 << SKIP_BITS) - 1;
@@ -148,33 +149,39 @@ impl Occupancy {
 /// A grid to visit: its index, level and cube.
 type Visit = (u32, u32, Region);
 
-/// The octants of grid `at`: each empty one whose payload is not its codes yet goes into
-/// `changes` as (cell index, payload), each child grid into `children`.
-fn visit(
-    cells: &[u32],
-    depth: u32,
-    occupancy: &Occupancy,
-    at: Visit,
-    changes: &mut Vec<(u32, u32)>,
-    children: &mut Vec<Visit>,
-) {
+/// The octants of grid `at`: each empty one gets its codes, in place, each child grid goes into
+/// `children`. Parallel visits write only the empty cells of their own subtrees (the plain form
+/// is a tree), so no two touch one cell, and no list of changes as long as the tree is kept.
+fn visit(cells: &[AtomicU32], depth: u32, occupancy: &Occupancy, at: Visit, children: &mut Vec<Visit>) {
     let (grid, level, cube) = at;
+    let load = |i: usize| cells.get(i).map_or(0, |c| c.load(Relaxed));
     for o in 0..8u32 {
         let index = grid as usize * CELLS_PER_GRID + octant_cell(o);
-        let cell = cells[index];
+        let cell = load(index);
         match cell_type(cell) {
-            TYPE_EMPTY => {
-                let p = occupancy.payload(cube.octant(o), 1i64 << depth);
-                if p != cell {
-                    changes.push((index as u32, p));
-                }
-            }
+            TYPE_EMPTY => cells[index].store(occupancy.payload(cube.octant(o), 1i64 << depth), Relaxed),
             TYPE_BRANCH | TYPE_FAR if level + 1 < depth => {
-                children.push((child_of(cells, grid, o, cell), level + 1, cube.octant(o)))
+                // As `packed::child_of`: a far branch's child is in its far block's slot.
+                let target = grid.wrapping_add(cell_payload(cell));
+                let child = if cell_type(cell) == TYPE_FAR {
+                    load(target as usize * CELLS_PER_GRID + octant_cell(o))
+                } else {
+                    target
+                };
+                children.push((child, level + 1, cube.octant(o)))
             }
             _ => {}
         }
     }
+}
+
+/// `cells` as atomics, for the parallel visits' reads and writes in place.
+fn as_atomic(cells: &mut [u32]) -> &[AtomicU32] {
+    const _: () = assert!(align_of::<AtomicU32>() == align_of::<u32>() && size_of::<AtomicU32>() == size_of::<u32>());
+    // SAFETY: the two types have the same size and alignment (asserted above) and every bit
+    // pattern is valid for both; the exclusive borrow leaves the atomics the only access to the
+    // cells while they live.
+    unsafe { &*(cells as *mut [u32] as *const [AtomicU32]) }
 }
 
 impl PackedOctree {
@@ -188,32 +195,24 @@ impl PackedOctree {
         }
         let depth = self.depth();
         let Some(cells) = self.owned_cells_mut() else { return self };
-        let read: &[u32] = cells;
-        let occupancy = Occupancy::of(read, depth);
+        let occupancy = Occupancy::of(cells, depth);
+        let cells = as_atomic(cells);
         // The top levels in turn, then the subtrees of one level's grids in parallel, each
-        // depth first; the codes are written once every one is known.
-        let mut changes = Vec::new();
+        // depth first. (The table was made first: the codes change no cell's type.)
         let mut frontier = vec![(0u32, 0u32, Region::cube([0; 3], 1i64 << depth))];
         while frontier.len() < PARALLEL_ROOTS && !frontier.is_empty() {
             let mut next = Vec::new();
             for &at in &frontier {
-                visit(read, depth, &occupancy, at, &mut changes, &mut next);
+                visit(cells, depth, &occupancy, at, &mut next);
             }
             frontier = next;
         }
-        let below: Vec<Vec<(u32, u32)>> = frontier
-            .into_par_iter()
-            .map(|root| {
-                let (mut out, mut stack) = (Vec::new(), vec![root]);
-                while let Some(at) = stack.pop() {
-                    visit(read, depth, &occupancy, at, &mut out, &mut stack);
-                }
-                out
-            })
-            .collect();
-        for (index, p) in changes.into_iter().chain(below.into_iter().flatten()) {
-            cells[index as usize] = p;
-        }
+        frontier.into_par_iter().for_each(|root| {
+            let mut stack = vec![root];
+            while let Some(at) = stack.pop() {
+                visit(cells, depth, &occupancy, at, &mut stack);
+            }
+        });
         self
     }
 }
