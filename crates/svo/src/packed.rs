@@ -6,7 +6,7 @@
 use crate::error::SvoError;
 use crate::format::{
     CELLS_PER_GRID, Cell, MAX_DEPTH, Mip, TYPE_BRANCH, TYPE_EMPTY, TYPE_FAR, cell_payload, cell_type, decode,
-    decode_mip, is_voxel, octant_cell, octant_of,
+    decode_mip, decode_voxel, is_voxel, octant_cell, octant_of,
 };
 use crate::octree::check_depth;
 use crate::voxel::Voxel;
@@ -393,20 +393,17 @@ impl PackedOctree {
         if self.check().is_err() {
             return;
         }
-        let mut todo = vec![(0u32, 0u32, [0u32; 3])];
-        while let Some((grid, level, base)) = todo.pop() {
-            let half = 1u32 << (self.depth - 1 - level);
-            for o in 0..8u32 {
-                let index = grid as usize * CELLS_PER_GRID + octant_cell(o);
-                let c = self.cells[index];
-                let at = [base[0] + (o & 1) * half, base[1] + (o >> 1 & 1) * half, base[2] + (o >> 2 & 1) * half];
-                match decode(c) {
-                    Cell::Empty => {}
-                    Cell::Voxel(v) => f(index, at, v),
-                    Cell::Branch { .. } | Cell::Far { .. } => todo.push((self.child_grid(grid, o, c), level + 1, at)),
+        walk_octants(
+            self.depth,
+            ROOT,
+            |i| self.cells[i],
+            |o| {
+                if is_voxel(o.cell) {
+                    f(o.index, o.corner, decode_voxel(o.cell));
                 }
-            }
-        }
+                true
+            },
+        );
     }
 
     /// Re-checks every cell; a buffer that passes can be traced without out-of-range reads.
@@ -451,13 +448,56 @@ impl PackedOctree {
 /// The child grid of octant `octant` of `grid`, whose cell is `cell` (a branch or far branch).
 #[inline]
 pub(crate) fn child_of(cells: &[u32], grid: u32, octant: u32, cell: u32) -> u32 {
-    // Wrapping: cells taken on trust may point anywhere; what is read there is bounded by
-    // `cell_at`.
+    // What is read is bounded by `cell_at`.
+    child_read(|i| cell_at(cells, i), grid, octant, cell)
+}
+
+/// [`child_of`] with the cells read by `read` (a far branch reads its far block's slot).
+#[inline(always)]
+fn child_read(read: impl Fn(usize) -> u32, grid: u32, octant: u32, cell: u32) -> u32 {
+    // Wrapping: cells taken on trust may point anywhere.
     let target = grid.wrapping_add(cell_payload(cell));
-    if cell_type(cell) == TYPE_FAR {
-        cell_at(cells, target as usize * CELLS_PER_GRID + octant_cell(octant))
-    } else {
-        target
+    if cell_type(cell) == TYPE_FAR { read(target as usize * CELLS_PER_GRID + octant_cell(octant)) } else { target }
+}
+
+/// A grid a walk down the tree reaches: its index, its level and the corner of its cube (voxels).
+pub(crate) type GridAt = (u32, u32, [u32; 3]);
+
+/// The root grid as a walk down the tree starts from it.
+pub(crate) const ROOT: GridAt = (0, 0, [0; 3]);
+
+/// An octant cell as [`walk_octants`] shows it.
+pub(crate) struct Octant {
+    /// Its index in the cells.
+    pub index: usize,
+    pub cell: u32,
+    /// The level of its grid: the cell's cube has side `2^(depth - 1 - level)`.
+    pub level: u32,
+    /// The corner of the cell's cube, in voxels.
+    pub corner: [u32; 3],
+    /// For a branch above the leaf level, its child grid.
+    pub child: Option<GridAt>,
+}
+
+/// Every octant cell of every grid reached from `from`, depth first, cells read by `read`: `f`
+/// sees each and answers, for a branch, whether to walk below it. No walk goes below the leaf
+/// level. (On cells taken on trust the walk may be endless: check them first.)
+pub(crate) fn walk_octants(depth: u32, from: GridAt, read: impl Fn(usize) -> u32, mut f: impl FnMut(&Octant) -> bool) {
+    let mut todo = vec![from];
+    while let Some((grid, level, base)) = todo.pop() {
+        let half = 1u32 << (depth - 1 - level);
+        for o in 0..8u32 {
+            let index = grid as usize * CELLS_PER_GRID + octant_cell(o);
+            let cell = read(index);
+            let corner = [0, 1, 2].map(|a| base[a] + (o >> a & 1) * half);
+            let branch = matches!(cell_type(cell), TYPE_BRANCH | TYPE_FAR) && level + 1 < depth;
+            let child = branch.then(|| (child_read(&read, grid, o, cell), level + 1, corner));
+            if f(&Octant { index, cell, level, corner, child })
+                && let Some(child) = child
+            {
+                todo.push(child);
+            }
+        }
     }
 }
 

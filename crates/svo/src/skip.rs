@@ -17,10 +17,8 @@
 //! cell's place in the whole tree, so the shared-subtree form (where one grid stands in many
 //! places) carries none: its builders write zeros, and [`PackedOctree::to_dag`] clears them.
 
-use crate::format::{
-    CELLS_PER_GRID, SKIP_BITS, TYPE_BRANCH, TYPE_EMPTY, TYPE_FAR, cell_payload, cell_type, octant_cell, skip_voxels,
-};
-use crate::packed::{PackedOctree, child_of};
+use crate::format::{SKIP_BITS, TYPE_EMPTY, cell_type, skip_voxels};
+use crate::packed::{Octant, PackedOctree, ROOT, walk_octants};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
@@ -38,14 +36,10 @@ struct Region {
 }
 
 impl Region {
-    fn cube(corner: [i64; 3], side: i64) -> Region {
-        Region { lo: corner, hi: corner.map(|c| c + side) }
-    }
-
-    /// Octant `o` of this cube.
-    fn octant(&self, o: u32) -> Region {
-        let half = (self.hi[0] - self.lo[0]) / 2;
-        Region::cube([0, 1, 2].map(|a| self.lo[a] + half * i64::from(o >> a & 1)), half)
+    /// The cube of the octant cell `o` of an octree of `depth`.
+    fn of(o: &Octant, depth: u32) -> Region {
+        let (lo, side) = (o.corner.map(i64::from), 1i64 << (depth - 1 - o.level));
+        Region { lo, hi: lo.map(|c| c + side) }
     }
 
     /// This cell stretched `by` voxels past its far faces in direction octant `m` (bit `a` set:
@@ -83,18 +77,22 @@ impl Occupancy {
         let m = (1usize << level) + 1;
         let mut sums = vec![0u32; m * m * m];
         // Mark the non-empty cells of `level`, then sum along each axis in turn.
-        let mut stack = vec![(0u32, 0u32, [0usize; 3])];
-        while let Some((grid, l, at)) = stack.pop() {
-            for o in 0..8u32 {
-                let cell = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
-                let c = [0, 1, 2].map(|a| at[a] * 2 + (o >> a & 1) as usize);
-                match cell_type(cell) {
-                    TYPE_EMPTY => {}
-                    TYPE_BRANCH | TYPE_FAR if l + 1 < level => stack.push((child_of(cells, grid, o, cell), l + 1, c)),
-                    _ => sums[((c[2] + 1) * m + c[1] + 1) * m + c[0] + 1] = 1,
+        let shift = depth - level;
+        walk_octants(
+            depth,
+            ROOT,
+            |i| cells[i],
+            |o| {
+                if o.level + 1 < level {
+                    return true;
                 }
-            }
-        }
+                if cell_type(o.cell) != TYPE_EMPTY {
+                    let c = o.corner.map(|v| (v >> shift) as usize + 1);
+                    sums[(c[2] * m + c[1]) * m + c[0]] = 1;
+                }
+                false
+            },
+        );
         for stride in [1, m, m * m] {
             for i in 0..sums.len() {
                 if i / stride % m > 0 {
@@ -102,7 +100,7 @@ impl Occupancy {
                 }
             }
         }
-        Occupancy { shift: depth - level, m, sums }
+        Occupancy { shift, m, sums }
     }
 
     /// Whether `region` (inside the cube) may hold a voxel: a cell of the grid it touches does.
@@ -146,32 +144,12 @@ impl Occupancy {
     }
 }
 
-/// A grid to visit: its index, level and cube.
-type Visit = (u32, u32, Region);
-
-/// The octants of grid `at`: each empty one gets its codes, in place, each child grid goes into
-/// `children`. Parallel visits write only the empty cells of their own subtrees (the plain form
-/// is a tree), so no two touch one cell, and no list of changes as long as the tree is kept.
-fn visit(cells: &[AtomicU32], depth: u32, occupancy: &Occupancy, at: Visit, children: &mut Vec<Visit>) {
-    let (grid, level, cube) = at;
-    let load = |i: usize| cells.get(i).map_or(0, |c| c.load(Relaxed));
-    for o in 0..8u32 {
-        let index = grid as usize * CELLS_PER_GRID + octant_cell(o);
-        let cell = load(index);
-        match cell_type(cell) {
-            TYPE_EMPTY => cells[index].store(occupancy.payload(cube.octant(o), 1i64 << depth), Relaxed),
-            TYPE_BRANCH | TYPE_FAR if level + 1 < depth => {
-                // As `packed::child_of`: a far branch's child is in its far block's slot.
-                let target = grid.wrapping_add(cell_payload(cell));
-                let child = if cell_type(cell) == TYPE_FAR {
-                    load(target as usize * CELLS_PER_GRID + octant_cell(o))
-                } else {
-                    target
-                };
-                children.push((child, level + 1, cube.octant(o)))
-            }
-            _ => {}
-        }
+/// Gives the empty octant cell `o` its codes, in place. Parallel walks write only the empty
+/// cells of their own subtrees (the plain form is a tree), so no two touch one cell, and no list
+/// of changes as long as the tree is kept.
+fn write_codes(cells: &[AtomicU32], depth: u32, occupancy: &Occupancy, o: &Octant) {
+    if cell_type(o.cell) == TYPE_EMPTY {
+        cells[o.index].store(occupancy.payload(Region::of(o, depth), 1i64 << depth), Relaxed);
     }
 }
 
@@ -197,21 +175,26 @@ impl PackedOctree {
         let Some(cells) = self.owned_cells_mut() else { return self };
         let occupancy = Occupancy::of(cells, depth);
         let cells = as_atomic(cells);
-        // The top levels in turn, then the subtrees of one level's grids in parallel, each
-        // depth first. (The table was made first: the codes change no cell's type.)
-        let mut frontier = vec![(0u32, 0u32, Region::cube([0; 3], 1i64 << depth))];
+        let read = |i: usize| cells.get(i).map_or(0, |c| c.load(Relaxed));
+        // The top levels grid by grid, until there are enough subtrees to share out; then those
+        // in parallel, each depth first. (The table was made first: the codes change no type.)
+        let mut frontier = vec![ROOT];
         while frontier.len() < PARALLEL_ROOTS && !frontier.is_empty() {
             let mut next = Vec::new();
-            for &at in &frontier {
-                visit(cells, depth, &occupancy, at, &mut next);
+            for &grid in &frontier {
+                walk_octants(depth, grid, read, |o| {
+                    write_codes(cells, depth, &occupancy, o);
+                    next.extend(o.child);
+                    false
+                });
             }
             frontier = next;
         }
-        frontier.into_par_iter().for_each(|root| {
-            let mut stack = vec![root];
-            while let Some(at) = stack.pop() {
-                visit(cells, depth, &occupancy, at, &mut stack);
-            }
+        frontier.into_par_iter().for_each(|grid| {
+            walk_octants(depth, grid, read, |o| {
+                write_codes(cells, depth, &occupancy, o);
+                true
+            })
         });
         self
     }
@@ -225,24 +208,19 @@ impl PackedOctree {
         if self.is_shared() || self.check().is_err() {
             return None;
         }
-        let (cells, depth) = (self.cells(), self.depth());
         let (mut empty, mut coded) = (0u64, 0u64);
-        let mut stack = vec![(0u32, 0u32)];
-        while let Some((grid, level)) = stack.pop() {
-            for o in 0..8u32 {
-                let cell = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
-                match cell_type(cell) {
-                    TYPE_EMPTY => {
-                        empty += 1;
-                        coded += u64::from(cell != 0);
-                    }
-                    TYPE_BRANCH | TYPE_FAR if level + 1 < depth => {
-                        stack.push((child_of(cells, grid, o, cell), level + 1))
-                    }
-                    _ => {}
+        walk_octants(
+            self.depth(),
+            ROOT,
+            |i| self.cell(i),
+            |o| {
+                if cell_type(o.cell) == TYPE_EMPTY {
+                    empty += 1;
+                    coded += u64::from(o.cell != 0);
                 }
-            }
-        }
+                true
+            },
+        );
         Some((empty, coded))
     }
 }
@@ -263,20 +241,18 @@ mod tests {
 
     /// Every empty cell of `oct` and its cube, depth first.
     fn empty_cells(oct: &PackedOctree) -> Vec<(u32, Region)> {
-        let (cells, depth) = (oct.cells(), oct.depth());
-        let (mut out, mut stack) = (Vec::new(), vec![(0u32, 0u32, Region::cube([0; 3], 1i64 << depth))]);
-        while let Some((grid, level, cube)) = stack.pop() {
-            for o in 0..8u32 {
-                let cell = cells[grid as usize * CELLS_PER_GRID + octant_cell(o)];
-                match cell_type(cell) {
-                    TYPE_EMPTY => out.push((cell, cube.octant(o))),
-                    TYPE_BRANCH | TYPE_FAR if level + 1 < depth => {
-                        stack.push((child_of(cells, grid, o, cell), level + 1, cube.octant(o)))
-                    }
-                    _ => {}
+        let mut out = Vec::new();
+        walk_octants(
+            oct.depth(),
+            ROOT,
+            |i| oct.cells()[i],
+            |o| {
+                if cell_type(o.cell) == TYPE_EMPTY {
+                    out.push((o.cell, Region::of(o, oct.depth())));
                 }
-            }
-        }
+                true
+            },
+        );
         out
     }
 
