@@ -40,6 +40,8 @@ mod ray;
 #[cfg(any(test, feature = "reference"))]
 pub mod reference;
 mod skip;
+#[cfg(test)]
+mod test_rng;
 pub mod traverse;
 mod traverse_batch;
 mod traverse_float;

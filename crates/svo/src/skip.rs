@@ -231,6 +231,7 @@ mod tests {
     use crate::Voxel;
     use crate::format::skip_code;
     use crate::reference::DenseGrid;
+    use crate::test_rng::Rng;
 
     /// Whether the dense grid has a voxel in `r`.
     fn dense_holds(dense: &DenseGrid, r: &Region) -> bool {
@@ -261,19 +262,13 @@ mod tests {
     /// and the coarse table still finds long skips in open space.
     #[test]
     fn codes_are_true_and_as_long_as_they_can_be() {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
         for (depth, count) in [(3, 6), (5, 40), (6, 300), (8, 200)] {
             let side = 1u32 << depth;
             let mut voxels: Vec<([u32; 3], Voxel)> = Vec::new();
             // A few clusters, so that some cells have long empty boxes and some short ones.
             for _ in 0..count {
-                let p = [0; 3].map(|_| (next() % u64::from(side)) as u32);
+                let p = [0; 3].map(|_| (rng.next() % u64::from(side)) as u32);
                 voxels.push((p, Voxel::rgb(200, 100, 50)));
             }
             voxels.sort_by_key(|(p, _)| *p);

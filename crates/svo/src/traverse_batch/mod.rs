@@ -309,24 +309,9 @@ fn set_up_stretch(rays: &[Ray], span: Span, depth: u32, out: &mut Stretch) {
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::Kernel;
+    use crate::test_rng::Rng;
     use crate::{Hit, Octree, PackOptions, PackedOctree, Ray, Span, Voxel};
     use glam::Vec3;
-
-    /// A xorshift generator for the tests of this module and its kernels.
-    pub(super) struct Rng(pub u64);
-
-    impl Rng {
-        pub(super) fn next(&mut self) -> u64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            self.0
-        }
-        /// Uniform in `[0, 1)`.
-        pub(super) fn unit(&mut self) -> f32 {
-            (self.next() >> 40) as f32 / (1u64 << 24) as f32
-        }
-    }
 
     /// Rays of the kinds that reach every branch of the setup and the walk: from outside and
     /// inside, axis-parallel (zero components), along boundary planes, tiny and huge.

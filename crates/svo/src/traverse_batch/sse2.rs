@@ -147,7 +147,7 @@ mod tests {
     /// everywhere (inside, outside, on faces, along axes, degenerate) and spans of every kind.
     #[test]
     fn four_at_once_match_the_scalar_setup() {
-        let mut rng = super::super::tests::Rng(0x2545_f491_4f6c_dd1d);
+        let mut rng = crate::test_rng::Rng(0x2545_f491_4f6c_dd1d);
         let special = [0.0, -0.0, 1.0, -1.0, 8.0, 16.0, 1e-30, -1e-30, 1e30, f32::INFINITY, f32::NAN, 1e-40];
         let mut value = |scale: f32| {
             let r = rng.next();
