@@ -369,13 +369,19 @@ proptest! {
             // A skip leaves a box, not a cell: where the ray crosses an edge or corner inside the
             // box, it moves on from where it is rather than from the cell it left, so a tie (a
             // voxel touched at a corner, say) may go the other way. The DDA judges both walks.
-            for (oct, what) in [(&skipped, "skips"), (&far_skipped, "skips with far pointers")] {
+            let plain_steps = packed.trace_steps(&ray, span);
+            steps += u64::from(plain_steps);
+            for (oct, what, counted) in [(&skipped, "skips", true), (&far_skipped, "skips with far pointers", false)] {
                 let s = oct.trace(&ray, span);
                 compare(&ray, span, &dense, r, s)
                     .map_err(|e| TestCaseError::fail(format!("{what}, ray {i} {ray:?} {span:?}: {e}")))?;
+                let oct_steps = oct.trace_steps(&ray, span);
+                if counted {
+                    skipped_steps += u64::from(oct_steps);
+                }
                 let unstepped = |h: Option<Hit>| h.map(|h| Hit { steps: 0, ..h });
                 if unstepped(s) == unstepped(h) {
-                    prop_assert!(oct.trace_steps(&ray, span) <= packed.trace_steps(&ray, span), "{} add steps", what);
+                    prop_assert!(oct_steps <= plain_steps, "{} add steps", what);
                 } else {
                     // Both right by the DDA (an edge entered through the other face, a `t` within
                     // its precision, a tie): rare on generic rays, counted below.
@@ -383,8 +389,6 @@ proptest! {
                 }
                 prop_assert_eq!(oct.occluded(&ray, span), s.is_some());
             }
-            steps += u64::from(packed.trace_steps(&ray, span));
-            skipped_steps += u64::from(skipped.trace_steps(&ray, span));
             prop_assert_eq!(dag.trace(&ray, span), h, "the shared form changes the walk");
             prop_assert_eq!(mono_dag.trace(&ray, span), mono.trace(&ray, span), "the shared form changes the walk");
             prop_assert_eq!(mono_dag.occluded(&ray, span), mono.trace(&ray, span).is_some());
