@@ -2,9 +2,17 @@
 
 use glam::Vec3;
 
-/// sRGB byte to linear.
+/// sRGB byte to linear: a table of [`srgb_decode`] (every shaded hit decodes its voxel's colour,
+/// and three `powf` a hit were a tenth of an anti-aliased `shaded` frame).
 #[inline]
 pub fn srgb_to_linear(c: u8) -> f32 {
+    static TABLE: std::sync::LazyLock<[f32; 256]> =
+        std::sync::LazyLock::new(|| std::array::from_fn(|c| srgb_decode(c as u8)));
+    TABLE[c as usize]
+}
+
+/// sRGB byte to linear, computed (the GPU's formula).
+pub fn srgb_decode(c: u8) -> f32 {
     use crate::contract::{SRGB_GAMMA, SRGB_KNEE, SRGB_OFFSET, SRGB_SLOPE};
     let c = c as f32 / 255.0;
     if c <= SRGB_KNEE { c / SRGB_SLOPE } else { ((c + SRGB_OFFSET) / (1.0 + SRGB_OFFSET)).powf(SRGB_GAMMA) }
@@ -62,6 +70,7 @@ mod tests {
     fn srgb_round_trip() {
         for i in 0..=255u8 {
             assert_eq!(linear_to_srgb(srgb_to_linear(i)), i);
+            assert_eq!(srgb_to_linear(i).to_bits(), srgb_decode(i).to_bits(), "the table is the formula");
         }
     }
 
