@@ -43,8 +43,9 @@ pub struct FrameConstants {
     pub cone_filter: u32,
     /// Sky at the zenith.
     pub zenith: [f32; 3],
-    /// Unused.
-    pub pad1: u32,
+    /// Rays per edge pixel of the single-hit modes' adaptive anti-aliasing
+    /// ([`crate::RenderOptions::aa`]; 0 or 1: off).
+    pub aa: u32,
     /// Sky at the horizon.
     pub horizon: [f32; 3],
     /// Unused.
@@ -101,7 +102,7 @@ pub const FRAME_FIELDS: [(&str, &str, usize); 16] = [
     ("sun", "vec3<f32>", offset_of!(FrameConstants, sun)),
     ("cone_filter", "u32", offset_of!(FrameConstants, cone_filter)),
     ("zenith", "vec3<f32>", offset_of!(FrameConstants, zenith)),
-    ("pad1", "u32", offset_of!(FrameConstants, pad1)),
+    ("aa", "u32", offset_of!(FrameConstants, aa)),
     ("horizon", "vec3<f32>", offset_of!(FrameConstants, horizon)),
     ("pad2", "u32", offset_of!(FrameConstants, pad2)),
 ];
@@ -183,6 +184,20 @@ pub fn wgsl() -> String {
     ] {
         out += &format!("const {name}: f32 = {v:?};\n");
     }
+    // Adaptive anti-aliasing (crate::antialias): its edge test and where its rays go.
+    let [lr, lg, lb] = crate::antialias::LUMA_WEIGHTS;
+    out += &format!("const EDGE_LEVELS: u32 = {}u;\n", crate::antialias::EDGE_LEVELS);
+    out += &format!(
+        "fn edge_luma(rgb: vec3<u32>) -> u32 {{\n    return {lr}u * rgb.x + {lg}u * rgb.y + {lb}u * rgb.z;\n}}\n"
+    );
+    out += "fn aa_offset(n: u32, i: u32) -> vec2<f32> {\n    if n == 4u {\n        switch i % 4u {\n";
+    for (i, (u, v)) in crate::antialias::ROTATED.iter().enumerate() {
+        let case = if i == 3 { "default".to_string() } else { format!("case {i}u") };
+        out += &format!("            {case}: {{ return vec2<f32>({u:?}, {v:?}); }}\n");
+    }
+    out += "        }\n    }\n";
+    out += "    let k = max(u32(round(sqrt(f32(n)))), 1u);\n";
+    out += "    return vec2<f32>((f32(i % k) + 0.5) / f32(k), (f32(i / k % k) + 0.5) / f32(k));\n}\n";
     let [r, g, b] = LUMINANCE;
     out += &format!("fn luminance(c: vec3<f32>) -> f32 {{\n    return dot(c, vec3<f32>({r:?}, {g:?}, {b:?}));\n}}\n");
     out += &format!(

@@ -10,6 +10,7 @@
 //!   with [`MAX_PIXELS`], the limit every renderer checks.
 //! - [`Sky`] and [`SUN_COS`]: the sun and the sky; [`depth_range`] and [`steps_scale`], what the
 //!   `depth` and `steps` modes map to colours.
+//! - [`antialias`]: which pixels adaptive anti-aliasing traces again, and where their rays go.
 //! - [`color`]: sRGB encoding, luminance, the ACES tone curve and the Turbo ramp.
 //! - [`contract`]: the constants the WGSL shaders share with Rust, emitted as WGSL.
 //! - [`Frame`] and [`FrameStats`]: the 8-bit image that comes back, its linear values, and what
@@ -21,6 +22,7 @@
 //!
 //! Data flows one way: scene source (`svo-scene`) → octree (`svo`) → renderer → [`Frame`].
 
+pub mod antialias;
 mod backend;
 pub mod color;
 pub mod contract;

@@ -33,6 +33,11 @@ pub struct RenderOptions {
     pub gather_block: u32,
     /// The cone-traced modes: how a cone's samples read the pre-filtered radiance.
     pub cone_filter: ConeFilter,
+    /// Adaptive anti-aliasing in the modes that show light ([`crate::antialias`]): pixels at an
+    /// edge of the frame's one ray per pixel are traced again with this many rays spread over
+    /// the pixel and show their mean. 1 is off; otherwise a square up to
+    /// [`crate::antialias::MAX_AA`] ([`crate::antialias::valid`]). The CPU renderer builds it.
+    pub aa: u32,
 }
 
 /// How a cone's samples read a level of the pre-filtered radiance (docs/CONE_TRACING.md has
@@ -91,6 +96,7 @@ impl Default for RenderOptions {
             float_traversal: false,
             gather_block: DEFAULT_GATHER_BLOCK,
             cone_filter: ConeFilter::Nearest,
+            aa: 1,
         }
     }
 }
@@ -113,6 +119,15 @@ pub enum RenderError {
     /// The camera is degenerate.
     #[error(transparent)]
     Camera(#[from] CameraError),
+    /// [`RenderOptions::aa`] is no ray count anti-aliasing lays out
+    /// ([`crate::antialias::valid`]).
+    #[error("{aa} rays per pixel cannot be anti-aliased: 1 (off) or a square from 4 to {max}")]
+    BadAa {
+        /// The count asked for.
+        aa: u32,
+        /// The largest.
+        max: u32,
+    },
     /// The technique needs per-cell data that the shared-subtree form cannot hold (one cell
     /// stands for many places there).
     #[error(
@@ -134,6 +149,18 @@ pub enum RenderError {
         /// Its size.
         bytes: u64,
     },
+}
+
+impl RenderOptions {
+    /// Checks what a single-hit frame asks for: its size ([`check_size`]) and its
+    /// anti-aliasing.
+    pub fn check(&self) -> Result<(), RenderError> {
+        check_size(self.width, self.height)?;
+        if !crate::antialias::valid(self.aa) {
+            return Err(RenderError::BadAa { aa: self.aa, max: crate::antialias::MAX_AA });
+        }
+        Ok(())
+    }
 }
 
 /// Checks an image size.

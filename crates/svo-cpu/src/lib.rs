@@ -14,6 +14,7 @@
 //!   (à-trous built in, Open Image Denoise with the feature `oidn`).
 //! - [`Frame`]: the 8-bit sRGB image and what the frame cost (rays, hits, traversal steps).
 
+mod antialias;
 mod backend;
 mod beam;
 pub mod cone;
@@ -100,7 +101,7 @@ pub fn render_with(
     opts: &RenderOptions,
     radiance: Option<&cone::Radiance>,
 ) -> Result<Frame, RenderError> {
-    check_size(opts.width, opts.height)?;
+    opts.check()?;
     let basis = camera.basis(opts.width, opts.height)?;
     let mut ctx = shade::Context::new(scene, &basis, opts);
     let injected;
@@ -116,20 +117,25 @@ pub fn render_with(
     }
     let tiles_x = opts.width.div_ceil(TILE);
     let tiles_y = opts.height.div_ceil(TILE);
-    let tiles: Vec<(UVec3, Vec<u8>, Vec<f32>, FrameStats)> = (0..tiles_x * tiles_y)
+    // Anti-aliasing averages the first pass's radiance, so it keeps it.
+    let aa = opts.aa > 1 && svo_core::antialias::applies(opts.mode);
+    let keep_linear = opts.linear || aa;
+    type Tile = (UVec3, Vec<u8>, Vec<f32>, FrameStats, antialias::TileState);
+    let tiles: Vec<Tile> = (0..tiles_x * tiles_y)
         .into_par_iter()
         .map(|i| {
             let (x0, y0) = ((i % tiles_x) * TILE, (i / tiles_x) * TILE);
             let (x1, y1) = ((x0 + TILE).min(opts.width), (y0 + TILE).min(opts.height));
             let n = ((x1 - x0) * (y1 - y0) * 3) as usize;
             let mut rgb = vec![0u8; n];
-            let mut linear = vec![0f32; if opts.linear { n } else { 0 }];
+            let mut linear = vec![0f32; if keep_linear { n } else { 0 }];
             let mut stats = FrameStats::default();
             // One beam pre-pass per tile (8x8 beams measured slower: more pre-pass, little gain).
             let start = ctx.tile_start(x0, y0, x1, y1);
+            let mut state = antialias::TileState { rect: [x0, y0, x1, y1], start, gathered: Vec::new() };
             let mut put = |i: usize, (bytes, value): ([u8; 3], glam::Vec3)| {
                 rgb[i * 3..i * 3 + 3].copy_from_slice(&bytes);
-                if opts.linear {
+                if keep_linear {
                     linear[i * 3..i * 3 + 3].copy_from_slice(&value.to_array());
                 }
             };
@@ -184,6 +190,7 @@ pub fn render_with(
                         });
                         put(i, ctx.shade_cones(ray, hit.as_ref(), shared.as_ref(), &mut stats));
                     }
+                    state.gathered = gathered;
                 } else {
                     // Every pixel shaded as a miss, then the hits shaded over them as the batch
                     // finds them (no array of hits). Where a miss looks the same from every ray,
@@ -225,16 +232,26 @@ pub fn render_with(
                     }
                 }
             }
-            (UVec3::new(x0, y0, x1 - x0), rgb, linear, stats)
+            (UVec3::new(x0, y0, x1 - x0), rgb, linear, stats, state)
         })
         .collect();
     let mut frame = Frame::new(opts.width, opts.height);
-    if opts.linear {
+    if keep_linear {
         frame.linear = Some(vec![0.0; frame.rgb.len()]);
     }
-    for (at, rgb, linear, stats) in tiles {
+    let mut states = Vec::with_capacity(if aa { tiles.len() } else { 0 });
+    for (at, rgb, linear, stats, state) in tiles {
         frame.blit(at.x, at.y, at.z, &rgb, &linear);
         frame.stats.add(&stats);
+        if aa {
+            states.push(state);
+        }
+    }
+    if aa {
+        antialias::refine(&ctx, opts, &mut frame, states);
+        if !opts.linear {
+            frame.linear = None;
+        }
     }
     Ok(frame)
 }

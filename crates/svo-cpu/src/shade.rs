@@ -105,6 +105,22 @@ impl<'a> Context<'a> {
         self.basis.ray_through(self.screen_x[x as usize], self.screen_y[y as usize])
     }
 
+    /// The primary ray through point `(x + u, y + v)` of the image, in pixels from its top-left
+    /// corner (`(0.5, 0.5)`: [`Context::ray`]).
+    pub(crate) fn ray_at(&self, x: u32, y: u32, (u, v): (f32, f32)) -> Ray {
+        self.basis.ray_through(self.basis.screen_x(x as f32 + u), self.basis.screen_y(y as f32 + v))
+    }
+
+    /// The scene.
+    pub(crate) fn scene(&self) -> &'a Scene {
+        self.scene
+    }
+
+    /// The frame's mode.
+    pub(crate) fn mode(&self) -> Mode {
+        self.mode
+    }
+
     /// The context with the pre-filtered radiance the cone-traced modes read, and its filter.
     pub(crate) fn with_cones(self, cones: cone::Cones<'a>) -> Self {
         Context { cones: Some(cones), ..self }
@@ -220,14 +236,46 @@ impl<'a> Context<'a> {
         shared: Option<&cone::Gathered>,
         stats: &mut FrameStats,
     ) -> ([u8; 3], Vec3) {
-        let radiance = match (hit, &self.cones) {
+        let radiance = self.cone_radiance(ray, hit, shared, stats);
+        (linear_to_rgb(aces(radiance)), radiance)
+    }
+
+    /// The radiance of [`Context::cone_pixel`].
+    fn cone_radiance(
+        &self,
+        ray: &Ray,
+        hit: Option<&Hit>,
+        shared: Option<&cone::Gathered>,
+        stats: &mut FrameStats,
+    ) -> Vec3 {
+        match (hit, &self.cones) {
             (None, _) => self.sky.background(ray.dir),
             (Some(h), Some(cones)) => {
                 cone::shade(cones, self.scene, ray, h, self.mode == Mode::VctIndirect, shared, &mut stats.rays)
             }
             (Some(_), None) => unreachable!("the cone-traced modes are rendered with their radiance"),
-        };
-        (linear_to_rgb(aces(radiance)), radiance)
+        }
+    }
+
+    /// The radiance that a primary ray's hit shows in the modes that show light
+    /// ([`svo_core::antialias::applies`]), before the 8-bit encoding of [`Context::shade_with`]
+    /// and [`Context::shade_cones`]: `shadow` serves `shaded`, `shared` the cone-traced modes.
+    /// Counts the primary ray.
+    pub(crate) fn radiance(
+        &self,
+        ray: &Ray,
+        hit: Option<&Hit>,
+        shadow: Shadow,
+        shared: Option<&cone::Gathered>,
+        stats: &mut FrameStats,
+    ) -> Vec3 {
+        Self::count_primary(hit, stats);
+        match (self.mode, hit) {
+            (Mode::Shaded, None) => self.sky.background(ray.dir),
+            (Mode::Shaded, Some(h)) => self.shaded(ray, h, shadow, stats),
+            (Mode::Vct | Mode::VctIndirect, _) => self.cone_radiance(ray, hit, shared, stats),
+            (mode, _) => unreachable!("{} shows no light", mode.name()),
+        }
     }
 
     /// The light gathered at primary hit `h`, to share with its neighbours

@@ -171,3 +171,63 @@ fn shared_gathers_stay_close_to_gathering_at_every_pixel() {
         );
     }
 }
+
+/// Adaptive anti-aliasing: with 64 rays a pixel (an 8x8 grid) every edge pixel shows the mean
+/// of the pixels of a render at 8x the size that lie in it, in `shaded` and in `vct` (gathering
+/// at every ray, as that render does); every other pixel keeps its one ray, bit for bit; and the
+/// image is closer to the supersampled one than the frame of one ray per pixel was.
+#[test]
+fn anti_aliased_edges_are_the_mean_of_their_pixel() {
+    let scene = svo_scene::load(&SceneSpec::Terrain { size: 64, seed: 3 }).unwrap();
+    let cam = Camera::orbit(scene.extent, Orbit { yaw_deg: 30.0, pitch_deg: 25.0, dist: 0.9 });
+    let (w, h, k) = (80u32, 60u32, 8u32);
+    for mode in [Mode::Shaded, Mode::Vct] {
+        let plain = RenderOptions { width: w, height: h, mode, gather_block: 1, linear: true, ..Default::default() };
+        let one = render(&scene, &cam, &plain).unwrap();
+        let aa = render(&scene, &cam, &RenderOptions { aa: k * k, ..plain }).unwrap();
+        let big = render(&scene, &cam, &RenderOptions { width: w * k, height: h * k, ..plain }).unwrap();
+        let (one_lin, aa_lin, big_lin) = (one.linear.unwrap(), aa.linear.unwrap(), big.linear.unwrap());
+        let edges = svo_core::antialias::edges(&one.rgb, w, h);
+        let flagged = edges.iter().filter(|&&e| e).count();
+        assert!(flagged > 100 && flagged < (w * h) as usize * 9 / 10, "{mode:?}: {flagged} edge pixels");
+        let (mut close, mut err_one, mut err_aa) = (0, 0.0, 0.0);
+        for (i, &edge) in edges.iter().enumerate() {
+            let (x, y) = (i as u32 % w, i as u32 / w);
+            let mut mean = [0.0f32; 3];
+            for sy in 0..k {
+                for sx in 0..k {
+                    let j = ((y * k + sy) * w * k + x * k + sx) as usize;
+                    for c in 0..3 {
+                        mean[c] += big_lin[3 * j + c] / (k * k) as f32;
+                    }
+                }
+            }
+            let pixel = |lin: &[f32]| [0, 1, 2].map(|c| lin[3 * i + c]);
+            let off = |v: [f32; 3]| (0..3).map(|c| (v[c] - mean[c]).abs()).sum::<f32>();
+            err_one += off(pixel(&one_lin));
+            err_aa += off(pixel(&aa_lin));
+            if edge {
+                let scale = mean.iter().sum::<f32>().max(0.05);
+                if off(pixel(&aa_lin)) <= 0.02 * scale {
+                    close += 1;
+                }
+            } else {
+                assert_eq!(aa.rgb[3 * i..3 * i + 3], one.rgb[3 * i..3 * i + 3], "{mode:?}: pixel ({x}, {y})");
+                assert_eq!(pixel(&aa_lin).map(f32::to_bits), pixel(&one_lin).map(f32::to_bits), "{mode:?}");
+            }
+        }
+        eprintln!("{mode:?}: {close} of {flagged} edge pixels match; error {err_aa:.2} against {err_one:.2}");
+        // Rays through an edge or corner of a voxel may go either way in the two renders.
+        assert!(close as f64 >= 0.97 * flagged as f64, "{mode:?}: {close} of {flagged} edge pixels match");
+        assert!(err_aa < 0.5 * err_one, "{mode:?}: error {err_aa:.2} against one ray's {err_one:.2}");
+        assert!(aa.stats.rays >= one.stats.rays + (flagged as u64) * 64, "{mode:?}: every edge ray counted");
+        // Without --exr the frame keeps no linear values, anti-aliased or not.
+        let bare = render(&scene, &cam, &RenderOptions { linear: false, aa: 4, ..plain }).unwrap();
+        assert!(bare.linear.is_none());
+    }
+    // Modes that show no light are left alone.
+    let normals = RenderOptions { width: w, height: h, mode: Mode::Normals, ..Default::default() };
+    let a = render(&scene, &cam, &normals).unwrap();
+    let b = render(&scene, &cam, &RenderOptions { aa: 16, ..normals }).unwrap();
+    assert_eq!(a.rgb, b.rgb);
+}

@@ -50,7 +50,7 @@ fn summarize(mut ms: Vec<f64>, rays: f64, mut gpu: Vec<f64>, mut filter: Vec<f64
 }
 
 /// What one configuration times: a technique, the denoiser after each path-traced frame, the
-/// walk of primary rays, and how often the cone-traced modes gather.
+/// walk of primary rays, how often the cone-traced modes gather and the anti-aliasing.
 #[derive(Clone, Copy)]
 struct Timed {
     technique: Technique,
@@ -58,6 +58,7 @@ struct Timed {
     float: bool,
     gather_block: u32,
     cone_filter: svo_core::ConeFilter,
+    aa: u32,
 }
 
 impl Timed {
@@ -68,6 +69,7 @@ impl Timed {
             float: false,
             gather_block: svo_core::DEFAULT_GATHER_BLOCK,
             cone_filter: svo_core::ConeFilter::Nearest,
+            aa: 1,
         }
     }
 
@@ -115,6 +117,7 @@ fn time_frames(
                     float_traversal: config.float,
                     gather_block: config.gather_block,
                     cone_filter: config.cone_filter,
+                    aa: config.aa,
                     ..Default::default()
                 };
                 let out = uploaded.render(cam, &opts).map_err(boxed)?;
@@ -175,6 +178,7 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scene
         float: config.render.float_traversal,
         gather_block: config.render.gather_block,
         cone_filter: config.render.cone_filter,
+        aa: config.render.aa,
     };
     let t = time_frames(uploaded.as_ref(), cam, timed, config.size, args.frames)?;
     // An octree file's cells were taken on trust (its frames ran as its pages came in): they
@@ -184,16 +188,20 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scene
     let check_ms = if config.scene.octree.is_mapped() { Some(check.elapsed().as_secs_f64() * 1e3) } else { None };
     let device_label = backend.label();
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
-    let mode_name = match args.denoise {
+    let mut mode_name = match args.denoise {
         Denoiser::None => args.mode.name().to_string(),
         d => format!("{}+{}", args.mode.name(), d.name()),
     };
+    if config.render.aa > 1 && matches!(config.technique, Technique::Direct(m) if svo_core::antialias::applies(m)) {
+        mode_name += &format!(" --aa {}", config.render.aa);
+    }
     let (w, h) = args.size;
     let mrays = t.rays / (t.median_ms / 1e3) / 1e6;
     if args.json {
         let v = serde_json::json!({
             "scene": scene.name,
             "mode": mode_name,
+            "aa": config.render.aa,
             "traversal": if args.float { "float" } else { "fixed-point" },
             "device": device_label,
             "threads": threads,

@@ -117,6 +117,11 @@ pub struct RenderArgs {
     /// the frame).
     #[arg(long, default_value = "nearest", value_parser = parse_cone_filter)]
     pub cone_filter: svo_core::ConeFilter,
+    /// Adaptive anti-aliasing in the modes that show light (shaded, vct, vct-indirect): pixels
+    /// at an edge of the image are traced again with N rays spread over the pixel (4: a rotated
+    /// grid; 9, 16, ... 64: a square grid) and show their mean. 1: one ray per pixel.
+    #[arg(long, default_value_t = 1, value_parser = parse_aa)]
+    pub aa: u32,
     /// Direction towards the sun, X,Y,Z (shaded mode).
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub sun: Option<Vec3>,
@@ -177,6 +182,11 @@ pub struct BenchArgs {
     /// the frame).
     #[arg(long, default_value = "nearest", value_parser = parse_cone_filter)]
     pub cone_filter: svo_core::ConeFilter,
+    /// Adaptive anti-aliasing in the modes that show light (shaded, vct, vct-indirect): pixels
+    /// at an edge of the image are traced again with N rays spread over the pixel (4: a rotated
+    /// grid; 9, 16, ... 64: a square grid) and show their mean. 1: one ray per pixel.
+    #[arg(long, default_value_t = 1, value_parser = parse_aa)]
+    pub aa: u32,
     /// Trace primary rays with the float-coordinate walk instead of fixed point.
     #[arg(long)]
     pub float: bool,
@@ -356,6 +366,16 @@ fn parse_cone_filter(s: &str) -> Result<svo_core::ConeFilter, String> {
         let names: Vec<_> = svo_core::ConeFilter::ALL.iter().map(|f| f.name()).collect();
         format!("unknown cone filter '{s}' (one of: {})", names.join(", "))
     })
+}
+
+fn parse_aa(s: &str) -> Result<u32, String> {
+    match s.parse::<u32>() {
+        Ok(n) if svo_core::antialias::valid(n) => Ok(n),
+        _ => Err(format!(
+            "'{s}' is not a ray count for --aa: 1 (off) or a square from 4 to {}",
+            svo_core::antialias::MAX_AA
+        )),
+    }
 }
 
 fn parse_denoiser(s: &str) -> Result<svo_core::Denoiser, String> {

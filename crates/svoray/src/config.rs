@@ -183,6 +183,7 @@ impl Config {
                 linear,
                 gather_block: args.gather_block,
                 cone_filter: args.cone_filter,
+                aa: args.aa,
                 ..RenderOptions::default()
             },
             gi: GiSettings { max_bounces: g.bounces, seed: g.seed, sky, ..GiSettings::default() },
@@ -217,6 +218,7 @@ impl Config {
                 float_traversal: args.float,
                 gather_block: args.gather_block,
                 cone_filter: args.cone_filter,
+                aa: args.aa,
                 ..RenderOptions::default()
             },
             gi: GiSettings::default(),

@@ -49,6 +49,8 @@ fn bad_flags_exit_2_with_a_message_and_no_output() {
         (&["render", "perlin:0", "-o", out], "perlin:N"),
         (&["render", "perlin:16", "--eye", "1,2", "-o", out], "X,Y,Z"),
         (&["info", "terrain:abc"], "terrain:N"),
+        (&["render", "perlin:16", "--aa", "5", "-o", out], "--aa"),
+        (&["bench", "perlin:16", "--aa", "100"], "square from 4 to 64"),
     ];
     for (args, needle) in cases {
         let o = svoray(args);

@@ -1,0 +1,109 @@
+//! Adaptive anti-aliasing on the CPU ([`svo_core::antialias`]): after a frame's one ray per
+//! pixel, the pixels at an edge are traced again, `opts.aa` rays each spread over the pixel,
+//! and show the mean radiance of those rays. Each tile traces its edge pixels' rays as one
+//! batch from its beam bound (the beam's frustum holds every ray through the tile's pixels).
+//! In the cone-traced modes a ray takes the diffuse light of a gather of its block that serves
+//! it, as the first pass's pixels do, the first pass's gathers included, or gathers its own.
+
+use crate::cone::Gathered;
+use crate::shade::{Context, Shadow, TileStart};
+use glam::Vec3;
+use rayon::prelude::*;
+use svo::{Ray, Span};
+use svo_core::antialias::{is_edge, offset};
+use svo_core::color::{aces, linear_to_rgb};
+use svo_core::{Frame, FrameStats, Mode, RenderOptions};
+
+/// What a tile of the first pass leaves for this one.
+pub(crate) struct TileState {
+    /// The tile's pixel rectangle `[x0, x1) x [y0, y1)`.
+    pub(crate) rect: [u32; 4],
+    /// Its beam bound.
+    pub(crate) start: TileStart,
+    /// The cone-traced modes' gathers, per block of the tile (rows of blocks), when shared.
+    pub(crate) gathered: Vec<Vec<Gathered>>,
+}
+
+/// Traces the edge pixels of `frame` (its `rgb` and `linear`, one ray per pixel) again with
+/// `opts.aa` rays each and writes their mean into both.
+pub(crate) fn refine(ctx: &Context, opts: &RenderOptions, frame: &mut Frame, tiles: Vec<TileState>) {
+    let n = opts.aa;
+    let (w, h) = (frame.width, frame.height);
+    let rgb = &frame.rgb;
+    let share = ctx.mode().cone_traced() && opts.gather_block > 1;
+    let bs = opts.gather_block.min(svo_core::MAX_GATHER_BLOCK) as usize;
+    let refined: Vec<(Vec<(usize, Vec3)>, FrameStats)> = tiles
+        .into_par_iter()
+        .map(|mut tile| {
+            let [x0, y0, x1, y1] = tile.rect;
+            let mut stats = FrameStats::default();
+            let mut pixels = Vec::new();
+            let mut rays: Vec<Ray> = Vec::new();
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    if is_edge(rgb, w, h, x, y) {
+                        pixels.push((x, y));
+                        rays.extend((0..n).map(|i| ctx.ray_at(x, y, offset(n, i))));
+                    }
+                }
+            }
+            let mut hits = vec![None; rays.len()];
+            if tile.start != TileStart::Empty && !rays.is_empty() {
+                ctx.scene().octree.trace_batch(&rays, Context::span(tile.start), &mut hits);
+            }
+            // The shadow rays of `shaded`, traced as a batch as the first pass does.
+            let mut occluded = Vec::new();
+            let mut shadow_of = Vec::new();
+            if ctx.mode() == Mode::Shaded {
+                let mut shadow_rays = Vec::new();
+                shadow_of = rays
+                    .iter()
+                    .zip(&hits)
+                    .map(|(ray, hit)| match hit.as_ref().and_then(|h| ctx.shadow_ray(ray, h)) {
+                        Some(shadow) => {
+                            shadow_rays.push(shadow);
+                            shadow_rays.len() as u32 - 1
+                        }
+                        None => u32::MAX,
+                    })
+                    .collect();
+                occluded = vec![false; shadow_rays.len()];
+                ctx.scene().octree.trace_batch_with(&shadow_rays, Span::default(), |i, _| occluded[i] = true);
+            }
+            let blocks_x = ((x1 - x0) as usize).div_ceil(bs);
+            let mut out = Vec::with_capacity(pixels.len());
+            for (p, &(x, y)) in pixels.iter().enumerate() {
+                let mut sum = Vec3::ZERO;
+                for k in p * n as usize..(p + 1) * n as usize {
+                    let (ray, hit) = (&rays[k], hits[k].as_ref());
+                    let shadow = shadow_of
+                        .get(k)
+                        .and_then(|&s| occluded.get(s as usize))
+                        .map_or(Shadow::Trace, |&occluded| Shadow::Traced { occluded });
+                    let shared = if share {
+                        let block = ((y - y0) as usize / bs) * blocks_x + (x - x0) as usize / bs;
+                        let list = &mut tile.gathered[block];
+                        hit.and_then(|h| {
+                            let earlier = list.iter().find(|g| g.serves(ray, h)).copied();
+                            earlier.or_else(|| ctx.gather(ray, h).inspect(|&g| list.push(g)))
+                        })
+                    } else {
+                        None
+                    };
+                    sum += ctx.radiance(ray, hit, shadow, shared.as_ref(), &mut stats);
+                }
+                out.push(((y * w + x) as usize, sum / n as f32));
+            }
+            (out, stats)
+        })
+        .collect();
+    for (pixels, stats) in refined {
+        for (i, radiance) in pixels {
+            frame.rgb[i * 3..i * 3 + 3].copy_from_slice(&linear_to_rgb(aces(radiance)));
+            if let Some(linear) = &mut frame.linear {
+                linear[i * 3..i * 3 + 3].copy_from_slice(&radiance.to_array());
+            }
+        }
+        frame.stats.add(&stats);
+    }
+}
