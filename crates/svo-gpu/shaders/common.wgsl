@@ -29,3 +29,8 @@ fn aces(x0: vec3<f32>) -> vec3<f32> {
 fn pack(c: vec3<u32>) -> u32 {
     return (min(c.x, 255u)) | (min(c.y, 255u) << 8u) | (min(c.z, 255u) << 16u);
 }
+
+// The RGB bytes of a packed pixel.
+fn unpack(p: u32) -> vec3<u32> {
+    return vec3<u32>(p & 255u, (p >> 8u) & 255u, (p >> 16u) & 255u);
+}

@@ -35,6 +35,38 @@ fn background(dir: vec3<f32>) -> vec3<f32> {
     return params.frame.horizon + (params.frame.zenith - params.frame.horizon) * t;
 }
 
+// The radiance a primary hit shows in the modes that show light (shaded, vct, vct-indirect).
+fn light(o: vec3<f32>, dir: vec3<f32>, h: Hit) -> vec3<f32> {
+    if !h.hit {
+        return background(dir);
+    }
+    if params.mode == MODE_VCT || params.mode == MODE_VCT_INDIRECT {
+        return vct_radiance(o, dir, h, params.mode == MODE_VCT_INDIRECT);
+    }
+    // shaded
+    let albedo = voxel_albedo(h.cell);
+    let glow = albedo * materials[2u * ((h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE) + 1u].x;
+    let n = h.normal;
+    if all(n == vec3<f32>(0.0)) {
+        return albedo * params.frame.zenith + glow;
+    }
+    let ndl = dot(n, params.frame.sun_dir);
+    var sky = (params.frame.zenith * (0.5 + 0.5 * n.z) + params.frame.horizon * (0.5 - 0.5 * n.z)) * SKY_AMBIENT;
+    if ndl > 0.0 {
+        let p = hit_point(o, dir, h) + n * RAY_EPS;
+        if !occluded(p, params.frame.sun_dir, BIG, params.frame.depth) {
+            sky += params.frame.sun * ndl;
+        }
+    }
+    return albedo * sky + glow;
+}
+
+// Radiance as the 8-bit sRGB colour shown (ACES, then sRGB).
+fn encoded(radiance: vec3<f32>) -> vec3<u32> {
+    let m = aces(radiance);
+    return vec3<u32>(linear_to_srgb_byte(m.x), linear_to_srgb_byte(m.y), linear_to_srgb_byte(m.z));
+}
+
 @compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x >= params.frame.width || gid.y >= params.frame.height {
@@ -86,43 +118,65 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                 lin = vec3<f32>(h.t);
             }
         }
-        case MODE_VCT, MODE_VCT_INDIRECT: {
-            var radiance_out = background(dir);
-            if h.hit {
-                radiance_out = vct_radiance(o, dir, h, params.mode == MODE_VCT_INDIRECT);
-            }
-            let m = aces(radiance_out);
-            rgb = vec3<u32>(linear_to_srgb_byte(m.x), linear_to_srgb_byte(m.y), linear_to_srgb_byte(m.z));
-            lin = radiance_out;
-        }
         default: {
-            // shaded
-            var radiance = background(dir);
-            if h.hit {
-                let albedo = voxel_albedo(h.cell);
-                let glow = albedo * materials[2u * ((h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE) + 1u].x;
-                let n = h.normal;
-                if all(n == vec3<f32>(0.0)) {
-                    radiance = albedo * params.frame.zenith + glow;
-                } else {
-                    let ndl = dot(n, params.frame.sun_dir);
-                    var light = (params.frame.zenith * (0.5 + 0.5 * n.z) + params.frame.horizon * (0.5 - 0.5 * n.z)) * SKY_AMBIENT;
-                    if ndl > 0.0 {
-                        let p = hit_point(o, dir, h) + n * RAY_EPS;
-                        if !occluded(p, params.frame.sun_dir, BIG, params.frame.depth) {
-                            light += params.frame.sun * ndl;
-                        }
-                    }
-                    radiance = albedo * light + glow;
-                }
-            }
-            let m = aces(radiance);
-            rgb = vec3<u32>(linear_to_srgb_byte(m.x), linear_to_srgb_byte(m.y), linear_to_srgb_byte(m.z));
-            lin = radiance;
+            // shaded, vct, vct-indirect
+            lin = light(o, dir, h);
+            rgb = encoded(lin);
         }
     }
     pixels[i] = pack(rgb);
     linear_out[3u * i] = lin.x;
     linear_out[3u * i + 1u] = lin.y;
     linear_out[3u * i + 2u] = lin.z;
+}
+
+// Adaptive anti-aliasing (svo_core::antialias), the pass after `main` when params.frame.aa > 1
+// in a mode that shows light: a pixel whose displayed luminance differs from one of its eight
+// neighbours' by more than EDGE_LEVELS is traced again with `aa` rays spread over it, and its
+// linear value becomes their mean radiance. It reads only `pixels` (main's), so no pixel sees
+// another's new value; `encode` then writes the colours.
+@compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
+fn refine(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let w = params.frame.width;
+    let h = params.frame.height;
+    if gid.x >= w || gid.y >= h {
+        return;
+    }
+    let i = gid.y * w + gid.x;
+    let l = edge_luma(unpack(pixels[i]));
+    var edge = false;
+    for (var y = max(gid.y, 1u) - 1u; y <= min(gid.y + 1u, h - 1u); y++) {
+        for (var x = max(gid.x, 1u) - 1u; x <= min(gid.x + 1u, w - 1u); x++) {
+            let n = edge_luma(unpack(pixels[y * w + x]));
+            if max(n, l) - min(n, l) > EDGE_LEVELS * 256u {
+                edge = true;
+            }
+        }
+    }
+    if !edge {
+        return;
+    }
+    let n = params.frame.aa;
+    let o = params.frame.eye;
+    var sum = vec3<f32>(0.0);
+    for (var k = 0u; k < n; k++) {
+        let at = aa_offset(n, k);
+        let dir = frame_ray_dir(params.frame, f32(gid.x) + at.x, f32(gid.y) + at.y);
+        sum += light(o, dir, trace(o, dir, 0.0, BIG, params.frame.depth));
+    }
+    let mean = sum / f32(n);
+    linear_out[3u * i] = mean.x;
+    linear_out[3u * i + 1u] = mean.y;
+    linear_out[3u * i + 2u] = mean.z;
+}
+
+// After `refine`: every pixel's colour from its linear value (the same bytes as `main` wrote
+// where `refine` left the pixel alone).
+@compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
+fn encode(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= params.frame.width || gid.y >= params.frame.height {
+        return;
+    }
+    let i = gid.y * params.frame.width + gid.x;
+    pixels[i] = pack(encoded(vec3<f32>(linear_out[3u * i], linear_out[3u * i + 1u], linear_out[3u * i + 2u])));
 }

@@ -46,11 +46,15 @@ pub struct GpuFrame {
 pub struct GpuRenderer {
     gpu: GpuDevice,
     layout: wgpu::BindGroupLayout,
-    /// The shader, and its pipelines for scenes in one binding and split over several
-    /// (`cells.wgsl`'s `CELLS_SPLIT`), each made when first needed.
+    /// The shader, and its pipelines per entry point ([`ENTRIES`]) for scenes in one binding
+    /// and split over several (`cells.wgsl`'s `CELLS_SPLIT`), each made when first needed.
     module: wgpu::ShaderModule,
-    pipelines: [std::sync::OnceLock<wgpu::ComputePipeline>; 2],
+    pipelines: Box<[[std::sync::OnceLock<wgpu::ComputePipeline>; 2]; 3]>,
 }
+
+/// The render shader's entry points: every pixel's one ray, then, with adaptive
+/// anti-aliasing, the edge pixels' rays and every pixel's colour from its radiance.
+const ENTRIES: [&str; 3] = ["main", "refine", "encode"];
 
 impl GpuRenderer {
     /// Compiles the shader and builds the pipeline; shader errors come back as [`GpuError`].
@@ -65,19 +69,20 @@ impl GpuRenderer {
         );
         let renderer = GpuRenderer { gpu: gpu.clone(), layout, module, pipelines: Default::default() };
         // The common case now, so that shader errors surface here.
-        let _ = renderer.pipeline(false);
+        let _ = renderer.pipeline(0, false);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason: e.to_string() });
         }
         Ok(renderer)
     }
 
-    /// The render pipeline for scenes whose cells are `split` over several bindings, or not.
-    fn pipeline(&self, split: bool) -> &wgpu::ComputePipeline {
-        self.pipelines[usize::from(split)].get_or_init(|| {
+    /// The pipeline of entry point `ENTRIES[entry]` for scenes whose cells are `split` over
+    /// several bindings, or not.
+    fn pipeline(&self, entry: usize, split: bool) -> &wgpu::ComputePipeline {
+        self.pipelines[entry][usize::from(split)].get_or_init(|| {
             let layouts = [&self.layout, &self.gpu.cells_layout];
             let constants = crate::cell_constants(split);
-            compute_pipeline_of(&self.gpu.device, "svoray render", &self.module, &layouts, "main", &constants)
+            compute_pipeline_of(&self.gpu.device, "svoray render", &self.module, &layouts, ENTRIES[entry], &constants)
         })
     }
 
@@ -194,7 +199,7 @@ impl GpuRenderer {
     /// Records a frame's compute pass: its buffers, bindings and an encoder not yet submitted.
     fn record(&self, uploaded: &GpuScene, camera: &Camera, opts: &RenderOptions) -> Result<Recorded, GpuError> {
         let wgpu_err = |e: String| GpuError::Wgpu { adapter: self.gpu.summary.name.clone(), reason: e };
-        svo_core::check_size(opts.width, opts.height)?;
+        opts.check()?;
         let radiance = if opts.mode.cone_traced() {
             let held = uploaded.radiance.lock().unwrap_or_else(|e| e.into_inner());
             match held.as_ref() {
@@ -225,6 +230,7 @@ impl GpuRenderer {
         let params = Params {
             frame: FrameConstants {
                 cone_filter: opts.cone_filter.index(),
+                aa: opts.aa,
                 ..FrameConstants::new(&basis, &opts.sky, uploaded.depth)
             },
             near,
@@ -284,10 +290,15 @@ impl GpuRenderer {
                     end_of_pass_write_index: Some(1),
                 }),
             });
-            pass.set_pipeline(self.pipeline(uploaded.cell_bindings() > 1));
             pass.set_bind_group(0, &bind, &[]);
             pass.set_bind_group(1, &uploaded.cell_group, &[]);
-            pass.dispatch_workgroups(w.div_ceil(WORKGROUP.0), h.div_ceil(WORKGROUP.1), 1);
+            // With anti-aliasing the edge pixels are traced again, then every pixel encoded
+            // (each dispatch sees the one before it finished).
+            let aa = opts.aa > 1 && svo_core::antialias::applies(opts.mode);
+            for entry in 0..if aa { ENTRIES.len() } else { 1 } {
+                pass.set_pipeline(self.pipeline(entry, uploaded.cell_bindings() > 1));
+                pass.dispatch_workgroups(w.div_ceil(WORKGROUP.0), h.div_ceil(WORKGROUP.1), 1);
+            }
         }
         Ok(Recorded { enc, pixel_buf, linear_buf, queries, pixels, upload_ms, started })
     }

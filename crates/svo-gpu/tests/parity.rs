@@ -49,6 +49,14 @@ fn scenes() -> Vec<(Scene, Camera)> {
     out
 }
 
+/// [`scenes`] and the room, which adds glass, fuzzy metal (its specular cone) and a lamp, shared
+/// for the backend trait's upload.
+fn with_room() -> Vec<(std::sync::Arc<Scene>, Camera)> {
+    let room = svo_scene::procedural::room(32, &svo_scene::Budget::machine_default()).unwrap();
+    let all = scenes().into_iter().chain([(room, svo_scene::procedural::room_camera(32))]);
+    all.map(|(scene, cam)| (std::sync::Arc::new(scene), cam)).collect()
+}
+
 #[test]
 fn mask_normals_depth_primary_agree() {
     let Some(g) = gpu() else { return };
@@ -236,11 +244,7 @@ fn bad_frames_get_the_cpu_renderers_errors() {
 fn cone_tracing_agrees_within_tolerance() {
     use svo_core::Backend;
     let Some(g) = gpu() else { return };
-    // The room adds glass, fuzzy metal (its specular cone) and a lamp.
-    let room = svo_scene::procedural::room(32, &svo_scene::Budget::machine_default()).unwrap();
-    let with_room = scenes().into_iter().chain([(room, svo_scene::procedural::room_camera(32))]);
-    for (scene, cam) in with_room {
-        let scene = std::sync::Arc::new(scene);
+    for (scene, cam) in with_room() {
         let uploaded = Backend::upload(&g, scene.clone()).unwrap();
         let smooth = svo_core::ConeFilter::Smooth;
         for (mode, cone_filter) in
@@ -272,5 +276,53 @@ fn cone_tracing_agrees_within_tolerance() {
                 100.0 * d2
             );
         }
+    }
+}
+
+/// Adaptive anti-aliasing on the GPU (its `refine` and `encode` passes) against the CPU's: the
+/// same edge test on the same bytes and the same rays, so the images agree as the modes' own
+/// frames do (`shaded` within 2 levels on 99.5% of pixels; the cone tracer, gathering at every
+/// ray, within 2 on all but 0.01%), and they do differ from the frames of one ray per pixel.
+/// A ray count the grid cannot lay out is refused with the CPU's error.
+#[test]
+fn anti_aliasing_agrees() {
+    use svo_core::Backend;
+    let Some(g) = gpu() else { return };
+    for (scene, cam) in with_room() {
+        let uploaded = Backend::upload(&g, scene.clone()).unwrap();
+        for (mode, aa, tol, at_all, over) in
+            [(Mode::Shaded, 4, 2, 0.001, 0.005), (Mode::Shaded, 9, 2, 0.001, 0.005), (Mode::Vct, 4, 2, 0.004, 0.0001)]
+        {
+            let plain = RenderOptions { width: 240, height: 150, mode, gather_block: 1, ..Default::default() };
+            let opts = RenderOptions { aa, ..plain };
+            let cpu = svo_cpu::render(&scene, &cam, &opts).unwrap();
+            let gpu = uploaded.render(&cam, &opts).unwrap().frame;
+            let one = uploaded.render(&cam, &plain).unwrap().frame;
+            let changed = differing(&one.rgb, &gpu.rgb, 0);
+            let (d0, d2) = (differing(&cpu.rgb, &gpu.rgb, 0), differing(&cpu.rgb, &gpu.rgb, tol));
+            let name = format!("{} {} --aa {aa}", scene.name, mode.name());
+            eprintln!(
+                "{name}: {:.3}% differ at all, {:.3}% by more than {tol}; {:.1}% anti-aliased",
+                100.0 * d0,
+                100.0 * d2,
+                100.0 * changed
+            );
+            assert!(changed > 0.01, "{name}: only {:.3}% of pixels changed", 100.0 * changed);
+            assert!(
+                d0 <= at_all && d2 <= over,
+                "{name}: {:.3}% differ, {:.3}% by more than {tol}",
+                100.0 * d0,
+                100.0 * d2
+            );
+        }
+    }
+    let (scene, cam) = scenes().remove(0);
+    let bad = RenderOptions { width: 8, height: 8, aa: 5, ..Default::default() };
+    let cpu = svo_cpu::render(&scene, &cam, &bad).unwrap_err();
+    assert!(matches!(cpu, svo_core::RenderError::BadAa { aa: 5, .. }), "{cpu}");
+    match g.render(&scene, &cam, &bad) {
+        Err(svo_gpu::GpuError::Render(e)) => assert_eq!(e, cpu),
+        Err(e) => panic!("expected {cpu}, got {e}"),
+        Ok(_) => panic!("rendered --aa 5"),
     }
 }

@@ -24,6 +24,22 @@ const CONE_START: f32 = 1.0;
 const CONE_STEP: f32 = 0.5;
 const CONE_DIFFUSE_TAN: f32 = 0.5773503;
 const CONE_W_NORMAL: f32 = 0.25;
+const EDGE_LEVELS: u32 = 13u;
+fn edge_luma(rgb: vec3<u32>) -> u32 {
+    return 54u * rgb.x + 183u * rgb.y + 19u * rgb.z;
+}
+fn aa_offset(n: u32, i: u32) -> vec2<f32> {
+    if n == 4u {
+        switch i % 4u {
+            case 0u: { return vec2<f32>(0.375, 0.125); }
+            case 1u: { return vec2<f32>(0.875, 0.375); }
+            case 2u: { return vec2<f32>(0.625, 0.875); }
+            default: { return vec2<f32>(0.125, 0.625); }
+        }
+    }
+    let k = max(u32(round(sqrt(f32(n)))), 1u);
+    return vec2<f32>((f32(i % k) + 0.5) / f32(k), (f32(i / k % k) + 0.5) / f32(k));
+}
 fn luminance(c: vec3<f32>) -> f32 {
     return dot(c, vec3<f32>(0.2126, 0.7152, 0.0722));
 }
@@ -48,7 +64,7 @@ struct FrameConstants {
     sun: vec3<f32>,
     cone_filter: u32,
     zenith: vec3<f32>,
-    pad1: u32,
+    aa: u32,
     horizon: vec3<f32>,
     pad2: u32,
 }
