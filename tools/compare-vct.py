@@ -7,7 +7,7 @@ built with `--features oidn`). Prints mean FLIP (NVIDIA's FLIP on the tone-mappe
 `pip install flip-evaluator`) and relative MSE (on the linear EXRs: mean of (t - r)^2 /
 (r^2 + 0.01), `svoray compare`) per image, and writes the images and FLIP error maps into OUT.
 
-    python3 tools/compare-vct.py OUT [--spp 1024] [--size 320x180] [--bin target/release/svoray] [--smooth]
+    python3 tools/compare-vct.py OUT [--spp 1024] [--size 320x180] [--bin target/release/svoray] [--smooth] [--aa N]
 
 Needs numpy and flip-evaluator. Scenes come from ../shared/vox (SVORAY_VOX_CORPUS).
 """
@@ -70,6 +70,8 @@ def main():
     p.add_argument("--oidn", action="store_true", help="also OIDN (a binary built with --features oidn)")
     p.add_argument("--reuse", action="store_true", help="keep references already in OUT (same --spp and --size)")
     p.add_argument("--smooth", action="store_true", help="also vct with --cone-filter smooth (timed on its own)")
+    p.add_argument("--aa", type=int, default=1,
+                   help="also vct with --aa N (timed on its own), and the path tracer given its time")
     a = p.parse_args()
     os.makedirs(a.out, exist_ok=True)
     oidn = a.oidn
@@ -93,18 +95,28 @@ def main():
                                   "--frames", "3", "--json", *smooth, *cam]).strip().splitlines()[-1])["median_ms"]
             run(base + ["--mode", "vct", *smooth, "-o", f"{stem}-vct-smooth.png", "-o", f"{stem}-vct-smooth.exr"])
             images.append(("vct, smooth", f"{stem}-vct-smooth", f"{sms:.0f} ms"))
+        budgets = [("", ms)]
+        if a.aa > 1:
+            aa = ["--aa", str(a.aa)]
+            ams = json.loads(run([a.bin, "bench", scene, "--size", a.size, "--device", "cpu", "--mode", "vct",
+                                  "--frames", "3", "--json", *aa, *cam]).strip().splitlines()[-1])["median_ms"]
+            run(base + ["--mode", "vct", *aa, "-o", f"{stem}-vct-aa.png", "-o", f"{stem}-vct-aa.exr"])
+            images.append((f"vct --aa {a.aa}", f"{stem}-vct-aa", f"{ams:.0f} ms"))
+            budgets.append(("-aa", ams))
         denoisers = ["none", "atrous"] + (["oidn"] if oidn else [])
-        for d in denoisers:
-            # The path tracer traces for the vct frame's time; the denoiser's time comes on top
-            # (reported, not subtracted: OIDN alone takes longer than most vct frames).
-            said = run(base + ["--mode", "gi", "--time", f"{ms / 1e3:.4f}", "--denoise", d,
-                               "-o", f"{stem}-gi-{d}.png", "-o", f"{stem}-gi-{d}.exr"])
-            traced = re.search(r"at (\d+) spp .* in ([0-9.]+) s:", said)
-            denoised = re.search(r"denoised \(\w+\) in ([0-9.]+) ms", said)
-            t = f"{float(traced.group(2)) * 1e3:.0f} ms, {traced.group(1)} spp"
-            if denoised:
-                t += f", + {float(denoised.group(1)):.0f} ms {d}"
-            images.append((f"gi {d}, same time", f"{stem}-gi-{d}", t))
+        for tag, budget in budgets:
+            for d in denoisers:
+                # The path tracer traces for the vct frame's time; the denoiser's time comes on
+                # top (reported, not subtracted: OIDN alone takes longer than most vct frames).
+                said = run(base + ["--mode", "gi", "--time", f"{budget / 1e3:.4f}", "--denoise", d,
+                                   "-o", f"{stem}-gi-{d}{tag}.png", "-o", f"{stem}-gi-{d}{tag}.exr"])
+                traced = re.search(r"at (\d+) spp .* in ([0-9.]+) s:", said)
+                denoised = re.search(r"denoised \(\w+\) in ([0-9.]+) ms", said)
+                t = f"{float(traced.group(2)) * 1e3:.0f} ms, {traced.group(1)} spp"
+                if denoised:
+                    t += f", + {float(denoised.group(1)):.0f} ms {d}"
+                label = f"gi {d}, time of vct{' --aa ' + str(a.aa) if tag else ''}"
+                images.append((label, f"{stem}-gi-{d}{tag}", t))
         for label, path, t in images:
             err, mean, _ = flip.evaluate(f"{stem}-reference.png", f"{path}.png", "LDR")
             write_png(f"{path}-flip.png", err)
