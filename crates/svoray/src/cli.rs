@@ -251,6 +251,9 @@ pub struct ViewArgs {
     /// (key C switches).
     #[arg(long, default_value = "nearest", value_parser = parse_cone_filter)]
     pub cone_filter: svo_core::ConeFilter,
+    /// Adaptive anti-aliasing in shaded, vct and vct-indirect, as render's --aa.
+    #[arg(long, default_value_t = 1, value_parser = parse_aa)]
+    pub aa: u32,
 }
 
 /// `svoray build`.

@@ -250,6 +250,7 @@ impl Config {
                 height,
                 mode: mode_of(args.mode),
                 cone_filter: args.cone_filter,
+                aa: args.aa,
                 ..RenderOptions::default()
             },
             gi: GiSettings::default(),

@@ -120,6 +120,8 @@ struct Viewer<'b> {
     sun_turn: f32,
     /// How the cone-traced modes read the pre-filtered light (key C).
     cone_filter: svo_core::ConeFilter,
+    /// Rays per edge pixel of the modes that show light (`--aa`; 1: off).
+    aa: u32,
     /// The view changed since gi last accumulated.
     restart: bool,
     keys: std::collections::HashSet<KeyCode>,
@@ -192,9 +194,10 @@ impl Viewer<'_> {
         let restart = std::mem::take(&mut self.restart);
         let boxed = anyhow::Error::from_boxed;
         let sky = self.sky();
+        let aa = self.aa;
         let shot = match self.mode {
             Technique::Direct(mode) => {
-                let opts = RenderOptions { mode, sky, cone_filter: self.cone_filter, ..Default::default() };
+                let opts = RenderOptions { mode, sky, cone_filter: self.cone_filter, aa, ..Default::default() };
                 match self.uploaded.draw(&cam, &opts, self.screen.as_mut(), screenshot) {
                     Ok(shot) => shot,
                     // A mode this backend lacks (vct on the GPU): say so and go back to shaded.
@@ -266,6 +269,11 @@ impl Viewer<'_> {
             (true, false, true) => " + à-trous".to_string(),
             _ if cones => format!(", {} cones", self.cone_filter.name()),
             _ => String::new(),
+        };
+        let aa = self.aa;
+        let filter = match self.mode {
+            Technique::Direct(m) if aa > 1 && svo_core::antialias::applies(m) => format!("{filter}, --aa {aa}"),
+            _ => filter,
         };
         let split = self.split.filter(|_| gi);
         let fps = 1e3 / self.frame_ms.max(1e-3);
@@ -453,6 +461,7 @@ impl App<'_> {
             split: None,
             sun_turn: 0.0,
             cone_filter: self.config.render.cone_filter,
+            aa: self.config.render.aa,
             restart: false,
             keys: Default::default(),
             drag: None,

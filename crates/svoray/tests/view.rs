@@ -35,15 +35,21 @@ fn screenshots_match_headless_renders() {
     for device in devices {
         // gi shows the spatiotemporal filter by default: a still camera's 3 frames are the
         // filter on 3 samples, as `render --spp 3 --denoise svgf`. vct with the smooth cone
-        // filter: the viewer passes `--cone-filter` on to the renderer.
+        // filter, and shaded anti-aliased: the viewer passes `--cone-filter` and `--aa` on to
+        // the renderer.
         let smooth = ["--cone-filter", "smooth"];
-        for (mode, extra, view_extra) in [
+        let aa = ["--aa", "4"];
+        for (i, (mode, extra, view_extra)) in [
             ("shaded", vec![], vec![]),
             ("steps", vec![], vec![]),
             ("gi", vec!["--spp", "3", "--denoise", "svgf"], vec![]),
             ("vct", smooth.to_vec(), smooth.to_vec()),
-        ] {
-            let shot = dir.join(format!("{mode}{device}-view.png"));
+            ("shaded", aa.to_vec(), aa.to_vec()),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let shot = dir.join(format!("{mode}{i}{device}-view.png"));
             let o = Command::new("xvfb-run")
                 .args(["-a", "-s", "-screen 0 1024x768x24"])
                 .arg(env!("CARGO_BIN_EXE_svoray"))
@@ -58,7 +64,7 @@ fn screenshots_match_headless_renders() {
             assert!(o.status.success(), "{mode} {device}: {}", String::from_utf8_lossy(&o.stderr));
             let out = String::from_utf8_lossy(&o.stdout);
             assert!(out.contains("3 frames of"), "{mode} {device}: the frame-time summary: {out}");
-            let headless = dir.join(format!("{mode}{device}-render.png"));
+            let headless = dir.join(format!("{mode}{i}{device}-render.png"));
             let mut r = svoray();
             r.args(["render", "terrain:64:4", "--mode", mode, "--size", "240x160", "--yaw", "120", device, "-o"]);
             r.arg(&headless).args(&extra);
