@@ -120,8 +120,10 @@ struct Viewer<'b> {
     sun_turn: f32,
     /// How the cone-traced modes read the pre-filtered light (key C).
     cone_filter: svo_core::ConeFilter,
-    /// Rays per edge pixel of the modes that show light (`--aa`; 1: off).
+    /// Rays per edge pixel of the modes that show light (`--aa`, key M; 1: off).
     aa: u32,
+    /// The count key M turns on: `--aa`'s, or 4.
+    aa_on: u32,
     /// The view changed since gi last accumulated.
     restart: bool,
     keys: std::collections::HashSet<KeyCode>,
@@ -326,6 +328,10 @@ impl Viewer<'_> {
                 self.cone_filter = all[(at + 1) % all.len()];
             }
             KeyCode::KeyH => self.overlay = !self.overlay,
+            // Anti-aliasing off, or on with --aa's count (4 when it was not given).
+            KeyCode::KeyM => {
+                self.aa = if self.aa > 1 { 1 } else { self.aa_on };
+            }
             KeyCode::Minus => self.exposure -= 0.5,
             KeyCode::Equal => self.exposure += 0.5,
             KeyCode::BracketLeft | KeyCode::BracketRight => {
@@ -462,6 +468,7 @@ impl App<'_> {
             sun_turn: 0.0,
             cone_filter: self.config.render.cone_filter,
             aa: self.config.render.aa,
+            aa_on: self.config.render.aa.max(4),
             restart: false,
             keys: Default::default(),
             drag: None,
