@@ -1,7 +1,8 @@
 //! Adaptive anti-aliasing on the CPU ([`svo_core::antialias`]): after a frame's one ray per
 //! pixel, the pixels at an edge are traced again, `opts.aa` rays each spread over the pixel,
-//! and show the mean radiance of those rays. Each tile traces its edge pixels' rays as one
-//! batch from its beam bound (the beam's frustum holds every ray through the tile's pixels).
+//! and show the mean radiance of those rays (the first pass's one ray is not part of it). Each
+//! tile traces its edge pixels' rays as one batch from its beam bound (the beam's frustum holds
+//! every ray through the tile's pixels), or ray by ray with the float walk.
 //! In the cone-traced modes a ray takes the diffuse light of a gather of its block that serves
 //! it, as the first pass's pixels do, the first pass's gathers included, or gathers its own.
 
@@ -24,8 +25,9 @@ pub(crate) struct TileState {
     pub(crate) gathered: Vec<Vec<Gathered>>,
 }
 
-/// Traces the edge pixels of `frame` (its `rgb` and `linear`, one ray per pixel) again with
-/// `opts.aa` rays each and writes their mean into both.
+/// Traces the edge pixels of `frame` (found in its `rgb`, one ray per pixel) again with
+/// `opts.aa` rays each and writes their mean into `rgb` and, where the frame keeps them, its
+/// linear values.
 pub(crate) fn refine(ctx: &Context, opts: &RenderOptions, frame: &mut Frame, tiles: Vec<TileState>) {
     let n = opts.aa;
     let (w, h) = (frame.width, frame.height);
@@ -48,8 +50,8 @@ pub(crate) fn refine(ctx: &Context, opts: &RenderOptions, frame: &mut Frame, til
                 }
             }
             let mut hits = vec![None; rays.len()];
-            if tile.start != TileStart::Empty && !rays.is_empty() {
-                ctx.scene().octree.trace_batch(&rays, Context::span(tile.start), &mut hits);
+            if !rays.is_empty() {
+                ctx.trace_all(&rays, tile.start, &mut hits);
             }
             // The shadow rays of `shaded`, traced as a batch as the first pass does.
             let mut occluded = Vec::new();
@@ -71,6 +73,10 @@ pub(crate) fn refine(ctx: &Context, opts: &RenderOptions, frame: &mut Frame, til
                 ctx.scene().octree.trace_batch_with(&shadow_rays, Span::default(), |i, _| occluded[i] = true);
             }
             let blocks_x = ((x1 - x0) as usize).div_ceil(bs);
+            if share && tile.gathered.is_empty() {
+                // The first pass gathered at every pixel (the float walk traces ray by ray).
+                tile.gathered = vec![Vec::new(); blocks_x * ((y1 - y0) as usize).div_ceil(bs)];
+            }
             let mut out = Vec::with_capacity(pixels.len());
             for (p, &(x, y)) in pixels.iter().enumerate() {
                 let mut sum = Vec3::ZERO;

@@ -117,9 +117,7 @@ pub fn render_with(
     }
     let tiles_x = opts.width.div_ceil(TILE);
     let tiles_y = opts.height.div_ceil(TILE);
-    // Anti-aliasing averages the first pass's radiance, so it keeps it.
     let aa = opts.aa > 1 && svo_core::antialias::applies(opts.mode);
-    let keep_linear = opts.linear || aa;
     type Tile = (UVec3, Vec<u8>, Vec<f32>, FrameStats, antialias::TileState);
     let tiles: Vec<Tile> = (0..tiles_x * tiles_y)
         .into_par_iter()
@@ -128,14 +126,14 @@ pub fn render_with(
             let (x1, y1) = ((x0 + TILE).min(opts.width), (y0 + TILE).min(opts.height));
             let n = ((x1 - x0) * (y1 - y0) * 3) as usize;
             let mut rgb = vec![0u8; n];
-            let mut linear = vec![0f32; if keep_linear { n } else { 0 }];
+            let mut linear = vec![0f32; if opts.linear { n } else { 0 }];
             let mut stats = FrameStats::default();
             // One beam pre-pass per tile (8x8 beams measured slower: more pre-pass, little gain).
             let start = ctx.tile_start(x0, y0, x1, y1);
             let mut state = antialias::TileState { rect: [x0, y0, x1, y1], start, gathered: Vec::new() };
             let mut put = |i: usize, (bytes, value): ([u8; 3], glam::Vec3)| {
                 rgb[i * 3..i * 3 + 3].copy_from_slice(&bytes);
-                if keep_linear {
+                if opts.linear {
                     linear[i * 3..i * 3 + 3].copy_from_slice(&value.to_array());
                 }
             };
@@ -236,7 +234,7 @@ pub fn render_with(
         })
         .collect();
     let mut frame = Frame::new(opts.width, opts.height);
-    if keep_linear {
+    if opts.linear {
         frame.linear = Some(vec![0.0; frame.rgb.len()]);
     }
     let mut states = Vec::with_capacity(if aa { tiles.len() } else { 0 });
@@ -249,9 +247,6 @@ pub fn render_with(
     }
     if aa {
         antialias::refine(&ctx, opts, &mut frame, states);
-        if !opts.linear {
-            frame.linear = None;
-        }
     }
     Ok(frame)
 }

@@ -149,14 +149,32 @@ impl<'a> Context<'a> {
             let rgb = if steps == 0 { [0, 0, 0] } else { turbo(steps as f32 / self.steps_scale) };
             return (rgb, Vec3::splat(steps as f32));
         }
-        let hit = if start == TileStart::Empty {
-            None
-        } else if self.float_traversal {
-            self.octree.trace_float(&ray, Self::span(start))
-        } else {
-            self.octree.trace(&ray, Self::span(start))
-        };
+        let hit = self.trace(&ray, start);
         self.shade(&ray, hit.as_ref(), stats)
+    }
+
+    /// The first hit of a primary ray of a tile whose beam bound is `start`, by the frame's walk
+    /// (fixed point, or the float walk), one ray alone.
+    pub(crate) fn trace(&self, ray: &Ray, start: TileStart) -> Option<Hit> {
+        match start {
+            TileStart::Empty => None,
+            _ if self.float_traversal => self.octree.trace_float(ray, Self::span(start)),
+            _ => self.octree.trace(ray, Self::span(start)),
+        }
+    }
+
+    /// The first hits of primary rays of a tile whose beam bound is `start`, into `hits`: as a
+    /// batch where the frame is [`Context::batched`], else ray by ray ([`Context::trace`]).
+    pub(crate) fn trace_all(&self, rays: &[Ray], start: TileStart, hits: &mut [Option<Hit>]) {
+        if start == TileStart::Empty {
+            hits.fill(None);
+        } else if self.batched() {
+            self.octree.trace_batch(rays, Self::span(start), hits);
+        } else {
+            for (ray, hit) in rays.iter().zip(hits) {
+                *hit = self.trace(ray, start);
+            }
+        }
     }
 
     /// The span of a tile's primary rays: from the beam bound on.

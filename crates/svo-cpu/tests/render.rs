@@ -225,6 +225,13 @@ fn anti_aliased_edges_are_the_mean_of_their_pixel() {
         let bare = render(&scene, &cam, &RenderOptions { linear: false, aa: 4, ..plain }).unwrap();
         assert!(bare.linear.is_none());
     }
+    // The float walk traces ray by ray (no shared gathers from the first pass): its edges are
+    // anti-aliased all the same.
+    let float = RenderOptions { width: w, height: h, mode: Mode::Vct, float_traversal: true, ..Default::default() };
+    let one = render(&scene, &cam, &float).unwrap();
+    let aa = render(&scene, &cam, &RenderOptions { aa: 4, ..float }).unwrap();
+    let changed = one.rgb.chunks_exact(3).zip(aa.rgb.chunks_exact(3)).filter(|(a, b)| a != b).count();
+    assert!(changed > 100, "float walk: {changed} pixels anti-aliased");
     // Modes that show no light are left alone.
     let normals = RenderOptions { width: w, height: h, mode: Mode::Normals, ..Default::default() };
     let a = render(&scene, &cam, &normals).unwrap();
