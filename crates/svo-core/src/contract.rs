@@ -116,6 +116,10 @@ pub const VCT_MAX_INTERNAL: u32 = 8;
 pub const RAY_EPS: f32 = 1e-3;
 /// Rec. 709 luminance weights of linear RGB.
 pub const LUMINANCE: [f32; 3] = [0.2126, 0.7152, 0.0722];
+/// Samples per pixel from which the à-trous filter takes a pixel's noise from its own samples;
+/// below, from its neighbours' spread on the same surface (SVGF's four frames of history,
+/// Schied et al. 2017). Measured: docs/CONE_TRACING.md, session 17.
+pub const ATROUS_OWN_VARIANCE_SPP: u32 = 4;
 /// Weight of the sky's ambient term in the `shaded` mode.
 pub const SKY_AMBIENT: f32 = 0.55;
 /// Cones stop once this opaque (`vct`).
@@ -174,6 +178,7 @@ pub fn wgsl() -> String {
     out += &format!("const ABSORPTION_LENGTH: f32 = {:?};\n", crate::ABSORPTION_LENGTH);
     out += &format!("const SKY_DEPTH: f32 = {:?};\n", crate::SKY_DEPTH);
     out += &format!("const VCT_MAX_INTERNAL: u32 = {VCT_MAX_INTERNAL}u;\n");
+    out += &format!("const ATROUS_OWN_VARIANCE_SPP: u32 = {ATROUS_OWN_VARIANCE_SPP}u;\n");
     out += &format!("const SKY_AMBIENT: f32 = {:?};\n", SKY_AMBIENT);
     for (name, v) in [
         ("CONE_OPAQUE", CONE_OPAQUE),

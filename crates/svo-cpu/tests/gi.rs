@@ -169,6 +169,32 @@ fn denoisers_bring_4_spp_closer_to_the_reference() {
     }
 }
 
+/// À-trous gets closer to the reference as samples add up, with no step back where the noise
+/// estimate turns from the neighbours' spread to the pixel's own (4 spp), and at every count it
+/// is below the noisy image. Two samples that agree used to say "no noise": the room at 2 spp
+/// came out nearly unfiltered, worse than at 1.
+#[test]
+fn atrous_improves_with_every_sample() {
+    let (scene, cam) = room();
+    let (w, h) = (96, 64);
+    let settings = GiSettings { seed: 9, ..GiSettings::default() };
+    let reference = render(&scene, &cam, w, h, 256, GiSettings { seed: 78, ..settings });
+    let mut t = PathTracer::new(&scene, &cam, w, h, settings).unwrap();
+    let mut last = f64::INFINITY;
+    for spp in [1, 2, 3, 4, 6, 8] {
+        while t.spp() < spp {
+            t.add_sample();
+        }
+        let noisy = t.radiance();
+        let out = denoise(Denoiser::Atrous, &noisy, &t.features(), w, h).unwrap();
+        let (e, e_noisy) = (rmse(&out, &reference), rmse(&noisy, &reference));
+        eprintln!("{spp} spp: rmse noisy {e_noisy:.4}, à-trous {e:.4}");
+        assert!(e < 0.8 * e_noisy, "{spp} spp: à-trous {e:.4} is not clearly below the noisy {e_noisy:.4}");
+        assert!(e < 1.02 * last, "{spp} spp: à-trous {e:.4} is worse than with fewer samples ({last:.4})");
+        last = e;
+    }
+}
+
 #[test]
 fn oidn_without_the_feature_says_how_to_get_it() {
     if cfg!(feature = "oidn") {

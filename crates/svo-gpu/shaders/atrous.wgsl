@@ -33,6 +33,16 @@ fn pixel(gid: vec3<u32>) -> i32 {
     return i32(gid.y * ap.width + gid.x);
 }
 
+// Pixel q's luminance variance of the mean over the samples so far, over its albedo's
+// luminance squared (the demodulated signal's), `k` being 1/spp.
+fn own_variance(q: u32, k: f32) -> f32 {
+    let a = accum[q];
+    let m = luminance(a.xyz * k);
+    let variance = max(a.w * k - m * m, 0.0) / max(ap.spp - 1.0, 1.0);
+    let l = max(luminance(feats[2u * q].xyz * k), 1e-3);
+    return variance / (l * l);
+}
+
 @compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
 fn prepare(@builtin(global_invocation_id) gid: vec3<u32>) {
     let ii = pixel(gid);
@@ -43,16 +53,29 @@ fn prepare(@builtin(global_invocation_id) gid: vec3<u32>) {
     let k = 1.0 / ap.spp;
     let a = accum[i];
     let mean = a.xyz * k;
-    let m = luminance(mean);
-    let variance = max(a.w * k - m * m, 0.0) / max(ap.spp - 1.0, 1.0);
     let f0 = feats[2u * i] * k;
     let f1 = feats[2u * i + 1u] * k;
     let albedo = max(f0.xyz, vec3<f32>(1e-3));
-    var noise = sqrt(variance) / max(luminance(f0.xyz), 1e-3);
-    if ap.spp < 2.0 {
-        // One sample has no spread: the demodulated luminance's spread over the 5x5 pixels
-        // around, weighted by normal and depth (svo-cpu's neighbourhood_variance).
-        noise = 0.0;
+    var noise = 0.0;
+    if ap.spp >= f32(ATROUS_OWN_VARIANCE_SPP) {
+        // The tracer's own variance, demodulated, through a 3x3 B1 Gaussian (svo-cpu's
+        // gaussian3).
+        let x = i32(gid.x);
+        let y = i32(gid.y);
+        var s = 0.0;
+        var ws = 0.0;
+        for (var qy = max(y - 1, 0); qy < min(y + 2, i32(ap.height)); qy++) {
+            for (var qx = max(x - 1, 0); qx < min(x + 2, i32(ap.width)); qx++) {
+                let q = u32(qy) * ap.width + u32(qx);
+                let wt = (1.0 - 0.5 * abs(f32(qx - x))) * 0.5 * (1.0 - 0.5 * abs(f32(qy - y))) * 0.5;
+                s += wt * own_variance(q, k);
+                ws += wt;
+            }
+        }
+        noise = sqrt(s / ws);
+    } else {
+        // Too few samples to tell their spread: the demodulated luminance's spread over the
+        // 5x5 pixels around, weighted by normal and depth (svo-cpu's neighbourhood_variance).
         if any(f1.xyz != vec3<f32>(0.0)) {
             let x = i32(gid.x);
             let y = i32(gid.y);

@@ -81,8 +81,9 @@ fn gpu_atrous_matches_the_cpu_filter() {
     let (w, h) = (64, 48);
     let up = GpuScene::upload(&g, &scene).unwrap();
     let mut gt = GpuPathTracer::new(&g, &up, &cam, w, h, GiSettings::default()).unwrap();
-    // At 1 spp (noise from the neighbourhood) and at 4 (the tracer's own variance).
-    for spp in [1, 4] {
+    // At 1 and 2 spp (noise from the neighbourhood) and at 4 (the tracer's own variance,
+    // through a 3x3 Gaussian).
+    for spp in [1, 2, 4] {
         while gt.spp() < spp {
             gt.add_sample();
         }

@@ -18,6 +18,7 @@
 use glam::Vec3;
 use rayon::prelude::*;
 use svo_core::color::luminance;
+use svo_core::contract::ATROUS_OWN_VARIANCE_SPP;
 use svo_core::{AtrousParams, Features};
 
 const KERNEL: [f32; 5] = [1.0 / 16.0, 1.0 / 4.0, 3.0 / 8.0, 1.0 / 4.0, 1.0 / 16.0];
@@ -396,6 +397,21 @@ pub(super) fn neighbourhood_variance(
     (s2 / ws - mean * mean).max(0.0)
 }
 
+/// The mean of `v` over the 3x3 pixels around pixel `i` (row-major, no border), weighted by the
+/// B1 spline (1/4, 1/2, 1/4 on each axis) and renormalised over the pixels inside the image.
+fn gaussian3(l: Layout, i: usize, v: impl Fn(usize) -> f32) -> f32 {
+    let (x, y) = (i % l.w, i / l.w);
+    let (mut s, mut ws) = (0.0, 0.0);
+    for qy in y.saturating_sub(1)..(y + 2).min(l.h) {
+        for qx in x.saturating_sub(1)..(x + 2).min(l.w) {
+            let k = KERNEL3[qx + 1 - x] * KERNEL3[qy + 1 - y];
+            s += k * v(qy * l.w + qx);
+            ws += k;
+        }
+    }
+    s / ws
+}
+
 /// Filters `radiance` guided by `features`.
 pub fn atrous(radiance: &[Vec3], f: &Features, width: u32, height: u32, p: &AtrousParams) -> Vec<Vec3> {
     let l = Layout { w: width as usize, h: height as usize };
@@ -405,9 +421,12 @@ pub fn atrous(radiance: &[Vec3], f: &Features, width: u32, height: u32, p: &Atro
         c: [l.plane_of(|i| demod(i).x), l.plane_of(|i| demod(i).y), l.plane_of(|i| demod(i).z), l.plane(0.0)],
     };
     let guides = Guides::of(l, &f.normal, &f.depth, &f.albedo);
-    // Standard deviation of each pixel's demodulated luminance: the tracer's, or where one
-    // sample gives none, its neighbours' spread on the same surface.
-    let std = if f.samples < 2 {
+    // Standard deviation of each pixel's demodulated luminance. Below
+    // `ATROUS_OWN_VARIANCE_SPP` samples a pixel's own spread says too little (two samples that
+    // agree say there is no noise: the room at 2 spp came out nearly unfiltered), so it is its
+    // neighbours' spread on the same surface, as SVGF does where history is short; from there
+    // on the tracer's own, through SVGF's 3x3 Gaussian (Schied et al. 2017, 4.2 and 4.4).
+    let std = if f.samples < ATROUS_OWN_VARIANCE_SPP {
         let lum: Vec<f32> = (0..l.w * l.h).into_par_iter().map(|i| luminance(demod(i))).collect();
         let stops = Stops::of(p);
         l.plane_of(|i| {
@@ -417,7 +436,11 @@ pub fn atrous(radiance: &[Vec3], f: &Features, width: u32, height: u32, p: &Atro
             neighbourhood_variance(l, i, |q| lum[q], |q| lum[q] * lum[q], f, &stops).sqrt()
         })
     } else {
-        l.plane_of(|i| f.variance.get(i).map_or(0.0, |v| v.sqrt()) / luminance(f.albedo[i]).max(1e-3))
+        let own: Vec<f32> = (0..l.w * l.h)
+            .into_par_iter()
+            .map(|i| f.variance.get(i).copied().unwrap_or(0.0) / luminance(f.albedo[i]).max(1e-3).powi(2))
+            .collect();
+        l.plane_of(|i| gaussian3(l, i, |q| own[q]).sqrt())
     };
     let mut next = Signal::zeros(l);
     let mut inv_width = l.plane(0.0);
