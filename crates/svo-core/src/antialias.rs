@@ -5,7 +5,7 @@
 //! voxel's silhouette, a colour edge or a shadow's edge covers its pixels by how much of them
 //! it covers, as a path tracer's jittered rays do; the rest keep their one ray.
 //!
-//! Only the modes that show light take it ([`applies`]): the data modes (normals, depth, mask,
+//! Only the modes that show light take it ([`active`]): the data modes (normals, depth, mask,
 //! the steps heat map) and the baseline's `primary` stay one ray through each pixel's centre.
 
 use crate::Mode;
@@ -36,9 +36,10 @@ fn side(n: u32) -> u32 {
     (n as f64).sqrt().round() as u32
 }
 
-/// Whether `mode` is anti-aliased: those that show light (`shaded`, `vct`, `vct-indirect`).
-pub fn applies(mode: Mode) -> bool {
-    matches!(mode, Mode::Shaded | Mode::Vct | Mode::VctIndirect)
+/// Whether a frame of `mode` asking for `n` rays per edge pixel is anti-aliased: `n` above 1,
+/// in the modes that show light (`shaded`, `vct`, `vct-indirect`).
+pub fn active(mode: Mode, n: u32) -> bool {
+    n > 1 && matches!(mode, Mode::Shaded | Mode::Vct | Mode::VctIndirect)
 }
 
 /// The rotated grid of four rays ([`offset`]).

@@ -36,7 +36,7 @@ pub struct RenderOptions {
     /// Adaptive anti-aliasing in the modes that show light ([`crate::antialias`]): pixels at an
     /// edge of the frame's one ray per pixel are traced again with this many rays spread over
     /// the pixel and show their mean. 1 is off; otherwise a square up to
-    /// [`crate::antialias::MAX_AA`] ([`crate::antialias::valid`]). The CPU renderer builds it.
+    /// [`crate::antialias::MAX_AA`] ([`crate::antialias::valid`]). Both renderers build it.
     pub aa: u32,
 }
 

@@ -7,13 +7,13 @@
 //! it, as the first pass's pixels do, the first pass's gathers included, or gathers its own.
 
 use crate::cone::Gathered;
-use crate::shade::{Context, Shadow, TileStart};
+use crate::shade::{Context, TileStart};
 use glam::Vec3;
 use rayon::prelude::*;
-use svo::{Ray, Span};
+use svo::Ray;
 use svo_core::antialias::{is_edge, offset};
 use svo_core::color::{aces, linear_to_rgb};
-use svo_core::{Frame, FrameStats, Mode, RenderOptions};
+use svo_core::{Frame, FrameStats, RenderOptions};
 
 /// What a tile of the first pass leaves for this one.
 pub(crate) struct TileState {
@@ -49,29 +49,13 @@ pub(crate) fn refine(ctx: &Context, opts: &RenderOptions, frame: &mut Frame, til
                     }
                 }
             }
+            if pixels.is_empty() {
+                return (Vec::new(), stats);
+            }
             let mut hits = vec![None; rays.len()];
-            if !rays.is_empty() {
-                ctx.trace_all(&rays, tile.start, &mut hits);
-            }
-            // The shadow rays of `shaded`, traced as a batch as the first pass does.
-            let mut occluded = Vec::new();
-            let mut shadow_of = Vec::new();
-            if ctx.mode() == Mode::Shaded {
-                let mut shadow_rays = Vec::new();
-                shadow_of = rays
-                    .iter()
-                    .zip(&hits)
-                    .map(|(ray, hit)| match hit.as_ref().and_then(|h| ctx.shadow_ray(ray, h)) {
-                        Some(shadow) => {
-                            shadow_rays.push(shadow);
-                            shadow_rays.len() as u32 - 1
-                        }
-                        None => u32::MAX,
-                    })
-                    .collect();
-                occluded = vec![false; shadow_rays.len()];
-                ctx.scene().octree.trace_batch_with(&shadow_rays, Span::default(), |i, _| occluded[i] = true);
-            }
+            ctx.trace_all(&rays, tile.start, &mut hits);
+            // The shadow rays of `shaded` as one batch, as the first pass's.
+            let shadows = ctx.shadows(&rays, &hits);
             let blocks_x = ((x1 - x0) as usize).div_ceil(bs);
             if share && tile.gathered.is_empty() {
                 // The first pass gathered at every pixel (the float walk traces ray by ray).
@@ -82,21 +66,13 @@ pub(crate) fn refine(ctx: &Context, opts: &RenderOptions, frame: &mut Frame, til
                 let mut sum = Vec3::ZERO;
                 for k in p * n as usize..(p + 1) * n as usize {
                     let (ray, hit) = (&rays[k], hits[k].as_ref());
-                    let shadow = shadow_of
-                        .get(k)
-                        .and_then(|&s| occluded.get(s as usize))
-                        .map_or(Shadow::Trace, |&occluded| Shadow::Traced { occluded });
                     let shared = if share {
                         let block = ((y - y0) as usize / bs) * blocks_x + (x - x0) as usize / bs;
-                        let list = &mut tile.gathered[block];
-                        hit.and_then(|h| {
-                            let earlier = list.iter().find(|g| g.serves(ray, h)).copied();
-                            earlier.or_else(|| ctx.gather(ray, h).inspect(|&g| list.push(g)))
-                        })
+                        hit.and_then(|h| ctx.gather_shared(&mut tile.gathered[block], ray, h))
                     } else {
                         None
                     };
-                    sum += ctx.radiance(ray, hit, shadow, shared.as_ref(), &mut stats);
+                    sum += ctx.radiance(ray, hit, shadows[k], shared.as_ref(), &mut stats);
                 }
                 out.push(((y * w + x) as usize, sum / n as f32));
             }

@@ -117,7 +117,7 @@ pub fn render_with(
     }
     let tiles_x = opts.width.div_ceil(TILE);
     let tiles_y = opts.height.div_ceil(TILE);
-    let aa = opts.aa > 1 && svo_core::antialias::applies(opts.mode);
+    let aa = svo_core::antialias::active(opts.mode, opts.aa);
     type Tile = (UVec3, Vec<u8>, Vec<f32>, FrameStats, antialias::TileState);
     let tiles: Vec<Tile> = (0..tiles_x * tiles_y)
         .into_par_iter()
@@ -147,24 +147,9 @@ pub fn render_with(
                 // a voxel exactly when `occluded` does).
                 if opts.mode == Mode::Shaded {
                     let mut hits = vec![None; rays.len()];
-                    if start != shade::TileStart::Empty {
-                        scene.octree.trace_batch(&rays, shade::Context::span(start), &mut hits);
-                    }
-                    let mut shadow_of = vec![u32::MAX; rays.len()];
-                    let mut shadow_rays = Vec::new();
-                    for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
-                        if let Some(shadow) = hit.as_ref().and_then(|h| ctx.shadow_ray(ray, h)) {
-                            shadow_of[i] = shadow_rays.len() as u32;
-                            shadow_rays.push(shadow);
-                        }
-                    }
-                    let mut occluded = vec![false; shadow_rays.len()];
-                    scene.octree.trace_batch_with(&shadow_rays, Span::default(), |i, _| occluded[i] = true);
-                    for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
-                        // Pixels without a shadow ray never look at it.
-                        let shadow = occluded
-                            .get(shadow_of[i] as usize)
-                            .map_or(shade::Shadow::Trace, |&occluded| shade::Shadow::Traced { occluded });
+                    ctx.trace_all(&rays, start, &mut hits);
+                    let shadows = ctx.shadows(&rays, &hits);
+                    for (i, ((ray, hit), &shadow)) in rays.iter().zip(&hits).zip(&shadows).enumerate() {
                         put(i, ctx.shade_with(ray, hit.as_ref(), shadow, &mut stats));
                     }
                 } else if opts.mode.cone_traced() && opts.gather_block > 1 {
@@ -172,9 +157,7 @@ pub fn render_with(
                     // pixel, in order, takes the light of an earlier gather of its block that
                     // serves it (its face, within `SHARE_RADIUS`), or gathers its own.
                     let mut hits = vec![None; rays.len()];
-                    if start != shade::TileStart::Empty {
-                        scene.octree.trace_batch(&rays, shade::Context::span(start), &mut hits);
-                    }
+                    ctx.trace_all(&rays, start, &mut hits);
                     let bs = opts.gather_block.min(svo_core::MAX_GATHER_BLOCK) as usize;
                     let w = (x1 - x0) as usize;
                     let blocks_x = w.div_ceil(bs);
@@ -182,10 +165,7 @@ pub fn render_with(
                         vec![Vec::new(); blocks_x * ((y1 - y0) as usize).div_ceil(bs)];
                     for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
                         let list = &mut gathered[(i / w / bs) * blocks_x + (i % w) / bs];
-                        let shared = hit.as_ref().and_then(|h| {
-                            let earlier = list.iter().find(|g| g.serves(ray, h)).copied();
-                            earlier.or_else(|| ctx.gather(ray, h).inspect(|&g| list.push(g)))
-                        });
+                        let shared = hit.as_ref().and_then(|h| ctx.gather_shared(list, ray, h));
                         put(i, ctx.shade_cones(ray, hit.as_ref(), shared.as_ref(), &mut stats));
                     }
                     state.gathered = gathered;

@@ -111,11 +111,6 @@ impl<'a> Context<'a> {
         self.basis.ray_through(self.basis.screen_x(x as f32 + u), self.basis.screen_y(y as f32 + v))
     }
 
-    /// The scene.
-    pub(crate) fn scene(&self) -> &'a Scene {
-        self.scene
-    }
-
     /// The frame's mode.
     pub(crate) fn mode(&self) -> Mode {
         self.mode
@@ -243,42 +238,12 @@ impl<'a> Context<'a> {
         stats: &mut FrameStats,
     ) -> ([u8; 3], Vec3) {
         Self::count_primary(hit, stats);
-        self.cone_pixel(ray, hit, shared, stats)
-    }
-
-    /// The cone-traced pixel of [`Context::look`] and [`Context::shade_cones`].
-    fn cone_pixel(
-        &self,
-        ray: &Ray,
-        hit: Option<&Hit>,
-        shared: Option<&cone::Gathered>,
-        stats: &mut FrameStats,
-    ) -> ([u8; 3], Vec3) {
-        let radiance = self.cone_radiance(ray, hit, shared, stats);
-        (linear_to_rgb(aces(radiance)), radiance)
-    }
-
-    /// The radiance of [`Context::cone_pixel`].
-    fn cone_radiance(
-        &self,
-        ray: &Ray,
-        hit: Option<&Hit>,
-        shared: Option<&cone::Gathered>,
-        stats: &mut FrameStats,
-    ) -> Vec3 {
-        match (hit, &self.cones) {
-            (None, _) => self.sky.background(ray.dir),
-            (Some(h), Some(cones)) => {
-                cone::shade(cones, self.scene, ray, h, self.mode == Mode::VctIndirect, shared, &mut stats.rays)
-            }
-            (Some(_), None) => unreachable!("the cone-traced modes are rendered with their radiance"),
-        }
+        shown(self.light(ray, hit, Shadow::Trace, shared, stats))
     }
 
     /// The radiance that a primary ray's hit shows in the modes that show light
-    /// ([`svo_core::antialias::applies`]), before the 8-bit encoding of [`Context::shade_with`]
-    /// and [`Context::shade_cones`]: `shadow` serves `shaded`, `shared` the cone-traced modes.
-    /// Counts the primary ray.
+    /// ([`svo_core::antialias::active`]), before the 8-bit encoding of [`Context::shade_with`]
+    /// and [`Context::shade_cones`]. Counts the primary ray.
     pub(crate) fn radiance(
         &self,
         ray: &Ray,
@@ -288,18 +253,39 @@ impl<'a> Context<'a> {
         stats: &mut FrameStats,
     ) -> Vec3 {
         Self::count_primary(hit, stats);
-        match (self.mode, hit) {
-            (Mode::Shaded, None) => self.sky.background(ray.dir),
-            (Mode::Shaded, Some(h)) => self.shaded(ray, h, shadow, stats),
-            (Mode::Vct | Mode::VctIndirect, _) => self.cone_radiance(ray, hit, shared, stats),
+        self.light(ray, hit, shadow, shared, stats)
+    }
+
+    /// The radiance of the modes that show light, the sky where the ray misses: `shadow` serves
+    /// `shaded`, `shared` the cone-traced modes. Counts the rays it traces, not the primary.
+    #[inline]
+    fn light(
+        &self,
+        ray: &Ray,
+        hit: Option<&Hit>,
+        shadow: Shadow,
+        shared: Option<&cone::Gathered>,
+        stats: &mut FrameStats,
+    ) -> Vec3 {
+        let Some(h) = hit else { return self.sky.background(ray.dir) };
+        match (self.mode, &self.cones) {
+            (Mode::Shaded, _) => self.shaded(ray, h, shadow, stats),
+            (Mode::Vct | Mode::VctIndirect, Some(cones)) => {
+                cone::shade(cones, self.scene, ray, h, self.mode == Mode::VctIndirect, shared, &mut stats.rays)
+            }
+            (Mode::Vct | Mode::VctIndirect, None) => {
+                unreachable!("the cone-traced modes are rendered with their radiance")
+            }
             (mode, _) => unreachable!("{} shows no light", mode.name()),
         }
     }
 
-    /// The light gathered at primary hit `h`, to share with its neighbours
-    /// ([`Context::shade_cones`]).
-    pub(crate) fn gather(&self, ray: &Ray, h: &Hit) -> Option<cone::Gathered> {
-        cone::Gathered::at(self.cones.as_ref()?, self.scene, ray, h)
+    /// The diffuse light for hit `h` of primary ray `ray` from a block's gathers (`list`): an
+    /// earlier gather that serves it ([`cone::Gathered::serves`]), or one made at `h` and added
+    /// to the list. `None` where the cones gather nothing there ([`cone::Gathered::at`]).
+    pub(crate) fn gather_shared(&self, list: &mut Vec<cone::Gathered>, ray: &Ray, h: &Hit) -> Option<cone::Gathered> {
+        let earlier = list.iter().find(|g| g.serves(ray, h)).copied();
+        earlier.or_else(|| cone::Gathered::at(self.cones.as_ref()?, self.scene, ray, h).inspect(|&g| list.push(g)))
     }
 
     /// The pixel of a primary ray that misses, where it is the same for every ray: every mode but
@@ -336,14 +322,7 @@ impl<'a> Context<'a> {
                 let v = 1.0 - (h.t - self.near) / (self.far - self.near);
                 ([(v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8; 3], Vec3::splat(h.t))
             }
-            (Mode::Shaded, h) => {
-                let radiance = match h {
-                    None => self.sky.background(ray.dir),
-                    Some(h) => self.shaded(ray, h, shadow, stats),
-                };
-                (linear_to_rgb(aces(radiance)), radiance)
-            }
-            (Mode::Vct | Mode::VctIndirect, h) => self.cone_pixel(ray, h, None, stats),
+            (Mode::Shaded | Mode::Vct | Mode::VctIndirect, h) => shown(self.light(ray, h, shadow, None, stats)),
             (Mode::Steps, _) => unreachable!("handled above"),
         }
     }
@@ -374,6 +353,26 @@ impl<'a> Context<'a> {
         albedo * light + glow
     }
 
+    /// The [`Shadow`] of each primary ray's hit: the shadow rays of `shaded` ([`Context::shadow_ray`])
+    /// traced as one batch (`trace` finds a voxel exactly when `occluded` does), and
+    /// [`Shadow::Trace`] where a hit has none (shading then never looks at it).
+    pub(crate) fn shadows(&self, rays: &[Ray], hits: &[Option<Hit>]) -> Vec<Shadow> {
+        let mut shadow_of = vec![u32::MAX; rays.len()];
+        let mut shadow_rays = Vec::new();
+        for (i, (ray, hit)) in rays.iter().zip(hits).enumerate() {
+            if let Some(shadow) = hit.as_ref().and_then(|h| self.shadow_ray(ray, h)) {
+                shadow_of[i] = shadow_rays.len() as u32;
+                shadow_rays.push(shadow);
+            }
+        }
+        let mut occluded = vec![false; shadow_rays.len()];
+        self.octree.trace_batch_with(&shadow_rays, Span::default(), |i, _| occluded[i] = true);
+        shadow_of
+            .iter()
+            .map(|&s| occluded.get(s as usize).map_or(Shadow::Trace, |&occluded| Shadow::Traced { occluded }))
+            .collect()
+    }
+
     /// The shadow ray of the `shaded` mode for primary ray `ray`'s hit `h`, towards the sun from
     /// just off the hit face; `None` in the other modes and where the face looks away from the
     /// sun (or the eye is inside a voxel).
@@ -382,6 +381,12 @@ impl<'a> Context<'a> {
         (self.mode == Mode::Shaded && n != Vec3::ZERO && n.dot(self.sun_dir) > 0.0)
             .then(|| Ray::new(h.point(ray) + n * svo_core::contract::RAY_EPS, self.sun_dir))
     }
+}
+
+/// Radiance as a pixel shows it: its 8-bit sRGB colour (ACES, then sRGB) and the radiance.
+#[inline]
+fn shown(radiance: Vec3) -> ([u8; 3], Vec3) {
+    (linear_to_rgb(aces(radiance)), radiance)
 }
 
 /// The baseline's flat shading of one channel value `c` on a face with `normal`, with its

@@ -294,7 +294,7 @@ impl GpuRenderer {
             pass.set_bind_group(1, &uploaded.cell_group, &[]);
             // With anti-aliasing the edge pixels are traced again, then every pixel encoded
             // (each dispatch sees the one before it finished).
-            let aa = opts.aa > 1 && svo_core::antialias::applies(opts.mode);
+            let aa = svo_core::antialias::active(opts.mode, opts.aa);
             for entry in 0..if aa { ENTRIES.len() } else { 1 } {
                 pass.set_pipeline(self.pipeline(entry, uploaded.cell_bindings() > 1));
                 pass.dispatch_workgroups(w.div_ceil(WORKGROUP.0), h.div_ceil(WORKGROUP.1), 1);

@@ -192,7 +192,7 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scene
         Denoiser::None => args.mode.name().to_string(),
         d => format!("{}+{}", args.mode.name(), d.name()),
     };
-    if config.render.aa > 1 && matches!(config.technique, Technique::Direct(m) if svo_core::antialias::applies(m)) {
+    if matches!(config.technique, Technique::Direct(m) if svo_core::antialias::active(m, config.render.aa)) {
         mode_name += &format!(" --aa {}", config.render.aa);
     }
     let (w, h) = args.size;

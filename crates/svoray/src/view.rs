@@ -196,10 +196,10 @@ impl Viewer<'_> {
         let restart = std::mem::take(&mut self.restart);
         let boxed = anyhow::Error::from_boxed;
         let sky = self.sky();
-        let aa = self.aa;
         let shot = match self.mode {
             Technique::Direct(mode) => {
-                let opts = RenderOptions { mode, sky, cone_filter: self.cone_filter, aa, ..Default::default() };
+                let opts =
+                    RenderOptions { mode, sky, cone_filter: self.cone_filter, aa: self.aa, ..Default::default() };
                 match self.uploaded.draw(&cam, &opts, self.screen.as_mut(), screenshot) {
                     Ok(shot) => shot,
                     // A mode this backend lacks (vct on the GPU): say so and go back to shaded.
@@ -274,7 +274,7 @@ impl Viewer<'_> {
         };
         let aa = self.aa;
         let filter = match self.mode {
-            Technique::Direct(m) if aa > 1 && svo_core::antialias::applies(m) => format!("{filter}, --aa {aa}"),
+            Technique::Direct(m) if svo_core::antialias::active(m, aa) => format!("{filter}, --aa {aa}"),
             _ => filter,
         };
         let split = self.split.filter(|_| gi);
