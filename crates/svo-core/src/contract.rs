@@ -112,6 +112,9 @@ pub const FRAME_FIELDS: [(&str, &str, usize); 16] = [
 pub const CELL_BINDINGS: u32 = 4;
 /// Internal reflections the cone tracer's refracted rays may take inside glass.
 pub const VCT_MAX_INTERNAL: u32 = 8;
+/// Panes of glass a cone-traced pixel's ray passes through, one after another; glass past them
+/// is shaded as diffuse.
+pub const VCT_GLASS_LAYERS: u32 = 4;
 /// How far new rays start off a surface, in voxels (shadow rays, scattered rays).
 pub const RAY_EPS: f32 = 1e-3;
 /// Rec. 709 luminance weights of linear RGB.
@@ -178,6 +181,7 @@ pub fn wgsl() -> String {
     out += &format!("const ABSORPTION_LENGTH: f32 = {:?};\n", crate::ABSORPTION_LENGTH);
     out += &format!("const SKY_DEPTH: f32 = {:?};\n", crate::SKY_DEPTH);
     out += &format!("const VCT_MAX_INTERNAL: u32 = {VCT_MAX_INTERNAL}u;\n");
+    out += &format!("const VCT_GLASS_LAYERS: u32 = {VCT_GLASS_LAYERS}u;\n");
     out += &format!("const ATROUS_OWN_VARIANCE_SPP: u32 = {ATROUS_OWN_VARIANCE_SPP}u;\n");
     out += &format!("const SKY_AMBIENT: f32 = {:?};\n", SKY_AMBIENT);
     for (name, v) in [

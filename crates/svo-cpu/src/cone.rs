@@ -2,8 +2,9 @@
 //! (a shadow ray), and the cone-traced indirect light of `svo_light` (six diffuse cones; a
 //! specular cone for metal, weighted by metalness). Glass: its transparent share is a
 //! reflection cone weighted by Fresnel and the refracted ray traced exactly through the glass
-//! (absorbed on the way, reflecting internally where it cannot leave) to the surface behind,
-//! which is shaded as any other (glass behind glass as diffuse); its opaque share is diffuse.
+//! (absorbed on the way, reflecting internally where it cannot leave) to what lies behind:
+//! another pane, passed through the same way (up to `VCT_GLASS_LAYERS` panes), or a surface
+//! shaded as any other; its opaque share is diffuse.
 //! The six diffuse cones depend only on the hit point and the face: [`Gathered`] keeps what
 //! they gathered, for the renderer to share with neighbouring pixels on the same face
 //! ([`svo_core::RenderOptions::gather_block`]).
@@ -20,7 +21,7 @@ use svo_light::indirect;
 pub use svo_light::{INJECTED_BOUNCES, Radiance};
 use svo_scene::{Scene, Surface};
 
-use svo_core::contract::VCT_MAX_INTERNAL;
+use svo_core::contract::{VCT_GLASS_LAYERS, VCT_MAX_INTERNAL};
 
 /// The scene's pre-filtered radiance and how cones read it ([`ConeFilter`]).
 #[derive(Clone, Copy)]
@@ -83,6 +84,11 @@ impl Gathered {
 /// indirect light; through glass, what lies behind), or with `indirect_only` the indirect term
 /// alone; `rays` counts the shadow and glass rays. `shared`: the diffuse light gathered at a
 /// neighbouring hit that serves this one ([`Gathered::serves`]), used instead of gathering.
+///
+/// Glass: its opaque share is shaded as an opaque surface; its transparent share is a reflection
+/// cone weighted by Fresnel and the refracted ray traced out of the pane to what lies behind it,
+/// which may be glass again: up to [`VCT_GLASS_LAYERS`] panes are passed through one after another,
+/// and glass past them is shaded as diffuse.
 pub fn shade(
     cones: &Cones,
     scene: &Scene,
@@ -92,38 +98,48 @@ pub fn shade(
     shared: Option<&Gathered>,
     rays: &mut u64,
 ) -> Vec3 {
-    let material = scene.materials.get(h.voxel.material);
-    let n = h.normal.as_vec3();
-    let Surface::Glass { ior, roughness, transparency } = material.surface else {
-        return surface(cones, scene, ray, h, indirect_only, shared, rays);
-    };
-    if n == Vec3::ZERO || transparency <= 0.0 {
-        return surface(cones, scene, ray, h, indirect_only, shared, rays);
-    }
-    let opaque = if transparency < 1.0 { surface(cones, scene, ray, h, indirect_only, None, rays) } else { Vec3::ZERO };
-    let d = ray.dir.normalize();
-    let p = h.point(ray);
-    let f = fresnel(-d.dot(n), 1.0, ior);
-    let reflected = cones.leaving_face(scene, p, n, reflect(d, n), roughness.max(0.05));
-    let albedo = rgb_to_linear(h.voxel.color);
-    let inside = refract(d, n, 1.0 / ior).unwrap_or_else(|| reflect(d, n));
-    // The walk out leaves wherever refraction allows (no Fresnel choice at the exit).
-    let mut segments = 0;
-    let id = h.voxel.material;
-    let walk =
-        walk_out_of_glass(scene, p - n * RAY_EPS, inside, id, ior, albedo, VCT_MAX_INTERNAL, &mut segments, |_| true);
-    *rays += u64::from(segments);
-    let transmitted = match walk {
-        None => Vec3::ZERO,
-        Some((out, tint, entered)) => {
-            *rays += 1;
-            tint * match entered.or_else(|| scene.octree.trace(&out, Span::default())) {
-                Some(behind) => surface(cones, scene, &out, &behind, indirect_only, None, rays),
-                None => cones.radiance.sky().background(out.dir),
+    let (mut ray, mut h) = (*ray, *h);
+    let mut shared = shared;
+    let (mut radiance, mut throughput) = (Vec3::ZERO, Vec3::ONE);
+    for layer in 0..=VCT_GLASS_LAYERS {
+        let material = scene.materials.get(h.voxel.material);
+        let n = h.normal.as_vec3();
+        let glass = match material.surface {
+            Surface::Glass { ior, roughness, transparency } if n != Vec3::ZERO && transparency > 0.0 => {
+                Some((ior, roughness, transparency))
             }
+            _ => None,
+        };
+        let Some((ior, roughness, transparency)) = glass.filter(|_| layer < VCT_GLASS_LAYERS) else {
+            return radiance + throughput * surface(cones, scene, &ray, &h, indirect_only, shared, rays);
+        };
+        if transparency < 1.0 {
+            radiance += throughput * (1.0 - transparency) * surface(cones, scene, &ray, &h, indirect_only, None, rays);
         }
-    };
-    opaque * (1.0 - transparency) + (reflected * f + transmitted * (1.0 - f)) * transparency
+        let d = ray.dir.normalize();
+        let p = h.point(&ray);
+        let f = fresnel(-d.dot(n), 1.0, ior);
+        radiance += throughput * transparency * f * cones.leaving_face(scene, p, n, reflect(d, n), roughness.max(0.05));
+        let albedo = rgb_to_linear(h.voxel.color);
+        let inside = refract(d, n, 1.0 / ior).unwrap_or_else(|| reflect(d, n));
+        // The walk out leaves wherever refraction allows (no Fresnel choice at the exit).
+        let mut segments = 0;
+        let id = h.voxel.material;
+        let walk =
+            walk_out_of_glass(scene, p - n * RAY_EPS, inside, id, ior, albedo, VCT_MAX_INTERNAL, &mut segments, |_| {
+                true
+            });
+        *rays += u64::from(segments);
+        let Some((out, tint, entered)) = walk else { return radiance };
+        throughput *= transparency * (1.0 - f) * tint;
+        *rays += 1;
+        match entered.or_else(|| scene.octree.trace(&out, Span::default())) {
+            Some(behind) => (ray, h) = (out, behind),
+            None => return radiance + throughput * cones.radiance.sky().background(out.dir),
+        }
+        shared = None;
+    }
+    unreachable!("the last layer is shaded as a surface")
 }
 
 /// [`shade`] of an opaque surface (glass as diffuse).

@@ -103,10 +103,9 @@ fn the_fastest_timed_kernel_is_chosen() {
     assert!(svo_cpu::choose_kernel(&scene, &cam, &float).unwrap().is_empty());
 }
 
-/// `vct` through clear glass: the refracted ray is traced through the slab to the red wall
-/// behind it, so the pixel is red; as diffuse (the slab opaque) it would be the slab's white.
-#[test]
-fn vct_sees_through_glass() {
+/// `panes` slabs of clear glass, two voxels thick with a voxel of air between them, in front of a
+/// red wall, and a camera looking through them at the wall.
+fn glass_panes(panes: u32) -> (svo_scene::Scene, Camera) {
     use svo::{PackOptions, PackedOctree, Voxel};
     use svo_scene::{Material, MaterialTable, Scene, Surface};
     let mut materials = MaterialTable::default();
@@ -115,25 +114,38 @@ fn vct_sees_through_glass() {
     let mut voxels = Vec::new();
     for z in 0..32 {
         for y in 0..32 {
-            for x in 12..16 {
+            for x in (0..panes).flat_map(|k| [4 + 3 * k, 5 + 3 * k]) {
                 voxels.push(([x, y, z], Voxel { color: [255, 255, 255], material: glass }));
             }
             voxels.push(([24, y, z], Voxel::rgb(230, 20, 20)));
         }
     }
     let octree = PackedOctree::from_voxels(5, voxels, PackOptions::default()).unwrap();
-    let scene = Scene { name: "glass".into(), octree, extent: svo::glam::UVec3::splat(32), materials };
+    let scene = Scene { name: format!("{panes} panes"), octree, extent: svo::glam::UVec3::splat(32), materials };
     let cam = Camera {
         eye: svo::glam::Vec3::new(2.0, 16.0, 16.0),
         target: svo::glam::Vec3::new(30.0, 16.0, 16.0),
         up: svo::glam::Vec3::Z,
         fov_deg: 20.0,
     };
-    let opts = RenderOptions { width: 16, height: 16, mode: Mode::Vct, ..Default::default() };
-    let frame = render(&scene, &cam, &opts).unwrap();
-    let centre = &frame.rgb[(8 * 16 + 8) * 3..][..3];
-    let [r, g, b] = [0, 1, 2].map(|c| u32::from(centre[c]));
-    assert!(r > 2 * g.max(b).max(8), "the red wall through the glass: {centre:?}");
+    (scene, cam)
+}
+
+/// `vct` through clear glass: the refracted ray is traced through each pane to the red wall
+/// behind them, so the pixel is red, through one pane and through as many as the cone tracer
+/// passes (`VCT_GLASS_LAYERS`); glass past those is shaded as diffuse, the panes' white.
+#[test]
+fn vct_sees_through_panes_of_glass() {
+    use svo_core::contract::VCT_GLASS_LAYERS;
+    for panes in 1..=VCT_GLASS_LAYERS + 1 {
+        let (scene, cam) = glass_panes(panes);
+        let opts = RenderOptions { width: 16, height: 16, mode: Mode::Vct, ..Default::default() };
+        let frame = render(&scene, &cam, &opts).unwrap();
+        let centre = &frame.rgb[(8 * 16 + 8) * 3..][..3];
+        let [r, g, b] = [0, 1, 2].map(|c| u32::from(centre[c]));
+        let red = r > 2 * g.max(b).max(8);
+        assert_eq!(red, panes <= VCT_GLASS_LAYERS, "{panes} panes: {centre:?}");
+    }
 }
 
 /// Gathers shared within blocks of pixels (the default) against gathering at every pixel: on a

@@ -267,69 +267,86 @@ fn cone_indirect(p: vec3<f32>, n: vec3<f32>, depth: u32) -> vec3<f32> {
 }
 
 // The vct radiance of a primary hit (svo_cpu::cone::shade): an opaque surface's, or through
-// glass a Fresnel-weighted reflection cone and the refracted ray traced exactly out of the
-// glass to the surface behind it (glass behind glass as diffuse); the opaque share diffuse.
-fn vct_radiance(o: vec3<f32>, dir0: vec3<f32>, h: Hit, indirect_only: bool) -> vec3<f32> {
-    let id = (h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE;
-    let m0 = materials[2u * id];
-    let n = h.normal;
-    let transparency = m0.w;
-    if u32(m0.x) != MATERIAL_GLASS || all(n == vec3<f32>(0.0)) || transparency <= 0.0 {
-        return vct_surface(o, dir0, h, indirect_only);
-    }
-    var opaque = vec3<f32>(0.0);
-    if transparency < 1.0 {
-        opaque = vct_surface(o, dir0, h, indirect_only);
-    }
+// glass a Fresnel-weighted reflection cone and the refracted ray traced exactly out of the pane
+// to what lies behind it, which may be glass again: up to VCT_GLASS_LAYERS panes one after
+// another, glass past them as diffuse; a pane's opaque share diffuse.
+fn vct_radiance(o0: vec3<f32>, dir0: vec3<f32>, h0: Hit, indirect_only: bool) -> vec3<f32> {
     let depth = params.frame.depth;
-    let ior = m0.y;
-    let d = normalize(dir0);
-    let p = hit_point(o, dir0, h);
-    let f = fresnel(-dot(d, n), 1.0, ior);
-    let reflected = cone_from_face(p, n, reflect_about(d, n), max(m0.z, 0.05), depth);
-    let albedo = voxel_albedo(h.cell);
-    var inside = reflect_about(d, n);
-    let r0 = refract_through(d, n, 1.0 / ior);
-    if r0.ok {
-        inside = r0.dir;
-    }
-    // The walk out (svo_cpu::cone::through_glass).
-    var origin = p - n * RAY_EPS;
-    var tint = vec3<f32>(1.0);
-    var transmitted = vec3<f32>(0.0);
-    for (var k = 0u; k < VCT_MAX_INTERNAL; k++) {
-        let g = glass_segment(origin, inside, id, ior, albedo, depth);
-        if !g.ok {
-            break;
+    var o = o0;
+    var dir = dir0;
+    var h = h0;
+    var radiance = vec3<f32>(0.0);
+    var throughput = vec3<f32>(1.0);
+    for (var layer = 0u; layer <= VCT_GLASS_LAYERS; layer++) {
+        let id = (h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE;
+        let m0 = materials[2u * id];
+        let n = h.normal;
+        let transparency = m0.w;
+        if u32(m0.x) != MATERIAL_GLASS || all(n == vec3<f32>(0.0)) || transparency <= 0.0 || layer == VCT_GLASS_LAYERS {
+            return radiance + throughput * vct_surface(o, dir, h, indirect_only);
         }
-        tint *= g.tint;
-        if all(g.normal == vec3<f32>(0.0)) {
-            transmitted = tint * vct_behind(g.q, inside, depth, indirect_only);
-            break;
+        if transparency < 1.0 {
+            radiance += throughput * (1.0 - transparency) * vct_surface(o, dir, h, indirect_only);
         }
-        // It leaves wherever refraction allows.
-        if g.refracts {
-            let o2 = g.q + g.normal * RAY_EPS;
-            if g.entered {
-                transmitted = tint * vct_surface(o2, g.out_dir, g.hit, indirect_only);
-            } else {
-                transmitted = tint * vct_behind(o2, g.out_dir, depth, indirect_only);
+        let ior = m0.y;
+        let d = normalize(dir);
+        let p = hit_point(o, dir, h);
+        let f = fresnel(-dot(d, n), 1.0, ior);
+        radiance += throughput * transparency * f * cone_from_face(p, n, reflect_about(d, n), max(m0.z, 0.05), depth);
+        let albedo = voxel_albedo(h.cell);
+        var inside = reflect_about(d, n);
+        let r0 = refract_through(d, n, 1.0 / ior);
+        if r0.ok {
+            inside = r0.dir;
+        }
+        // The walk out (svo_cpu::gi::walk_out_of_glass): where it leaves, the ray goes on from
+        // there (`out_o`, `out_d`), into the voxel it entered directly or to what it hits.
+        var origin = p - n * RAY_EPS;
+        var tint = vec3<f32>(1.0);
+        var left = false;
+        var entered = false;
+        var out_o = vec3<f32>(0.0);
+        var out_d = vec3<f32>(0.0);
+        for (var k = 0u; k < VCT_MAX_INTERNAL; k++) {
+            let g = glass_segment(origin, inside, id, ior, albedo, depth);
+            if !g.ok {
+                break;
             }
-            break;
+            tint *= g.tint;
+            if all(g.normal == vec3<f32>(0.0)) {
+                left = true;
+                out_o = g.q;
+                out_d = inside;
+                break;
+            }
+            // It leaves wherever refraction allows.
+            if g.refracts {
+                left = true;
+                out_o = g.q + g.normal * RAY_EPS;
+                out_d = g.out_dir;
+                if g.entered {
+                    entered = true;
+                    h = g.hit;
+                }
+                break;
+            }
+            inside = reflect_about(inside, g.normal);
+            origin = g.q - g.normal * RAY_EPS;
         }
-        inside = reflect_about(inside, g.normal);
-        origin = g.q - g.normal * RAY_EPS;
+        if !left {
+            return radiance;
+        }
+        throughput *= transparency * (1.0 - f) * tint;
+        if !entered {
+            h = trace(out_o, out_d, 0.0, BIG, depth);
+            if !h.hit {
+                return radiance + throughput * background(out_d);
+            }
+        }
+        o = out_o;
+        dir = out_d;
     }
-    return opaque * (1.0 - transparency) + (reflected * f + transmitted * (1.0 - f)) * transparency;
-}
-
-// What a ray leaving glass sees: the surface it hits, or the sky's background.
-fn vct_behind(o: vec3<f32>, d: vec3<f32>, depth: u32, indirect_only: bool) -> vec3<f32> {
-    let h = trace(o, d, 0.0, BIG, depth);
-    if h.hit {
-        return vct_surface(o, d, h, indirect_only);
-    }
-    return background(d);
+    return radiance;
 }
 
 // The vct radiance of an opaque surface: emission, the sun with a shadow ray, the diffuse cones,

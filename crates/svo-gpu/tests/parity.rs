@@ -279,6 +279,50 @@ fn cone_tracing_agrees_within_tolerance() {
     }
 }
 
+/// The cone tracer through panes of glass one behind another (`VCT_GLASS_LAYERS` of them, and
+/// one more, shaded as diffuse): the GPU's images agree with the CPU's within 2 levels, and
+/// through every pane but the one past the limit the red wall behind shows in the middle.
+#[test]
+fn cone_tracing_through_panes_agrees() {
+    use svo::Voxel;
+    use svo_core::contract::VCT_GLASS_LAYERS;
+    use svo_scene::{Material, MaterialTable, Surface};
+    let Some(g) = gpu() else { return };
+    for panes in 1..=VCT_GLASS_LAYERS + 1 {
+        let mut materials = MaterialTable::default();
+        let clear = Surface::Glass { ior: 1.5, roughness: 0.1, transparency: 1.0 };
+        let glass = materials.intern(Material { surface: clear, emission: 0.0 }).unwrap();
+        // Panes across y, two voxels thick and a voxel apart; the wall at y = 27.
+        let mut voxels = Vec::new();
+        for (x, z) in (0..32).flat_map(|x| (0..32).map(move |z| (x, z))) {
+            let rows = (0..panes).flat_map(|k| [3 + 3 * k, 4 + 3 * k]);
+            voxels.extend(rows.map(|y| ([x, y, z], Voxel { color: [230, 240, 255], material: glass })));
+            voxels.push(([x, 27, z], Voxel::rgb(220, 30, 20)));
+        }
+        let octree = svo::PackedOctree::from_voxels(5, voxels, PackOptions::default()).unwrap();
+        let extent = svo::glam::UVec3::splat(32);
+        let scene = Scene { name: format!("{panes} panes"), octree, extent, materials };
+        let cam = Camera {
+            eye: svo::glam::Vec3::new(13.0, 1.0, 19.0),
+            target: svo::glam::Vec3::new(16.0, 30.0, 15.0),
+            up: svo::glam::Vec3::Z,
+            fov_deg: 40.0,
+        };
+        let opts = RenderOptions { width: 64, height: 48, mode: Mode::Vct, gather_block: 1, ..Default::default() };
+        let cpu = svo_cpu::render(&scene, &cam, &opts).unwrap();
+        let uploaded = svo_core::Backend::upload(&g, std::sync::Arc::new(scene)).unwrap();
+        let gpu = uploaded.render(&cam, &opts).unwrap().frame;
+        let (d0, d2) = (differing(&cpu.rgb, &gpu.rgb, 0), differing(&cpu.rgb, &gpu.rgb, 2));
+        eprintln!("{panes} panes: {:.3}% differ at all, {:.3}% by more than 2", 100.0 * d0, 100.0 * d2);
+        // No pixel by more than 2 levels (on lavapipe, 2.7% of the pixels differ by 1 or 2 with
+        // five panes, 0.2% or fewer with fewer).
+        assert!(d0 <= 0.05 && d2 == 0.0, "{panes} panes: {:.3}% differ, {:.3}% by more than 2", 100.0 * d0, 100.0 * d2);
+        let centre = &gpu.rgb[(24 * 64 + 32) * 3..][..3];
+        let [r, gr, b] = [0, 1, 2].map(|c| u32::from(centre[c]));
+        assert_eq!(r > 2 * gr.max(b).max(8), panes <= VCT_GLASS_LAYERS, "{panes} panes: {centre:?}");
+    }
+}
+
 /// Adaptive anti-aliasing on the GPU (its `refine` and `encode` passes) against the CPU's: the
 /// same edge test on the same bytes and the same rays, so the images agree as the modes' own
 /// frames do (`shaded` within 2 levels on 99.5% of pixels; the cone tracer, gathering at every

@@ -18,6 +18,7 @@ const RAY_EPS: f32 = 0.001;
 const ABSORPTION_LENGTH: f32 = 8.0;
 const SKY_DEPTH: f32 = 1000000.0;
 const VCT_MAX_INTERNAL: u32 = 8u;
+const VCT_GLASS_LAYERS: u32 = 4u;
 const ATROUS_OWN_VARIANCE_SPP: u32 = 4u;
 const SKY_AMBIENT: f32 = 0.55;
 const CONE_OPAQUE: f32 = 0.97;
