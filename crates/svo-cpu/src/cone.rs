@@ -101,17 +101,13 @@ pub fn shade(
     let (mut ray, mut h) = (*ray, *h);
     let mut shared = shared;
     let (mut radiance, mut throughput) = (Vec3::ZERO, Vec3::ONE);
-    for layer in 0..=VCT_GLASS_LAYERS {
-        let material = scene.materials.get(h.voxel.material);
+    for _ in 0..VCT_GLASS_LAYERS {
         let n = h.normal.as_vec3();
-        let glass = match material.surface {
+        let (ior, roughness, transparency) = match scene.materials.get(h.voxel.material).surface {
             Surface::Glass { ior, roughness, transparency } if n != Vec3::ZERO && transparency > 0.0 => {
-                Some((ior, roughness, transparency))
+                (ior, roughness, transparency)
             }
-            _ => None,
-        };
-        let Some((ior, roughness, transparency)) = glass.filter(|_| layer < VCT_GLASS_LAYERS) else {
-            return radiance + throughput * surface(cones, scene, &ray, &h, indirect_only, shared, rays);
+            _ => break,
         };
         if transparency < 1.0 {
             radiance += throughput * (1.0 - transparency) * surface(cones, scene, &ray, &h, indirect_only, None, rays);
@@ -139,7 +135,8 @@ pub fn shade(
         }
         shared = None;
     }
-    unreachable!("the last layer is shaded as a surface")
+    // An opaque surface, or glass past the last pane passed through (as diffuse).
+    radiance + throughput * surface(cones, scene, &ray, &h, indirect_only, shared, rays)
 }
 
 /// [`shade`] of an opaque surface (glass as diffuse).

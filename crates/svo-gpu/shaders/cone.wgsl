@@ -277,13 +277,13 @@ fn vct_radiance(o0: vec3<f32>, dir0: vec3<f32>, h0: Hit, indirect_only: bool) ->
     var h = h0;
     var radiance = vec3<f32>(0.0);
     var throughput = vec3<f32>(1.0);
-    for (var layer = 0u; layer <= VCT_GLASS_LAYERS; layer++) {
+    for (var layer = 0u; layer < VCT_GLASS_LAYERS; layer++) {
         let id = (h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE;
         let m0 = materials[2u * id];
         let n = h.normal;
         let transparency = m0.w;
-        if u32(m0.x) != MATERIAL_GLASS || all(n == vec3<f32>(0.0)) || transparency <= 0.0 || layer == VCT_GLASS_LAYERS {
-            return radiance + throughput * vct_surface(o, dir, h, indirect_only);
+        if u32(m0.x) != MATERIAL_GLASS || all(n == vec3<f32>(0.0)) || transparency <= 0.0 {
+            break;
         }
         if transparency < 1.0 {
             radiance += throughput * (1.0 - transparency) * vct_surface(o, dir, h, indirect_only);
@@ -346,7 +346,8 @@ fn vct_radiance(o0: vec3<f32>, dir0: vec3<f32>, h0: Hit, indirect_only: bool) ->
         o = out_o;
         dir = out_d;
     }
-    return radiance;
+    // An opaque surface, or glass past the last pane passed through (as diffuse).
+    return radiance + throughput * vct_surface(o, dir, h, indirect_only);
 }
 
 // The vct radiance of an opaque surface: emission, the sun with a shadow ray, the diffuse cones,
