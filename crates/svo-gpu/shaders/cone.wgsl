@@ -1,7 +1,8 @@
 // Voxel cone tracing over svo-light's entries: crates/svo-light/src/lib.rs (Radiance::cone,
 // indirect) and crates/svo-cpu/src/cone.rs (the pixel) on the GPU, step for step. Expects
-// cells.wgsl and `radiance` (six floats per packed cell: radiance, then the opacity along x, y,
-// z; then the root's entry), `materials`, format.wgsl and traverse.wgsl.
+// cells.wgsl and `radiance_words` (three words per packed cell, then the root's entry: six
+// halves, two to a word, the first in the low bits: red, green; blue, the opacity along x; the
+// opacity along y, z), `materials`, format.wgsl and traverse.wgsl.
 
 struct ConeEntry {
     color: vec3<f32>,
@@ -14,11 +15,11 @@ struct ConePair {
 }
 
 fn cone_entry(index: u32) -> ConeEntry {
-    let b = index * 6u;
-    return ConeEntry(
-        vec3<f32>(radiance[b], radiance[b + 1u], radiance[b + 2u]),
-        vec3<f32>(radiance[b + 3u], radiance[b + 4u], radiance[b + 5u]),
-    );
+    let w = radiance_words(index);
+    let rg = unpack2x16float(w.x);
+    let bx = unpack2x16float(w.y);
+    let yz = unpack2x16float(w.z);
+    return ConeEntry(vec3<f32>(rg, bx.x), vec3<f32>(bx.y, yz));
 }
 
 fn cone_zero() -> ConeEntry {

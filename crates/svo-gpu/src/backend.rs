@@ -42,26 +42,37 @@ struct OnGpu<'b> {
 
 impl OnGpu<'_> {
     /// Injects (on the CPU, `svo_light`) and uploads the cone tracer's radiance when a
-    /// cone-traced mode asks for a sky it does not have yet.
-    fn prepare(&self, opts: &RenderOptions) -> Result<(), BackendError> {
-        if opts.mode.cone_traced() && self.scene.radiance_sky() != Some(opts.sky) {
-            let r = svo_light::Radiance::inject(&self.source, &opts.sky, svo_light::INJECTED_BOUNCES)?;
-            self.scene.set_radiance(self.renderer.device(), opts.sky, &r.gpu_entries())?;
+    /// cone-traced mode asks for a sky it does not have yet; says what that took, if it did.
+    fn prepare(&self, opts: &RenderOptions) -> Result<String, BackendError> {
+        if !opts.mode.cone_traced() || self.scene.radiance_sky() == Some(opts.sky) {
+            return Ok(String::new());
         }
-        Ok(())
+        let r = svo_light::Radiance::inject(&self.source, &opts.sky, svo_light::INJECTED_BOUNCES)?;
+        let inject_ms = r.inject_ms;
+        let words = r.gpu_entries();
+        drop(r);
+        self.scene.set_radiance(self.renderer.device(), opts.sky, &words)?;
+        let bytes = std::mem::size_of_val(words.as_slice()) as f64;
+        let bindings = self.scene.radiance_bindings().unwrap_or(0);
+        Ok(format!(
+            "; radiance injected in {inject_ms:.1} ms ({:.1} MiB on the GPU over {bindings} binding{}, {:.2} bytes/voxel)",
+            bytes / (1 << 20) as f64,
+            if bindings == 1 { "" } else { "s" },
+            bytes / self.source.octree.voxel_count().max(1) as f64
+        ))
     }
 }
 
 impl<'b> Uploaded<'b> for OnGpu<'b> {
     fn render(&self, camera: &Camera, opts: &RenderOptions) -> Result<Rendered, BackendError> {
-        self.prepare(opts)?;
+        let injected = self.prepare(opts)?;
         let out = self.renderer.render_uploaded(&self.scene, camera, opts)?;
         let t = out.timings;
         Ok(Rendered {
             frame: out.frame,
             pass_ms: t.gpu_ms,
             detail: format!(
-                "scene upload {:.1} ms, frame buffers {:.1} ms, dispatch and readback {:.1} ms",
+                "scene upload {:.1} ms, frame buffers {:.1} ms, dispatch and readback {:.1} ms{injected}",
                 self.upload_ms, t.upload_ms, t.dispatch_and_readback_ms
             ),
         })

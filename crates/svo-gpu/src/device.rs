@@ -1,5 +1,7 @@
 //! Getting a GPU: adapters, the device, limits, errors.
 
+use crate::RADIANCE_BINDINGS;
+use svo_core::contract::CELL_BINDINGS;
 use thiserror::Error;
 
 /// What can go wrong on the GPU side.
@@ -120,6 +122,11 @@ pub struct GpuDevice {
     pub timestamps: bool,
     /// The layout of a scene's cells (bind group 1 of the passes that trace: `cells.wgsl`).
     pub(crate) cells_layout: wgpu::BindGroupLayout,
+    /// The layout of a scene's cone-tracer entries (bind group 2 of the render pass: a uniform
+    /// and `radiance_bindings` storage bindings; `crate::radiance_wgsl`).
+    pub(crate) radiance_layout: wgpu::BindGroupLayout,
+    /// How many storage bindings the cone tracer's entries may take on this device.
+    pub(crate) radiance_bindings: u32,
     /// A smaller largest storage binding than the device's, when set
     /// ([`GpuDevice::with_binding_limit`]).
     binding_limit: Option<u64>,
@@ -169,7 +176,25 @@ impl GpuDevice {
         let mut kinds = vec![crate::Bind::Uniform];
         kinds.extend([crate::Bind::Read; svo_core::contract::CELL_BINDINGS as usize]);
         let cells_layout = crate::buffer_layout(&device, "cells", &kinds);
-        Ok(GpuDevice { instance: inst, adapter, device, queue, summary, timestamps, cells_layout, binding_limit: None })
+        // The render pass binds three storage buffers of its own and the cells' four; the cone
+        // tracer's entries get what is left of the device's storage bindings, up to eight.
+        let spare = device.limits().max_storage_buffers_per_shader_stage.saturating_sub(3 + CELL_BINDINGS);
+        let radiance_bindings = spare.clamp(1, RADIANCE_BINDINGS);
+        let mut kinds = vec![crate::Bind::Uniform];
+        kinds.extend((0..radiance_bindings).map(|_| crate::Bind::Read));
+        let radiance_layout = crate::buffer_layout(&device, "cone radiance", &kinds);
+        Ok(GpuDevice {
+            instance: inst,
+            adapter,
+            device,
+            queue,
+            summary,
+            timestamps,
+            cells_layout,
+            radiance_layout,
+            radiance_bindings,
+            binding_limit: None,
+        })
     }
 
     /// Waits for the queue and reads a `MAP_READ` buffer's whole contents.
@@ -188,6 +213,13 @@ impl GpuDevice {
         let data = slice.get_mapped_range().map_err(|_| lost())?.to_vec();
         buf.unmap();
         Ok(data)
+    }
+
+    /// How many storage bindings the cone tracer's entries may be split over on this device
+    /// (`GpuScene::set_radiance`): [`RADIANCE_BINDINGS`], or fewer where the device binds fewer
+    /// storage buffers to a shader.
+    pub fn radiance_bindings(&self) -> u32 {
+        self.radiance_bindings
     }
 
     /// The largest storage buffer binding, in bytes (and in one buffer).

@@ -27,7 +27,7 @@ mod window;
 pub use device::{AdapterSummary, GpuDevice, GpuError, list_adapters};
 pub use gi::{GpuPathTracer, atrous_shader_source, gi_shader_source, tonemap_shader_source};
 pub use render::{GpuFrame, GpuRenderer, GpuTimings};
-pub use scene::GpuScene;
+pub use scene::{GpuScene, RADIANCE_BINDINGS};
 pub use window::{BLIT_WGSL, WindowTarget};
 
 /// The WGSL declarations of the packed format's constants, as checked in.
@@ -149,14 +149,56 @@ pub(crate) fn cell_constants(split: bool) -> [(&'static str, f64); 1] {
     [("CELLS_SPLIT", if split { 1.0 } else { 0.0 })]
 }
 
-/// The render shader after the constants: shared helpers, modes, traversal.
-pub(crate) fn render_body() -> String {
-    format!("{COMMON_WGSL}\n{RENDER_WGSL}\n{CELLS_WGSL}\n{TRAVERSE_WGSL}\n{OPTICS_WGSL}\n{CONE_WGSL}")
+/// The cone tracer's entries in WGSL: bind group 2 of the render pass, a uniform (log2 of the
+/// entries per binding, and the cell count) and `bindings` storage bindings of
+/// [`svo_light::RADIANCE_WORDS`] words per entry (`GpuScene::set_radiance` splits them).
+/// `radiance_words(i)` reads entry `i` of the whole array. As with the cells, entries that fit
+/// one binding are bound at every place and read with `RADIANCE_SPLIT` false: one load, no
+/// switch. The number of bindings is the device's ([`GpuDevice`]: at most
+/// [`RADIANCE_BINDINGS`], fewer where it binds fewer storage buffers).
+pub(crate) fn radiance_wgsl(bindings: u32) -> String {
+    let words = svo_light::RADIANCE_WORDS;
+    let mut s = String::from(
+        "override RADIANCE_SPLIT: bool = true;\n\nstruct RadianceLayout {\n    shift: u32,\n    count: u32,\n    \
+         pad0: u32,\n    pad1: u32,\n}\n\n@group(2) @binding(0) var<uniform> radiance_layout: RadianceLayout;\n",
+    );
+    for k in 0..bindings {
+        s += &format!("@group(2) @binding({}) var<storage, read> radiance{k}: array<u32>;\n", k + 1);
+    }
+    let read =
+        |k: u32, at: &str| format!("vec3<u32>(radiance{k}[{at}], radiance{k}[{at} + 1u], radiance{k}[{at} + 2u])");
+    s += &format!(
+        "\nfn radiance_words(i: u32) -> vec3<u32> {{\n    if !RADIANCE_SPLIT {{\n        let b = i * {words}u;\n        \
+         return {};\n    }}\n    let j = (i & ((1u << radiance_layout.shift) - 1u)) * {words}u;\n    \
+         switch i >> radiance_layout.shift {{\n",
+        read(0, "b")
+    );
+    for k in 0..bindings {
+        let label = if k + 1 == bindings { "default".to_string() } else { format!("case {k}u") };
+        s += &format!("        {label}: {{\n            return {};\n        }}\n", read(k, "j"));
+    }
+    s += "    }\n}\n";
+    s
 }
 
-/// The full source of the render shader (for validation without a device).
-pub fn render_shader_source() -> String {
-    source(&render_body())
+/// The pipeline constants of the render pass for a scene whose cells, and whose cone tracer's
+/// entries, are split over several bindings, or not.
+pub(crate) fn render_constants(cells_split: bool, radiance_split: bool) -> [(&'static str, f64); 2] {
+    let flag = |b: bool| if b { 1.0 } else { 0.0 };
+    [("CELLS_SPLIT", flag(cells_split)), ("RADIANCE_SPLIT", flag(radiance_split))]
+}
+
+/// The render shader after the constants: shared helpers, modes, traversal, and the cone
+/// tracer's entries over `radiance_bindings` bindings.
+pub(crate) fn render_body(radiance_bindings: u32) -> String {
+    let radiance = radiance_wgsl(radiance_bindings);
+    format!("{COMMON_WGSL}\n{RENDER_WGSL}\n{CELLS_WGSL}\n{radiance}\n{TRAVERSE_WGSL}\n{OPTICS_WGSL}\n{CONE_WGSL}")
+}
+
+/// The full source of the render shader (for validation without a device), with the cone
+/// tracer's entries over `radiance_bindings` bindings.
+pub fn render_shader_source(radiance_bindings: u32) -> String {
+    source(&render_body(radiance_bindings))
 }
 
 #[cfg(test)]
@@ -177,16 +219,23 @@ mod tests {
         assert_eq!(CONTRACT_WGSL, contract, "shaders/generated/contract.wgsl is stale: rerun with SVORAY_BLESS=1");
     }
 
+    /// Validates `src` with no optional capability but `unpack2x16float` (`cone.wgsl`), which
+    /// every Vulkan, Metal and DX12 adapter has (wgpu's downlevel `SHADER_F16_IN_F32`).
     fn validate(src: &str) {
         let module = naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("{}", e.emit_to_string(src)));
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
-            .validate(&module)
-            .unwrap_or_else(|e| panic!("{e:?}"));
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::SHADER_FLOAT16_IN_FLOAT32,
+        )
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{e:?}"));
     }
 
     #[test]
     fn shaders_are_valid_wgsl() {
-        validate(&render_shader_source());
+        for bindings in 1..=scene::RADIANCE_BINDINGS {
+            validate(&render_shader_source(bindings));
+        }
         validate(&gi_shader_source());
         validate(&atrous_shader_source());
         validate(&source(SVGF_WGSL));

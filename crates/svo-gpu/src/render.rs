@@ -46,10 +46,11 @@ pub struct GpuFrame {
 pub struct GpuRenderer {
     gpu: GpuDevice,
     layout: wgpu::BindGroupLayout,
-    /// The shader, and its pipelines per entry point ([`ENTRIES`]) for scenes in one binding
-    /// and split over several (`cells.wgsl`'s `CELLS_SPLIT`), each made when first needed.
+    /// The shader, and its pipelines per entry point ([`ENTRIES`]) for scenes whose cells, and
+    /// whose cone tracer's entries, are in one binding or split over several (`cells.wgsl`'s
+    /// `CELLS_SPLIT`, `RADIANCE_SPLIT`), each made when first needed.
     module: wgpu::ShaderModule,
-    pipelines: Box<[[std::sync::OnceLock<wgpu::ComputePipeline>; 2]; 3]>,
+    pipelines: Box<[[[std::sync::OnceLock<wgpu::ComputePipeline>; 2]; 2]; 3]>,
 }
 
 /// The render shader's entry points: every pixel's one ray, then, with adaptive
@@ -61,27 +62,24 @@ impl GpuRenderer {
     pub fn new(gpu: GpuDevice) -> Result<Self, GpuError> {
         let device = &gpu.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = shader(device, "svoray render", &render_body());
-        let layout = buffer_layout(
-            device,
-            "svoray render",
-            &[Bind::Uniform, Bind::Read, Bind::ReadWrite, Bind::ReadWrite, Bind::Read],
-        );
+        let module = shader(device, "svoray render", &render_body(gpu.radiance_bindings));
+        let layout =
+            buffer_layout(device, "svoray render", &[Bind::Uniform, Bind::Read, Bind::ReadWrite, Bind::ReadWrite]);
         let renderer = GpuRenderer { gpu: gpu.clone(), layout, module, pipelines: Default::default() };
         // The common case now, so that shader errors surface here.
-        let _ = renderer.pipeline(0, false);
+        let _ = renderer.pipeline(0, false, false);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason: e.to_string() });
         }
         Ok(renderer)
     }
 
-    /// The pipeline of entry point `ENTRIES[entry]` for scenes whose cells are `split` over
-    /// several bindings, or not.
-    fn pipeline(&self, entry: usize, split: bool) -> &wgpu::ComputePipeline {
-        self.pipelines[entry][usize::from(split)].get_or_init(|| {
-            let layouts = [&self.layout, &self.gpu.cells_layout];
-            let constants = crate::cell_constants(split);
+    /// The pipeline of entry point `ENTRIES[entry]` for scenes whose cells are split over
+    /// several bindings, or not, and likewise their cone tracer's entries.
+    fn pipeline(&self, entry: usize, cells_split: bool, radiance_split: bool) -> &wgpu::ComputePipeline {
+        self.pipelines[entry][usize::from(cells_split)][usize::from(radiance_split)].get_or_init(|| {
+            let layouts = [&self.layout, &self.gpu.cells_layout, &self.gpu.radiance_layout];
+            let constants = crate::render_constants(cells_split, radiance_split);
             compute_pipeline_of(&self.gpu.device, "svoray render", &self.module, &layouts, ENTRIES[entry], &constants)
         })
     }
@@ -203,7 +201,7 @@ impl GpuRenderer {
         let radiance = if opts.mode.cone_traced() {
             let held = uploaded.radiance.lock().unwrap_or_else(|e| e.into_inner());
             match held.as_ref() {
-                Some((sky, buf)) if *sky == opts.sky => buf.clone(),
+                Some(r) if r.sky == opts.sky => (r.group.clone(), r.bindings > 1),
                 _ => {
                     return Err(wgpu_err(format!(
                         "--mode {} needs the cone tracer's radiance for this sky (GpuScene::set_radiance)",
@@ -212,7 +210,7 @@ impl GpuRenderer {
                 }
             }
         } else {
-            uploaded.no_radiance.clone()
+            (uploaded.no_radiance.clone(), false)
         };
         let basis = camera.basis(opts.width, opts.height).map_err(svo_core::RenderError::from)?;
         let device = &self.gpu.device;
@@ -261,7 +259,6 @@ impl GpuRenderer {
                 wgpu::BindGroupEntry { binding: 1, resource: uploaded.materials.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 2, resource: pixel_buf.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: linear_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 4, resource: radiance.as_entire_binding() },
             ],
         });
         let queries = self.gpu.timestamps.then(|| {
@@ -292,11 +289,12 @@ impl GpuRenderer {
             });
             pass.set_bind_group(0, &bind, &[]);
             pass.set_bind_group(1, &uploaded.cell_group, &[]);
+            pass.set_bind_group(2, &radiance.0, &[]);
             // With anti-aliasing the edge pixels are traced again, then every pixel encoded
             // (each dispatch sees the one before it finished).
             let aa = svo_core::antialias::active(opts.mode, opts.aa);
             for entry in 0..if aa { ENTRIES.len() } else { 1 } {
-                pass.set_pipeline(self.pipeline(entry, uploaded.cell_bindings() > 1));
+                pass.set_pipeline(self.pipeline(entry, uploaded.cell_bindings() > 1, radiance.1));
                 pass.dispatch_workgroups(w.div_ceil(WORKGROUP.0), h.div_ceil(WORKGROUP.1), 1);
             }
         }

@@ -1,6 +1,8 @@
 //! A scene on the GPU: the packed octree uploaded unchanged (over up to
 //! [`CELL_BINDINGS`] storage bindings where one is too small: `shaders/cells.wgsl`), and the
-//! material tables the shaders read, uploaded once for many frames.
+//! material tables the shaders read, uploaded once for many frames; and for the cone tracer,
+//! once per sky, its light (`svo_light::Radiance::gpu_entries`, halves) over up to
+//! [`RADIANCE_BINDINGS`] (`crate::radiance_wgsl`).
 
 use crate::device::{GpuDevice, GpuError};
 use glam::UVec3;
@@ -15,16 +17,34 @@ pub struct GpuScene {
     pub(crate) cell_group: wgpu::BindGroup,
     /// How many bindings the cells took.
     bindings: usize,
+    /// How many cells.
+    cells: usize,
     /// Two `vec4` per material id, for every pass: (kind, p0, p1, p2), (emission, 0, 0, 0).
     pub(crate) materials: wgpu::Buffer,
     /// The octree's depth.
     pub(crate) depth: u32,
     /// The scene's declared extent.
     pub(crate) extent: UVec3,
-    /// The cone tracer's entries (`svo_light::Radiance::gpu_entries`) and the sky they were
-    /// injected under; `no_radiance` stands in for the other modes.
-    pub(crate) radiance: std::sync::Mutex<Option<(svo_core::Sky, wgpu::Buffer)>>,
-    pub(crate) no_radiance: wgpu::Buffer,
+    /// The cone tracer's entries (`svo_light::Radiance::gpu_entries`) as bind group 2 of the
+    /// render pass, and the sky they were injected under; `no_radiance` stands in for the other
+    /// modes.
+    pub(crate) radiance: std::sync::Mutex<Option<UploadedRadiance>>,
+    pub(crate) no_radiance: wgpu::BindGroup,
+}
+
+/// The most storage bindings the cone tracer's entries are split over (`crate::radiance_wgsl`;
+/// a device with fewer storage bindings to spare gets fewer).
+pub const RADIANCE_BINDINGS: u32 = 8;
+
+/// The cone tracer's entries on the GPU.
+#[derive(Clone)]
+pub(crate) struct UploadedRadiance {
+    /// The sky they were injected under.
+    pub(crate) sky: svo_core::Sky,
+    /// Bind group 2 of the render pass.
+    pub(crate) group: wgpu::BindGroup,
+    /// How many bindings they take (1 where they fit one).
+    pub(crate) bindings: usize,
 }
 
 impl GpuScene {
@@ -35,23 +55,23 @@ impl GpuScene {
 
     /// The sky the cone tracer's entries were uploaded for, if any.
     pub fn radiance_sky(&self) -> Option<svo_core::Sky> {
-        self.radiance.lock().unwrap_or_else(|e| e.into_inner()).as_ref().map(|(s, _)| *s)
+        self.radiance.lock().unwrap_or_else(|e| e.into_inner()).as_ref().map(|r| r.sky)
     }
 
-    /// Uploads the cone tracer's entries (`svo_light::Radiance::gpu_entries`) injected under
-    /// `sky`, refusing more than the adapter's largest storage binding.
-    pub fn set_radiance(&self, gpu: &GpuDevice, sky: svo_core::Sky, entries: &[f32]) -> Result<(), GpuError> {
-        let bytes = std::mem::size_of_val(entries) as u64;
-        let limit = gpu.max_binding();
-        if bytes > limit {
-            return Err(GpuError::TooLarge { bytes, limit, adapter: gpu.summary.name.clone() });
-        }
-        let buf = gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("cone radiance"),
-            contents: bytemuck::cast_slice(entries),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
-        *self.radiance.lock().unwrap_or_else(|e| e.into_inner()) = Some((sky, buf));
+    /// How many storage bindings the cone tracer's entries are split over (1 where they fit
+    /// one), if uploaded.
+    pub fn radiance_bindings(&self) -> Option<usize> {
+        self.radiance.lock().unwrap_or_else(|e| e.into_inner()).as_ref().map(|r| r.bindings)
+    }
+
+    /// Uploads the cone tracer's entries (`svo_light::Radiance::gpu_entries`: one per packed
+    /// cell and the root's) injected under `sky`, split over as many of the device's storage
+    /// bindings as they need, up to its radiance bindings ([`RADIANCE_BINDINGS`] on most);
+    /// more is refused, naming both sizes.
+    pub fn set_radiance(&self, gpu: &GpuDevice, sky: svo_core::Sky, words: &[u32]) -> Result<(), GpuError> {
+        let group = radiance_group(gpu, words, self.cells + 1)?;
+        *self.radiance.lock().unwrap_or_else(|e| e.into_inner()) =
+            Some(UploadedRadiance { sky, group: group.0, bindings: group.1 });
         Ok(())
     }
 
@@ -85,29 +105,13 @@ impl GpuScene {
                 usage: wgpu::BufferUsages::STORAGE,
             })
         };
-        let mut chunks: Vec<wgpu::Buffer> = if cells.is_empty() {
+        let chunks: Vec<wgpu::Buffer> = if cells.is_empty() {
             vec![init("octree", &[0u8; 4])]
         } else {
             cells.chunks(chunk).map(|c| init("octree", bytemuck::cast_slice(c))).collect()
         };
-        let layout = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("cell layout"),
-            contents: bytemuck::cast_slice(&[shift, cells.len() as u32, 0, 0]),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
-        // Bindings past the scene's end repeat its first: never read, but every one is bound.
-        while chunks.len() < CELL_BINDINGS as usize {
-            chunks.push(chunks[0].clone());
-        }
-        let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: layout.as_entire_binding() }];
-        for (k, c) in chunks.iter().enumerate() {
-            entries.push(wgpu::BindGroupEntry { binding: k as u32 + 1, resource: c.as_entire_binding() });
-        }
-        let cell_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("cells"),
-            layout: &gpu.cells_layout,
-            entries: &entries,
-        });
+        let cell_group =
+            split_group(device, "cells", &gpu.cells_layout, [shift, cells.len() as u32, 0, 0], chunks, CELL_BINDINGS);
         let uploaded = GpuScene {
             cell_group,
             bindings,
@@ -115,11 +119,80 @@ impl GpuScene {
             depth: scene.octree.depth(),
             extent: scene.extent,
             radiance: std::sync::Mutex::new(None),
-            no_radiance: init("no radiance", bytemuck::cast_slice(&[0.0f32; 6])),
+            // One zero entry: no cone reads it, but the render pass binds group 2 in every mode.
+            no_radiance: radiance_group(gpu, &[0; svo_light::RADIANCE_WORDS], 1)?.0,
+            cells: cells.len(),
         };
         if let Some(e) = pollster::block_on(oom.pop()) {
             return Err(GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason: format!("out of memory: {e}") });
         }
         Ok(uploaded)
     }
+}
+
+/// The bind group of the cone tracer's `words` for `entries` entries (`crate::radiance_wgsl`)
+/// and how many bindings they took: the largest power of two of entries that fits the device's
+/// largest binding per binding, and the first bound again at the places past the last.
+fn radiance_group(gpu: &GpuDevice, words: &[u32], entries: usize) -> Result<(wgpu::BindGroup, usize), GpuError> {
+    const WORDS: usize = svo_light::RADIANCE_WORDS;
+    let bytes = std::mem::size_of_val(words) as u64;
+    let entry_bytes = (WORDS * 4) as u64;
+    if words.len() != entries * WORDS {
+        return Err(GpuError::Wgpu {
+            adapter: gpu.summary.name.clone(),
+            reason: format!("{} words of cone radiance for {entries} entries of {WORDS}", words.len()),
+        });
+    }
+    let per_binding = (gpu.max_binding() / entry_bytes).max(1);
+    let shift = (63 - per_binding.leading_zeros()).min(30);
+    let chunk = 1usize << shift;
+    let bindings = entries.div_ceil(chunk).max(1);
+    let most = gpu.radiance_bindings as usize;
+    if bindings > most {
+        let limit = most as u64 * chunk as u64 * entry_bytes;
+        return Err(GpuError::TooLarge { bytes, limit, adapter: gpu.summary.name.clone() });
+    }
+    let device = &gpu.device;
+    let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+    let init = |label, contents: &[u8]| {
+        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents,
+            usage: wgpu::BufferUsages::STORAGE,
+        })
+    };
+    let chunks = words.chunks(chunk * WORDS).map(|c| init("cone radiance", bytemuck::cast_slice(c))).collect();
+    let header = [shift, (entries - 1) as u32, 0, 0];
+    let group = split_group(device, "cone radiance", &gpu.radiance_layout, header, chunks, gpu.radiance_bindings);
+    if let Some(e) = pollster::block_on(oom.pop()) {
+        return Err(GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason: format!("out of memory: {e}") });
+    }
+    Ok((group, bindings))
+}
+
+/// The bind group of data split into `chunks`, as `cells.wgsl` and `crate::radiance_wgsl` read
+/// it: binding 0 the uniform `header` (log2 of the items per binding, their count), then the
+/// chunks at `places` bindings, those past the data's end bound to its first (never read, but
+/// every one is bound).
+fn split_group(
+    device: &wgpu::Device,
+    label: &str,
+    layout: &wgpu::BindGroupLayout,
+    header: [u32; 4],
+    mut chunks: Vec<wgpu::Buffer>,
+    places: u32,
+) -> wgpu::BindGroup {
+    while chunks.len() < places as usize {
+        chunks.push(chunks[0].clone());
+    }
+    let header = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents: bytemuck::cast_slice(&header),
+        usage: wgpu::BufferUsages::UNIFORM,
+    });
+    let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: header.as_entire_binding() }];
+    for (k, c) in chunks.iter().enumerate() {
+        entries.push(wgpu::BindGroupEntry { binding: k as u32 + 1, resource: c.as_entire_binding() });
+    }
+    device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
 }

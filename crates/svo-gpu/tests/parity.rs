@@ -198,6 +198,66 @@ fn scenes_split_over_bindings_agree() {
     assert!(msg.contains(&bytes.to_string()) && msg.contains(&(4u64 * (64 << 10)).to_string()), "{msg}");
 }
 
+/// The cone tracer's entries (three words a cell) split over bindings as the cells are: with the
+/// device's largest binding made small, entries over 2, 4 and 8 bindings (the cells over one to
+/// four) give the very `vct` and `vct-indirect` images of one binding, and entries past the
+/// device's radiance bindings are refused, naming both sizes.
+#[test]
+fn cone_radiance_split_over_bindings_agrees() {
+    let Some(dev) = common::gpu_device() else { return };
+    let scene = svo_scene::load(&SceneSpec::Terrain { size: 96, seed: 5 }).unwrap();
+    let cam = Camera::orbit(scene.extent, Orbit::default());
+    let whole = GpuRenderer::new(dev.clone()).unwrap();
+    let sky = RenderOptions::default().sky;
+    let words = svo_light::Radiance::inject(&scene, &sky, svo_light::INJECTED_BOUNCES).unwrap().gpu_entries();
+    let entries = words.len() / svo_light::RADIANCE_WORDS;
+    assert_eq!(entries, scene.octree.cells().len() + 1);
+    let render = |g: &GpuRenderer, up: &svo_gpu::GpuScene, mode| {
+        let opts = RenderOptions { width: 160, height: 100, mode, ..Default::default() };
+        g.render_uploaded(up, &cam, &opts).unwrap().frame.rgb
+    };
+    let one = whole.upload(&scene).unwrap();
+    one.set_radiance(whole.device(), sky, &words).unwrap();
+    assert_eq!(one.radiance_bindings(), Some(1));
+    let reference = [Mode::Vct, Mode::VctIndirect].map(|m| render(&whole, &one, m));
+    for rgb in &reference {
+        assert!(rgb.chunks_exact(3).any(|p| p != &rgb[..3]), "uniform image");
+    }
+    // Bindings of 2^s entries, for each s that needs more than one and at most the device's
+    // radiance bindings (on terrain:96 and lavapipe's eight, 2, 4 and 8 of them).
+    let most = dev.radiance_bindings() as usize;
+    let mut seen = Vec::new();
+    let mut chunk = entries.next_power_of_two() / 2;
+    while entries.div_ceil(chunk) <= most {
+        let k = entries.div_ceil(chunk);
+        let small = dev.clone().with_binding_limit(chunk as u64 * 12);
+        let split = GpuRenderer::new(small.clone()).unwrap();
+        let up = split.upload(&scene).unwrap();
+        up.set_radiance(&small, sky, &words).unwrap();
+        assert_eq!(up.radiance_bindings(), Some(k));
+        for (mode, want) in [Mode::Vct, Mode::VctIndirect].into_iter().zip(&reference) {
+            let got = render(&split, &up, mode);
+            assert!(got == *want, "{} over {k} bindings (cells over {})", mode.name(), up.cell_bindings());
+        }
+        seen.push(k);
+        chunk /= 2;
+    }
+    assert!(seen.len() >= 3 && seen.contains(&most), "binding counts tried: {seen:?}");
+    // Past the device's radiance bindings: refused, with the entries' size and what it binds.
+    // Bindings of 4 * 2^s bytes, 2^s the fewest cells that four of them hold: the cells fit,
+    // but radiance bindings hold a power of two of 12-byte entries, 2^s / 4 of them, and eight
+    // hold only 2 * 2^s (at most half of the cells' four: lavapipe's 128 MiB bindings are such).
+    let cells_per_binding = (entries - 1).div_ceil(4).next_power_of_two();
+    let tiny = dev.with_binding_limit(cells_per_binding as u64 * 4);
+    let up = svo_gpu::GpuScene::upload(&tiny, &scene).unwrap();
+    let e = up.set_radiance(&tiny, sky, &words).expect_err("too large for the radiance bindings");
+    assert!(matches!(e, svo_gpu::GpuError::TooLarge { .. }), "{e}");
+    let (bytes, limit) = (words.len() * 4, most * (cells_per_binding / 4) * 12);
+    let msg = e.to_string();
+    assert!(msg.contains(&bytes.to_string()) && msg.contains(&limit.to_string()), "{msg}");
+    assert_eq!(up.radiance_bindings(), None, "nothing uploaded");
+}
+
 /// A scene of more than 300 MB of cells (perlin:640, about 340 MB: three of lavapipe's
 /// 128 MiB bindings) renders on the GPU with the CPU's mask, normals and depth.
 #[test]

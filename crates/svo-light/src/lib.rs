@@ -14,9 +14,10 @@
 //! (`albedo * emission`). Glass and metal voxels inject as diffuse ones.
 //!
 //! **Upward filtering**: the values live beside the packed cells, one entry of six floats per
-//! cell (24 bytes; `Radiance::bytes`; half floats took 12 but their conversion made frames
-//! 1.5x slower on this CPU): radiance (RGB) and the opacity to rays along x, y
-//! and z. An octant cell holds its voxel's radiance, opaque every way, nothing when empty, or
+//! cell (24 bytes on the CPU, `Radiance::bytes`: half floats' conversion made the CPU's frames
+//! 1.5x slower; 12 on the GPU, which stores them as halves, [`Radiance::gpu_entries`]; every
+//! value is rounded to half precision once filtered, so both read the same numbers): radiance
+//! (RGB) and the opacity to rays along x, y and z. An octant cell holds its voxel's radiance, opaque every way, nothing when empty, or
 //! for a branch the filtered entry of its child grid. A grid's entry is the opacity-weighted
 //! mean radiance of its eight octants and, per axis, the mean over the four columns of two
 //! octants along that axis of the pair's combined opacity `1 - (1 - a)(1 - b)`: a wall one voxel
@@ -52,6 +53,7 @@
 //! (`svo_core::RenderOptions::gather_block`); the GPU gathers at every pixel.
 
 use glam::Vec3;
+use half::f16;
 use rayon::prelude::*;
 use std::f32::consts::PI;
 use svo::format::{CELLS_PER_GRID, Cell, decode, octant_cell, octant_of};
@@ -69,6 +71,23 @@ use svo_core::contract::{
 /// Weight of each of the five side cones.
 const W_SIDE: f32 = (1.0 - W_NORMAL) / 5.0;
 
+/// 32-bit words per entry on the GPU ([`Radiance::gpu_entries`]): six halves.
+pub const RADIANCE_WORDS: usize = 3;
+
+/// The half float nearest `x` (ties to even), for a radiance or an opacity: at most the largest
+/// finite half (65504; so no infinity, and no NaN: that becomes 0), and 0 below the smallest
+/// normal one (2^-14, about 6e-5: far under one level of an 8-bit image), so no GPU meets a
+/// subnormal half it might flush.
+fn to_half(x: f32) -> u16 {
+    let h = f16::from_f32(if x.is_nan() { 0.0 } else { x.clamp(-65504.0, 65504.0) });
+    if h.is_normal() { h.to_bits() } else { f16::ZERO.to_bits() }
+}
+
+/// Two values as halves in one word, `a` in the low 16 bits.
+fn half_pair(a: f32, b: f32) -> u32 {
+    u32::from(to_half(a)) | (u32::from(to_half(b)) << 16)
+}
+
 /// What a cell holds for cones: the mean radiance of what fills it, and its opacity to rays
 /// along each axis.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -81,6 +100,12 @@ struct Entry {
 
 impl Entry {
     const ZERO: Entry = Entry { color: Vec3::ZERO, opacity: Vec3::ZERO };
+
+    /// Rounds every value to the half float the GPU stores ([`to_half`]).
+    fn round_to_half(&mut self) {
+        self.color = self.color.to_array().map(|x| f16::from_bits(to_half(x)).to_f32()).into();
+        self.opacity = self.opacity.to_array().map(|x| f16::from_bits(to_half(x)).to_f32()).into();
+    }
 
     fn solid(color: Vec3) -> Entry {
         Entry { color, opacity: Vec3::ONE }
@@ -226,7 +251,10 @@ impl Radiance {
             entries[l.index as usize] = Entry::solid(l.direct + extra(i));
             weights[l.index as usize] = 1.0;
         }
-        let root = filter(octree, 0, &mut entries, &mut weights).0;
+        let mut root = filter(octree, 0, &mut entries, &mut weights).0;
+        // The GPU reads halves: the CPU reads the same values.
+        entries.par_iter_mut().for_each(Entry::round_to_half);
+        root.round_to_half();
         Ok(Radiance { cells: entries, root, sky: *sky, inject_ms: 0.0 })
     }
 
@@ -235,12 +263,15 @@ impl Radiance {
         &self.sky
     }
 
-    /// The entries as the GPU reads them: six floats per packed cell (radiance, then the
-    /// opacity along x, y, z), then the root's entry.
-    pub fn gpu_entries(&self) -> Vec<f32> {
-        let mut out = Vec::with_capacity((self.cells.len() + 1) * 6);
+    /// The entries as the GPU reads them ([`RADIANCE_WORDS`] words per packed cell, then the
+    /// root's entry): the six values as halves, two to a word, the first in the low 16 bits
+    /// (WGSL's `unpack2x16float`): (red, green), (blue, opacity along x), (opacity along y, z).
+    /// They hold exactly the values the CPU reads: those were rounded to half precision.
+    pub fn gpu_entries(&self) -> Vec<u32> {
+        let mut out = Vec::with_capacity((self.cells.len() + 1) * RADIANCE_WORDS);
         for e in self.cells.iter().chain(std::iter::once(&self.root)) {
-            out.extend_from_slice(&[e.color.x, e.color.y, e.color.z, e.opacity.x, e.opacity.y, e.opacity.z]);
+            let (c, o) = (e.color, e.opacity);
+            out.extend_from_slice(&[half_pair(c.x, c.y), half_pair(c.z, o.x), half_pair(o.y, o.z)]);
         }
         out
     }
@@ -626,6 +657,35 @@ mod tests {
         let e = r.lookup(&scene.octree, Vec3::new(5.5, 9.5, 3.5), 4);
         assert!((e.opacity - Vec3::new(1.0, 0.5, 0.5)).abs().max_element() < 1e-3, "{e:?}");
         assert!((e.color - expect).abs().max_element() < 0.01 * expect.max_element(), "{e:?}");
+    }
+
+    /// The GPU's words hold the very values the CPU's entries hold (each was rounded to half
+    /// precision once filtered), two halves a word, low half first; the rounding saturates,
+    /// flushes what is below the smallest normal half to 0 and rounds ties to even.
+    #[test]
+    fn gpu_words_hold_the_cpu_values() {
+        let scene = svo_scene::load(&svo_scene::SceneSpec::Terrain { size: 32, seed: 2 }).unwrap();
+        let r = Radiance::inject(&scene, &Sky::default(), INJECTED_BOUNCES).unwrap();
+        let words = r.gpu_entries();
+        assert_eq!(words.len(), (r.cells.len() + 1) * RADIANCE_WORDS);
+        let half = |w: u32| f16::from_bits(w as u16).to_f32();
+        let mut lit = 0;
+        for (e, w) in r.cells.iter().chain([&r.root]).zip(words.chunks_exact(RADIANCE_WORDS)) {
+            let gpu = [half(w[0]), half(w[0] >> 16), half(w[1]), half(w[1] >> 16), half(w[2]), half(w[2] >> 16)];
+            let cpu = [e.color.x, e.color.y, e.color.z, e.opacity.x, e.opacity.y, e.opacity.z];
+            assert_eq!(gpu.map(f32::to_bits), cpu.map(f32::to_bits), "{e:?}");
+            lit += usize::from(e.color.max_element() > 0.0);
+        }
+        assert!(lit > r.cells.len() / 4, "{lit} of {} entries lit", r.cells.len());
+        // 1 + 2^-11 lies halfway between 1 and the next half up: to even, 1.
+        assert_eq!(to_half(1.0 + 1.0 / 2048.0), 0x3c00);
+        assert_eq!(to_half(1.0 + 3.0 / 2048.0), 0x3c02);
+        assert_eq!(to_half(1e9), f16::MAX.to_bits());
+        assert_eq!(to_half(f32::INFINITY), f16::MAX.to_bits());
+        assert_eq!(to_half(f32::NAN), 0);
+        assert_eq!(to_half(5e-5), 0, "below the smallest normal half");
+        assert_eq!(to_half(7e-5), f16::from_f32(7e-5).to_bits());
+        assert_eq!(half_pair(1.0, 2.0), 0x4000_3c00);
     }
 
     fn r_table(_glow: u8) -> MaterialTable {
