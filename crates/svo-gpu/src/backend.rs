@@ -49,7 +49,7 @@ impl OnGpu<'_> {
         }
         let r = svo_light::Radiance::inject(&self.source, &opts.sky, svo_light::INJECTED_BOUNCES)?;
         let inject_ms = r.inject_ms;
-        let words = r.gpu_entries();
+        let words = r.gpu_entries()?;
         drop(r);
         self.scene.set_radiance(self.renderer.device(), opts.sky, &words)?;
         let bytes = std::mem::size_of_val(words.as_slice()) as f64;

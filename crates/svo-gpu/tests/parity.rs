@@ -209,7 +209,7 @@ fn cone_radiance_split_over_bindings_agrees() {
     let cam = Camera::orbit(scene.extent, Orbit::default());
     let whole = GpuRenderer::new(dev.clone()).unwrap();
     let sky = RenderOptions::default().sky;
-    let words = svo_light::Radiance::inject(&scene, &sky, svo_light::INJECTED_BOUNCES).unwrap().gpu_entries();
+    let words = svo_light::Radiance::inject(&scene, &sky, svo_light::INJECTED_BOUNCES).unwrap().gpu_entries().unwrap();
     let entries = words.len() / svo_light::RADIANCE_WORDS;
     assert_eq!(entries, scene.octree.cells().len() + 1);
     let render = |g: &GpuRenderer, up: &svo_gpu::GpuScene, mode| {

@@ -163,7 +163,7 @@ impl Leaving {
 fn filled<T: Clone>(n: usize, value: T, what: &'static str) -> Result<Vec<T>, RenderError> {
     let mut v = Vec::new();
     v.try_reserve_exact(n)
-        .map_err(|_| RenderError::OutOfMemory { what, bytes: (n * std::mem::size_of::<T>()) as u64 })?;
+        .map_err(|_| RenderError::OutOfMemory { what, bytes: n.saturating_mul(std::mem::size_of::<T>()) as u64 })?;
     v.resize(n, value);
     Ok(v)
 }
@@ -211,7 +211,12 @@ impl Radiance {
         // are checked first, before their voxel count sizes anything.
         octree.check()?;
         // Every voxel with its cell index and coordinates.
-        let mut voxels: Vec<(u32, [u32; 3], svo::Voxel)> = Vec::with_capacity(octree.voxel_count() as usize);
+        let mut voxels: Vec<(u32, [u32; 3], svo::Voxel)> = Vec::new();
+        let count = octree.voxel_count() as usize;
+        voxels.try_reserve_exact(count).map_err(|_| RenderError::OutOfMemory {
+            what: "the cone tracer's voxel list",
+            bytes: count.saturating_mul(std::mem::size_of::<(u32, [u32; 3], svo::Voxel)>()) as u64,
+        })?;
         octree.for_each_voxel(|index, at, v| voxels.push((index as u32, at, v)));
         let sun_dir = sky.sun_direction();
         let lit: Vec<Lit> =
@@ -267,13 +272,14 @@ impl Radiance {
     /// root's entry): the six values as halves, two to a word, the first in the low 16 bits
     /// (WGSL's `unpack2x16float`): (red, green), (blue, opacity along x), (opacity along y, z).
     /// They hold exactly the values the CPU reads: those were rounded to half precision.
-    pub fn gpu_entries(&self) -> Vec<u32> {
-        let mut out = Vec::with_capacity((self.cells.len() + 1) * RADIANCE_WORDS);
-        for e in self.cells.iter().chain(std::iter::once(&self.root)) {
+    /// Memory it cannot get is an error, not an abort.
+    pub fn gpu_entries(&self) -> Result<Vec<u32>, RenderError> {
+        let mut out = filled((self.cells.len() + 1) * RADIANCE_WORDS, 0u32, "the cone tracer's radiance as halves")?;
+        for (w, e) in out.chunks_exact_mut(RADIANCE_WORDS).zip(self.cells.iter().chain(std::iter::once(&self.root))) {
             let (c, o) = (e.color, e.opacity);
-            out.extend_from_slice(&[half_pair(c.x, c.y), half_pair(c.z, o.x), half_pair(o.y, o.z)]);
+            w.copy_from_slice(&[half_pair(c.x, c.y), half_pair(c.z, o.x), half_pair(o.y, o.z)]);
         }
-        out
+        Ok(out)
     }
 
     /// Bytes it takes beside the packed cells.
@@ -666,7 +672,7 @@ mod tests {
     fn gpu_words_hold_the_cpu_values() {
         let scene = svo_scene::load(&svo_scene::SceneSpec::Terrain { size: 32, seed: 2 }).unwrap();
         let r = Radiance::inject(&scene, &Sky::default(), INJECTED_BOUNCES).unwrap();
-        let words = r.gpu_entries();
+        let words = r.gpu_entries().unwrap();
         assert_eq!(words.len(), (r.cells.len() + 1) * RADIANCE_WORDS);
         let half = |w: u32| f16::from_bits(w as u16).to_f32();
         let mut lit = 0;
