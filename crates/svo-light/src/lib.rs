@@ -219,8 +219,13 @@ impl Radiance {
         })?;
         octree.for_each_voxel(|index, at, v| voxels.push((index as u32, at, v)));
         let sun_dir = sky.sun_direction();
-        let lit: Vec<Lit> =
-            voxels.par_iter().filter_map(|&(index, at, v)| lit_voxel(scene, index, at, v, sun_dir, sky)).collect();
+        let lit: Vec<Lit> = voxels
+            .par_iter()
+            .map_init(GridCursor::default, |cursor, &(index, at, v)| {
+                lit_voxel(scene, cursor, index, at, v, sun_dir, sky)
+            })
+            .flatten()
+            .collect();
         let mut pass = Self::filtered(octree, &lit, |_| Vec3::ZERO, sky)?;
         for _ in 1..bounces {
             let bounced: Vec<Vec3> = lit
@@ -237,6 +242,9 @@ impl Radiance {
                 .collect();
             pass = Self::filtered(octree, &lit, |i| bounced[i], sky)?;
         }
+        // The GPU reads halves: the CPU reads the same values.
+        pass.cells.par_iter_mut().for_each(Entry::round_to_half);
+        pass.root.round_to_half();
         pass.inject_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(pass)
     }
@@ -256,10 +264,7 @@ impl Radiance {
             entries[l.index as usize] = Entry::solid(l.direct + extra(i));
             weights[l.index as usize] = 1.0;
         }
-        let mut root = filter(octree, 0, &mut entries, &mut weights).0;
-        // The GPU reads halves: the CPU reads the same values.
-        entries.par_iter_mut().for_each(Entry::round_to_half);
-        root.round_to_half();
+        let root = filter(octree, 0, &mut entries, &mut weights).0;
         Ok(Radiance { cells: entries, root, sky: *sky, inject_ms: 0.0 })
     }
 
@@ -548,7 +553,15 @@ fn filter(octree: &PackedOctree, grid: u32, entries: &mut [Entry], weights: &mut
 
 /// Voxel `v` at `at` as injection sees it, `None` when no face of it is exposed: its direct
 /// light is its emission plus the mean over its exposed faces of the sun they reflect.
-fn lit_voxel(scene: &Scene, index: u32, at: [u32; 3], v: svo::Voxel, sun_dir: Vec3, sky: &Sky) -> Option<Lit> {
+fn lit_voxel(
+    scene: &Scene,
+    cursor: &mut GridCursor,
+    index: u32,
+    at: [u32; 3],
+    v: svo::Voxel,
+    sun_dir: Vec3,
+    sky: &Sky,
+) -> Option<Lit> {
     let octree = &scene.octree;
     let albedo = rgb_to_linear(v.color);
     let emission = albedo * scene.materials.get(v.material).emission;
@@ -563,7 +576,7 @@ fn lit_voxel(scene: &Scene, index: u32, at: [u32; 3], v: svo::Voxel, sun_dir: Ve
             // A face on the cube's boundary looks out of it, where no cone goes: it lends no
             // light (a wall there, sunlit outside, would otherwise glow inside).
             if !q.iter().all(|&c| c >= 0 && (c as u64) < side)
-                || octree.get(q[0] as u32, q[1] as u32, q[2] as u32).is_some()
+                || octree.get_from(cursor, q[0] as u32, q[1] as u32, q[2] as u32).is_some()
             {
                 continue;
             }

@@ -312,6 +312,16 @@ impl PackedOctree {
         }
     }
 
+    /// [`PackedOctree::get`] resuming from `cursor`'s last descent ([`PackedOctree::grid_at_from`]):
+    /// for queries near each other, as a voxel's neighbours.
+    pub fn get_from(&self, cursor: &mut GridCursor, x: u32, y: u32, z: u32) -> Option<Voxel> {
+        let grid = self.grid_at_from(cursor, x, y, z, self.depth - 1)?;
+        match decode(self.cell(grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, 0)))) {
+            Cell::Voxel(v) => Some(v),
+            _ => None,
+        }
+    }
+
     /// The mip cell of the grid at tree level `level` holding voxel `(x, y, z)`, if that grid exists.
     pub fn mip_at(&self, x: u32, y: u32, z: u32, level: u32) -> Option<Mip> {
         if level >= self.depth {
@@ -750,7 +760,7 @@ mod tests {
             assert_eq!(oct.stats().far_pointers > 0, far);
             let mut cursor = GridCursor::default();
             let mut p = [0u32; 3];
-            let mut found = 0;
+            let (mut found, mut hits) = (0, 0);
             for step in 0..20_000 {
                 if step % 97 == 0 {
                     p = [next() % side, next() % side, next() % side];
@@ -762,8 +772,12 @@ mod tests {
                 let want = oct.grid_at(p[0], p[1], p[2], level);
                 found += usize::from(want.is_some() && level > 2);
                 assert_eq!(oct.grid_at_from(&mut cursor, p[0], p[1], p[2], level), want, "{p:?} level {level}");
+                let voxel = oct.get(p[0], p[1], p[2]);
+                hits += usize::from(voxel.is_some());
+                assert_eq!(oct.get_from(&mut cursor, p[0], p[1], p[2]), voxel, "{p:?}");
             }
             assert!(found > 1000, "the walk goes deep ({found} deep grids found)");
+            assert!(hits > 100, "the walk meets voxels ({hits})");
             assert_eq!(oct.grid_at_from(&mut cursor, side, 0, 0, 1), None, "outside the cube");
         }
     }
