@@ -48,8 +48,9 @@ pub struct FrameConstants {
     pub aa: u32,
     /// Sky at the horizon.
     pub horizon: [f32; 3],
-    /// Unused.
-    pub pad2: u32,
+    /// Pixels along a side of the blocks whose primary hits share the cone tracer's diffuse
+    /// gathers ([`crate::RenderOptions::gather_block`]; 0 or 1: every pixel gathers).
+    pub gather_block: u32,
 }
 const _: () = assert!(std::mem::size_of::<FrameConstants>() == 128);
 
@@ -104,7 +105,7 @@ pub const FRAME_FIELDS: [(&str, &str, usize); 16] = [
     ("zenith", "vec3<f32>", offset_of!(FrameConstants, zenith)),
     ("aa", "u32", offset_of!(FrameConstants, aa)),
     ("horizon", "vec3<f32>", offset_of!(FrameConstants, horizon)),
-    ("pad2", "u32", offset_of!(FrameConstants, pad2)),
+    ("gather_block", "u32", offset_of!(FrameConstants, gather_block)),
 ];
 
 /// The storage bindings a scene's cells are split over on the GPU (`cells.wgsl`): a scene may
@@ -123,6 +124,9 @@ pub const LUMINANCE: [f32; 3] = [0.2126, 0.7152, 0.0722];
 /// below, from its neighbours' spread on the same surface (SVGF's four frames of history,
 /// Schied et al. 2017). Measured: docs/CONE_TRACING.md, session 17.
 pub const ATROUS_OWN_VARIANCE_SPP: u32 = 4;
+/// How far off a gather's plane, along its normal, a hit may lie and still be served by it
+/// (`svo_cpu::cone::Gathered::serves`, `render.wgsl`'s `share_serves`): float rounding only.
+pub const SHARE_PLANE: f32 = 1e-3;
 /// Weight of the sky's ambient term in the `shaded` mode.
 pub const SKY_AMBIENT: f32 = 0.55;
 /// Cones stop once this opaque (`vct`).
@@ -184,6 +188,8 @@ pub fn wgsl() -> String {
     out += &format!("const VCT_GLASS_LAYERS: u32 = {VCT_GLASS_LAYERS}u;\n");
     out += &format!("const ATROUS_OWN_VARIANCE_SPP: u32 = {ATROUS_OWN_VARIANCE_SPP}u;\n");
     out += &format!("const SKY_AMBIENT: f32 = {:?};\n", SKY_AMBIENT);
+    out += &format!("const SHARE_RADIUS: f32 = {:?};\n", crate::SHARE_RADIUS);
+    out += &format!("const SHARE_PLANE: f32 = {:?};\n", SHARE_PLANE);
     for (name, v) in [
         ("CONE_OPAQUE", CONE_OPAQUE),
         ("CONE_START", CONE_START),

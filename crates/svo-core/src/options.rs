@@ -26,10 +26,11 @@ pub struct RenderOptions {
     /// Trace primary rays with the float-coordinate walk ([`svo::PackedOctree::trace_float`])
     /// instead of the fixed-point one, to compare the two (shadow rays stay fixed point).
     pub float_traversal: bool,
-    /// The cone-traced modes on the CPU: within each block of this many pixels square, a pixel
-    /// whose hit lies on the face of an earlier gather of the block, within [`SHARE_RADIUS`]
-    /// voxels of it, takes that gather's diffuse light instead of marching its own six cones.
-    /// 1 gathers at every pixel, as the GPU always does.
+    /// The cone-traced modes: within each block of this many pixels square, a pixel whose hit
+    /// lies on the face of an earlier gather of the block, within [`SHARE_RADIUS`] voxels of
+    /// it, takes that gather's diffuse light instead of marching its own six cones. 1 gathers
+    /// at every pixel. The GPU's blocks lie within its 8x8 workgroups: of sizes that divide 8
+    /// (1, 2, 4, 8) they are the CPU's; others are cut at the workgroups' edges.
     pub gather_block: u32,
     /// The cone-traced modes: how a cone's samples read the pre-filtered radiance.
     pub cone_filter: ConeFilter,

@@ -76,7 +76,7 @@ impl Gathered {
         }
         let d = h.point(ray) - self.at;
         let r = svo_core::SHARE_RADIUS;
-        d.dot(self.normal.as_vec3()).abs() < 1e-3 && d.length_squared() <= r * r
+        d.dot(self.normal.as_vec3()).abs() < svo_core::contract::SHARE_PLANE && d.length_squared() <= r * r
     }
 }
 

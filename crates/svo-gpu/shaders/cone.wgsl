@@ -271,11 +271,14 @@ fn cone_indirect(p: vec3<f32>, n: vec3<f32>, depth: u32) -> vec3<f32> {
 // glass a Fresnel-weighted reflection cone and the refracted ray traced exactly out of the pane
 // to what lies behind it, which may be glass again: up to VCT_GLASS_LAYERS panes one after
 // another, glass past them as diffuse; a pane's opaque share diffuse.
-fn vct_radiance(o0: vec3<f32>, dir0: vec3<f32>, h0: Hit, indirect_only: bool) -> vec3<f32> {
+// `given`: the diffuse light a gather of the pixel's block made for an opaque primary hit
+// (.w = 1; render.wgsl's share_gathers), or none (.w = 0).
+fn vct_radiance(o0: vec3<f32>, dir0: vec3<f32>, h0: Hit, indirect_only: bool, given0: vec4<f32>) -> vec3<f32> {
     let depth = params.frame.depth;
     var o = o0;
     var dir = dir0;
     var h = h0;
+    var given = given0;
     var radiance = vec3<f32>(0.0);
     var throughput = vec3<f32>(1.0);
     for (var layer = 0u; layer < VCT_GLASS_LAYERS; layer++) {
@@ -287,7 +290,7 @@ fn vct_radiance(o0: vec3<f32>, dir0: vec3<f32>, h0: Hit, indirect_only: bool) ->
             break;
         }
         if transparency < 1.0 {
-            radiance += throughput * (1.0 - transparency) * vct_surface(o, dir, h, indirect_only);
+            radiance += throughput * (1.0 - transparency) * vct_surface(o, dir, h, indirect_only, vec4<f32>(0.0));
         }
         let ior = m0.y;
         let d = normalize(dir);
@@ -346,14 +349,22 @@ fn vct_radiance(o0: vec3<f32>, dir0: vec3<f32>, h0: Hit, indirect_only: bool) ->
         }
         o = out_o;
         dir = out_d;
+        given = vec4<f32>(0.0);
     }
     // An opaque surface, or glass past the last pane passed through (as diffuse).
-    return radiance + throughput * vct_surface(o, dir, h, indirect_only);
+    return radiance + throughput * vct_surface(o, dir, h, indirect_only, given);
+}
+
+// svo_cpu::cone::Gathered::at: whether the diffuse cones gather at primary hit `h` as at an
+// opaque surface (not transparent glass, not with the eye inside a voxel).
+fn vct_gathers_at(h: Hit) -> bool {
+    let m0 = materials[2u * ((h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE)];
+    return !all(h.normal == vec3<f32>(0.0)) && !(u32(m0.x) == MATERIAL_GLASS && m0.w > 0.0);
 }
 
 // The vct radiance of an opaque surface: emission, the sun with a shadow ray, the diffuse cones,
 // and for metal a specular cone along the mirror direction (glass as diffuse).
-fn vct_surface(o: vec3<f32>, dir: vec3<f32>, h: Hit, indirect_only: bool) -> vec3<f32> {
+fn vct_surface(o: vec3<f32>, dir: vec3<f32>, h: Hit, indirect_only: bool, given: vec4<f32>) -> vec3<f32> {
     let albedo = voxel_albedo(h.cell);
     let id = (h.cell >> TYPE_SHIFT) - TYPE_VOXEL_BASE;
     let m0 = materials[2u * id];
@@ -370,7 +381,11 @@ fn vct_surface(o: vec3<f32>, dir: vec3<f32>, h: Hit, indirect_only: bool) -> vec
         roughness = m0.y;
         metal = m0.z;
     }
-    let diffuse = albedo * cone_indirect(p, n, depth);
+    var gathered = given.xyz;
+    if given.w == 0.0 {
+        gathered = cone_indirect(p, n, depth);
+    }
+    let diffuse = albedo * gathered;
     var specular = vec3<f32>(0.0);
     if metal > 0.0 {
         let r = dir - 2.0 * dot(dir, n) * n;

@@ -36,12 +36,12 @@ fn background(dir: vec3<f32>) -> vec3<f32> {
 }
 
 // The radiance a primary hit shows in the modes that show light (shaded, vct, vct-indirect).
-fn light(o: vec3<f32>, dir: vec3<f32>, h: Hit) -> vec3<f32> {
+fn light(o: vec3<f32>, dir: vec3<f32>, h: Hit, given: vec4<f32>) -> vec3<f32> {
     if !h.hit {
         return background(dir);
     }
     if params.mode == MODE_VCT || params.mode == MODE_VCT_INDIRECT {
-        return vct_radiance(o, dir, h, params.mode == MODE_VCT_INDIRECT);
+        return vct_radiance(o, dir, h, params.mode == MODE_VCT_INDIRECT, given);
     }
     // shaded
     let albedo = voxel_albedo(h.cell);
@@ -67,15 +67,123 @@ fn encoded(radiance: vec3<f32>) -> vec3<u32> {
     return vec3<u32>(linear_to_srgb_byte(m.x), linear_to_srgb_byte(m.y), linear_to_srgb_byte(m.z));
 }
 
+// The cone tracer's diffuse gathers shared between the pixels of a block (svo_cpu's
+// `gather_block`, svo_cpu::cone::Gathered): per invocation of the workgroup its primary hit
+// point and normal, the invocation whose gather it takes (NO_GATHER: none), and the light
+// gathered; the gathers to make, and how many.
+const GROUP: u32 = WORKGROUP_X * WORKGROUP_Y;
+const NO_GATHER: u32 = 0xffffffffu;
+var<workgroup> share_p: array<vec3<f32>, GROUP>;
+var<workgroup> share_n: array<vec3<f32>, GROUP>;
+var<workgroup> share_from: array<u32, GROUP>;
+var<workgroup> share_light: array<vec3<f32>, GROUP>;
+var<workgroup> share_tasks: array<u32, GROUP>;
+var<workgroup> share_count: atomic<u32>;
+
+fn miss() -> Hit {
+    return Hit(false, 0.0, 0u, vec3<u32>(0u), vec3<f32>(0.0), 0u);
+}
+
+// svo_cpu::cone::Gathered::serves: the gather of invocation `g` stands for a hit of `q` on the
+// same face direction and plane, within SHARE_RADIUS.
+fn share_serves(g: u32, q: u32) -> bool {
+    let n = share_n[g];
+    if any(share_n[q] != n) {
+        return false;
+    }
+    let d = share_p[q] - share_p[g];
+    return abs(dot(d, n)) < SHARE_PLANE && dot(d, d) <= SHARE_RADIUS * SHARE_RADIUS;
+}
+
+// Within blocks of `gather_block` pixels a side (inside the workgroup; sizes that divide its
+// width are the CPU's blocks), each hit in order, row by row, takes the light of the first
+// earlier gather of its block that serves it or gathers its own, as the CPU's renderer does
+// (svo_cpu::shade::Context::gather_shared); then the gathers are made, one an invocation.
+// Call from uniform control flow: it holds barriers.
+fn share_gathers(li: u32, lid: vec3<u32>, gathers: bool, p: vec3<f32>, n: vec3<f32>) {
+    share_p[li] = p;
+    share_n[li] = n;
+    share_from[li] = select(NO_GATHER, li, gathers);
+    if li == 0u {
+        atomicStore(&share_count, 0u);
+    }
+    workgroupBarrier();
+    let bs = params.frame.gather_block;
+    if lid.x % bs == 0u && lid.y % bs == 0u {
+        // The block's gathers so far are its earlier pixels that took their own, in the order
+        // they were made (the CPU's list).
+        let y1 = min(lid.y + bs, WORKGROUP_Y);
+        let x1 = min(lid.x + bs, WORKGROUP_X);
+        for (var y = lid.y; y < y1; y++) {
+            for (var x = lid.x; x < x1; x++) {
+                let q = y * WORKGROUP_X + x;
+                if share_from[q] == NO_GATHER {
+                    continue;
+                }
+                var src = q;
+                for (var e = lid.y * WORKGROUP_X + lid.x; e < q && src == q; e++) {
+                    if e % WORKGROUP_X >= lid.x && e % WORKGROUP_X < x1 && share_from[e] == e && share_serves(e, q) {
+                        src = e;
+                    }
+                }
+                share_from[q] = src;
+                if src == q {
+                    share_tasks[atomicAdd(&share_count, 1u)] = q;
+                }
+            }
+        }
+    }
+    workgroupBarrier();
+    if li < atomicLoad(&share_count) {
+        let q = share_tasks[li];
+        share_light[q] = cone_indirect(share_p[q], share_n[q], params.frame.depth);
+    }
+    workgroupBarrier();
+}
+
+// Every pixel's one ray, each gathering its own cones.
 @compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x >= params.frame.width || gid.y >= params.frame.height {
         return;
     }
-    let i = gid.y * params.frame.width + gid.x;
     let dir = frame_ray_dir(params.frame, f32(gid.x) + 0.5, f32(gid.y) + 0.5);
     let o = params.frame.eye;
-    let h = trace(o, dir, 0.0, BIG, params.frame.depth);
+    shade_pixel(gid, o, dir, trace(o, dir, 0.0, BIG, params.frame.depth), vec4<f32>(0.0));
+}
+
+// `main` for the cone-traced modes with gathers shared in blocks (gather_block > 1): a pass of
+// its own, as its barriers make lavapipe slower on every shader that holds them (25% on a
+// monu1 frame gathering at every pixel).
+@compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
+fn main_shared(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_id) lid: vec3<u32>,
+    @builtin(local_invocation_index) li: u32,
+) {
+    let inside = gid.x < params.frame.width && gid.y < params.frame.height;
+    let dir = frame_ray_dir(params.frame, f32(gid.x) + 0.5, f32(gid.y) + 0.5);
+    let o = params.frame.eye;
+    var h = miss();
+    if inside {
+        h = trace(o, dir, 0.0, BIG, params.frame.depth);
+    }
+    let gathers = h.hit && vct_gathers_at(h);
+    share_gathers(li, lid, gathers, select(vec3<f32>(0.0), hit_point(o, dir, h), gathers), h.normal);
+    if !inside {
+        return;
+    }
+    // The diffuse light of the primary hit from the gather of its block that serves it.
+    var given = vec4<f32>(0.0);
+    if gathers {
+        given = vec4<f32>(share_light[share_from[li]], 1.0);
+    }
+    shade_pixel(gid, o, dir, h, given);
+}
+
+// A pixel's colour and linear value from its primary ray's hit; `given` as `vct_radiance`'s.
+fn shade_pixel(gid: vec3<u32>, o: vec3<f32>, dir: vec3<f32>, h: Hit, given: vec4<f32>) {
+    let i = gid.y * params.frame.width + gid.x;
     var rgb = vec3<u32>(0u);
     var lin = vec3<f32>(0.0);
     switch params.mode {
@@ -120,7 +228,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         default: {
             // shaded, vct, vct-indirect
-            lin = light(o, dir, h);
+            lin = light(o, dir, h, given);
             rgb = encoded(lin);
         }
     }
@@ -162,7 +270,7 @@ fn refine(@builtin(global_invocation_id) gid: vec3<u32>) {
     for (var k = 0u; k < n; k++) {
         let at = aa_offset(n, k);
         let dir = frame_ray_dir(params.frame, f32(gid.x) + at.x, f32(gid.y) + at.y);
-        sum += light(o, dir, trace(o, dir, 0.0, BIG, params.frame.depth));
+        sum += light(o, dir, trace(o, dir, 0.0, BIG, params.frame.depth), vec4<f32>(0.0));
     }
     let mean = sum / f32(n);
     linear_out[3u * i] = mean.x;

@@ -50,12 +50,13 @@ pub struct GpuRenderer {
     /// whose cone tracer's entries, are in one binding or split over several (`cells.wgsl`'s
     /// `CELLS_SPLIT`, `RADIANCE_SPLIT`), each made when first needed.
     module: wgpu::ShaderModule,
-    pipelines: Box<[[[std::sync::OnceLock<wgpu::ComputePipeline>; 2]; 2]; 3]>,
+    pipelines: Box<[[[std::sync::OnceLock<wgpu::ComputePipeline>; 2]; 2]; 4]>,
 }
 
 /// The render shader's entry points: every pixel's one ray, then, with adaptive
 /// anti-aliasing, the edge pixels' rays and every pixel's colour from its radiance.
-const ENTRIES: [&str; 3] = ["main", "refine", "encode"];
+/// (`main_shared` stands for `main` where the cone tracer shares its gathers in blocks.)
+const ENTRIES: [&str; 4] = ["main", "refine", "encode", "main_shared"];
 
 impl GpuRenderer {
     /// Compiles the shader and builds the pipeline; shader errors come back as [`GpuError`].
@@ -229,6 +230,7 @@ impl GpuRenderer {
             frame: FrameConstants {
                 cone_filter: opts.cone_filter.index(),
                 aa: opts.aa,
+                gather_block: opts.gather_block.min(svo_core::MAX_GATHER_BLOCK),
                 ..FrameConstants::new(&basis, &opts.sky, uploaded.depth)
             },
             near,
@@ -293,7 +295,8 @@ impl GpuRenderer {
             // With anti-aliasing the edge pixels are traced again, then every pixel encoded
             // (each dispatch sees the one before it finished).
             let aa = svo_core::antialias::active(opts.mode, opts.aa);
-            for entry in 0..if aa { ENTRIES.len() } else { 1 } {
+            let first = if opts.mode.cone_traced() && opts.gather_block > 1 { 3 } else { 0 };
+            for entry in [first, 1, 2].into_iter().take(if aa { 3 } else { 1 }) {
                 pass.set_pipeline(self.pipeline(entry, uploaded.cell_bindings() > 1, radiance.1));
                 pass.dispatch_workgroups(w.div_ceil(WORKGROUP.0), h.div_ceil(WORKGROUP.1), 1);
             }

@@ -295,6 +295,19 @@ fn bad_frames_get_the_cpu_renderers_errors() {
     assert!(matches!(g.render(&scene, &cam, &huge), Err(svo_gpu::GpuError::Render(_))));
 }
 
+/// The cone tracer's tolerance between CPU and GPU images: at most 0.2% of the pixels differ at
+/// all, 0.01% by more than 2 of 255.
+fn assert_cone_parity(what: &str, cpu: &[u8], gpu: &[u8]) {
+    let (d0, d2) = (differing(cpu, gpu, 0), differing(cpu, gpu, 2));
+    eprintln!("{what}: {:.3}% differ at all, {:.3}% by more than 2", 100.0 * d0, 100.0 * d2);
+    assert!(
+        d0 <= 0.002 && d2 <= 0.0001,
+        "{what}: {:.3}% of pixels differ, {:.3}% by more than 2",
+        100.0 * d0,
+        100.0 * d2
+    );
+}
+
 /// The cone tracer on the GPU (through the backend trait, which injects the light on the CPU
 /// and uploads it) against the CPU's, metal's specular cone included: the same march in WGSL, so
 /// all but a few pixels agree to within 2 of 255 (float rounding of sin, cos and log2 differs
@@ -310,31 +323,46 @@ fn cone_tracing_agrees_within_tolerance() {
         for (mode, cone_filter) in
             [(Mode::Vct, Default::default()), (Mode::VctIndirect, Default::default()), (Mode::Vct, smooth)]
         {
-            // The GPU gathers at every pixel; the CPU shares gathers by default.
+            // Gathering at every pixel (shared gathers: `shared_gathers_agree`).
             let opts =
                 RenderOptions { width: 320, height: 200, mode, gather_block: 1, cone_filter, ..Default::default() };
             let cpu = svo_cpu::render(&scene, &cam, &opts).unwrap();
             let gpu = uploaded.render(&cam, &opts).unwrap().frame;
             let first = &cpu.rgb[..3];
             assert!(cpu.rgb.chunks_exact(3).any(|p| p != first), "{} {}: uniform", scene.name, mode.name());
-            let (d0, d2) = (differing(&cpu.rgb, &gpu.rgb, 0), differing(&cpu.rgb, &gpu.rgb, 2));
-            eprintln!(
-                "{} {} {}: {:.3}% differ at all, {:.3}% by more than 2",
-                scene.name,
-                mode.name(),
-                cone_filter.name(),
-                100.0 * d0,
-                100.0 * d2
-            );
-            assert!(
-                d0 <= 0.002 && d2 <= 0.0001,
-                "{} {} {}: {:.3}% of pixels differ, {:.3}% by more than 2",
-                scene.name,
-                mode.name(),
-                cone_filter.name(),
-                100.0 * d0,
-                100.0 * d2
-            );
+            assert_cone_parity(&format!("{} {} {}", scene.name, mode.name(), cone_filter.name()), &cpu.rgb, &gpu.rgb);
+        }
+    }
+}
+
+/// The GPU shares the diffuse gathers between the pixels of a block as the CPU does
+/// (`render.wgsl`'s `share_gathers`, `RenderOptions::gather_block`): in blocks of 2, 4 and 8
+/// pixels the two agree as closely as when every pixel gathers, and sharing is not ignored
+/// (the images differ from gathering at every pixel).
+#[test]
+fn shared_gathers_agree() {
+    use svo_core::Backend;
+    let Some(g) = gpu() else { return };
+    for (scene, cam) in with_room() {
+        let uploaded = Backend::upload(&g, scene.clone()).unwrap();
+        for mode in [Mode::Vct, Mode::VctIndirect] {
+            let opts =
+                |gather_block| RenderOptions { width: 320, height: 200, mode, gather_block, ..Default::default() };
+            let every = uploaded.render(&cam, &opts(1)).unwrap().frame.rgb;
+            for block in [2, 4, 8] {
+                let cpu = svo_cpu::render(&scene, &cam, &opts(block)).unwrap().rgb;
+                let gpu = uploaded.render(&cam, &opts(block)).unwrap().frame.rgb;
+                let what = format!("{} {} blocks of {block}", scene.name, mode.name());
+                assert_cone_parity(&what, &cpu, &gpu);
+                let shared = differing(&every, &gpu, 0);
+                eprintln!("{what}: {:.2}% differ from a gather per pixel", 100.0 * shared);
+                assert!(
+                    shared > 0.0,
+                    "{} {} blocks of {block}: no pixel took a shared gather",
+                    scene.name,
+                    mode.name()
+                );
+            }
         }
     }
 }

@@ -50,7 +50,8 @@
 //! roughness (at least 0.05), in proportion to its metalness; glass reflects a cone and refracts
 //! a ray traced exactly to what lies behind. `vct-indirect` shows the indirect term alone. The CPU shares the diffuse cones'
 //! light between the pixels of a small block whose hits lie on one face close together
-//! (`svo_core::RenderOptions::gather_block`); the GPU gathers at every pixel.
+//! (`svo_core::RenderOptions::gather_block`); the GPU shares them in the same blocks within
+//! each workgroup.
 
 use glam::Vec3;
 use half::f16;

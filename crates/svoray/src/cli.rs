@@ -107,9 +107,9 @@ pub struct RenderArgs {
     /// Degrees of yaw from one frame of --orbit-frames to the next.
     #[arg(long, default_value_t = 1.0, allow_hyphen_values = true, value_parser = parse_orbit_step)]
     pub orbit_step: f32,
-    /// Cone-traced modes on the CPU: gather the diffuse cones once per NxN pixels and share
-    /// them with the block's pixels on the same face within a voxel (1: at every pixel, as the
-    /// GPU does).
+    /// Cone-traced modes: gather the diffuse cones once per NxN pixels and share them with the
+    /// block's pixels on the same face within 2 voxels (1: at every pixel; on the GPU, blocks
+    /// lie within 8x8 workgroups, so 2, 4 and 8 are the CPU's blocks).
     #[arg(long, default_value_t = svo_core::DEFAULT_GATHER_BLOCK, value_parser = clap::value_parser!(u32).range(1..=svo_core::MAX_GATHER_BLOCK as i64))]
     pub gather_block: u32,
     /// Cone-traced modes: how cones read the pre-filtered light: nearest (the cell holding each
@@ -172,9 +172,9 @@ pub struct BenchArgs {
     /// Where to run (the GPU adapter for the table's GPU column).
     #[command(flatten)]
     pub device: DeviceArgs,
-    /// Cone-traced modes on the CPU: gather the diffuse cones once per NxN pixels and share
-    /// them with the block's pixels on the same face within a voxel (1: at every pixel, as the
-    /// GPU does).
+    /// Cone-traced modes: gather the diffuse cones once per NxN pixels and share them with the
+    /// block's pixels on the same face within 2 voxels (1: at every pixel; on the GPU, blocks
+    /// lie within 8x8 workgroups, so 2, 4 and 8 are the CPU's blocks).
     #[arg(long, default_value_t = svo_core::DEFAULT_GATHER_BLOCK, value_parser = clap::value_parser!(u32).range(1..=svo_core::MAX_GATHER_BLOCK as i64))]
     pub gather_block: u32,
     /// Cone-traced modes: how cones read the pre-filtered light: nearest (the cell holding each

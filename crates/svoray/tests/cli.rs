@@ -472,12 +472,12 @@ fn vct_renders_and_compare_measures_it() {
     let bad = svoray(&["compare", &out("gi.exr"), &out("not.exr")]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(stderr(&bad).contains("not.exr"), "{}", stderr(&bad));
-    // On the GPU (any adapter, lavapipe in CI): the same image within a few 8-bit steps, against
-    // the CPU gathering at every pixel as the GPU does.
+    // On the GPU (any adapter, lavapipe in CI): the same image within a few 8-bit steps, both
+    // sharing their gathers in the default blocks.
     let terrain = ["terrain:32:2", "--size", "64x48", "--mode", "vct"];
     let gpu = svoray(&[&["render"][..], &terrain, &["--gpu", "-o", &out("g.png")]].concat());
     if gpu.status.success() {
-        let r = svoray(&[&["render"][..], &terrain, &["--cpu", "--gather-block", "1", "-o", &out("c.png")]].concat());
+        let r = svoray(&[&["render"][..], &terrain, &["--cpu", "-o", &out("c.png")]].concat());
         assert!(r.status.success(), "{}", stderr(&r));
         let (a, b) =
             (image::open(dir.join("c.png")).unwrap().to_rgb8(), image::open(dir.join("g.png")).unwrap().to_rgb8());

@@ -21,6 +21,8 @@ const VCT_MAX_INTERNAL: u32 = 8u;
 const VCT_GLASS_LAYERS: u32 = 4u;
 const ATROUS_OWN_VARIANCE_SPP: u32 = 4u;
 const SKY_AMBIENT: f32 = 0.55;
+const SHARE_RADIUS: f32 = 2.0;
+const SHARE_PLANE: f32 = 0.001;
 const CONE_OPAQUE: f32 = 0.97;
 const CONE_START: f32 = 1.0;
 const CONE_STEP: f32 = 0.5;
@@ -68,7 +70,7 @@ struct FrameConstants {
     zenith: vec3<f32>,
     aa: u32,
     horizon: vec3<f32>,
-    pad2: u32,
+    gather_block: u32,
 }
 // The unit direction of the camera ray through image point (px, py), in pixels (svo_scene::CameraBasis::ray_at).
 fn frame_ray_dir(f: FrameConstants, px: f32, py: f32) -> vec3<f32> {
