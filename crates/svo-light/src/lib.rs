@@ -54,7 +54,6 @@
 //! each workgroup.
 
 use glam::Vec3;
-use half::f16;
 use rayon::prelude::*;
 use std::f32::consts::PI;
 use svo::format::{CELLS_PER_GRID, Cell, decode, octant_cell, octant_of};
@@ -75,13 +74,35 @@ const W_SIDE: f32 = (1.0 - W_NORMAL) / 5.0;
 /// 32-bit words per entry on the GPU ([`Radiance::gpu_entries`]): six halves.
 pub const RADIANCE_WORDS: usize = 3;
 
-/// The half float nearest `x` (ties to even), for a radiance or an opacity: at most the largest
-/// finite half (65504; so no infinity, and no NaN: that becomes 0), and 0 below the smallest
-/// normal one (2^-14, about 6e-5: far under one level of an 8-bit image), so no GPU meets a
-/// subnormal half it might flush.
+/// The smallest normal half float, 2^-14 (about 6e-5: far under one level of an 8-bit image).
+const HALF_MIN_NORMAL: f32 = 6.103_515_6e-5;
+/// The largest finite half float.
+const HALF_MAX: f32 = 65504.0;
+
+/// `x` rounded to the nearest half float (ties to even), as an `f32`, for a radiance or an
+/// opacity: at most the largest finite half (so no infinity; NaN becomes 0), and 0 below the
+/// smallest normal one, so no GPU meets a subnormal half it might flush. Integer steps on the
+/// bits: the entries of a whole octree are rounded at every injection.
+fn round_half(x: f32) -> f32 {
+    if x.is_nan() || x.abs() < HALF_MIN_NORMAL {
+        return 0.0;
+    }
+    let b = x.clamp(-HALF_MAX, HALF_MAX).to_bits();
+    // Keep 10 of the 23 mantissa bits, to nearest, ties to even; a carry moves the exponent.
+    f32::from_bits((b + 0x0fff + ((b >> 13) & 1)) & !0x1fff)
+}
+
+/// The bits of the half float `x` rounds to ([`round_half`]).
 fn to_half(x: f32) -> u16 {
-    let h = f16::from_f32(if x.is_nan() { 0.0 } else { x.clamp(-65504.0, 65504.0) });
-    if h.is_normal() { h.to_bits() } else { f16::ZERO.to_bits() }
+    let r = round_half(x);
+    if r == 0.0 {
+        return 0;
+    }
+    let b = r.to_bits();
+    // A normal half: the f32's exponent rebiased (127 to 15; within 1..=30 here), its top 10
+    // mantissa bits (the rest are 0).
+    let exponent = ((b >> 23) & 0xff) - 127 + 15;
+    (((b >> 16) & 0x8000) | (exponent << 10) | ((b >> 13) & 0x3ff)) as u16
 }
 
 /// Two values as halves in one word, `a` in the low 16 bits.
@@ -102,10 +123,10 @@ struct Entry {
 impl Entry {
     const ZERO: Entry = Entry { color: Vec3::ZERO, opacity: Vec3::ZERO };
 
-    /// Rounds every value to the half float the GPU stores ([`to_half`]).
+    /// Rounds every value to the half float the GPU stores ([`round_half`]).
     fn round_to_half(&mut self) {
-        self.color = self.color.to_array().map(|x| f16::from_bits(to_half(x)).to_f32()).into();
-        self.opacity = self.opacity.to_array().map(|x| f16::from_bits(to_half(x)).to_f32()).into();
+        self.color = self.color.to_array().map(round_half).into();
+        self.opacity = self.opacity.to_array().map(round_half).into();
     }
 
     fn solid(color: Vec3) -> Entry {
@@ -627,6 +648,7 @@ pub fn indirect(radiance: &Radiance, octree: &PackedOctree, p: Vec3, n: Vec3, fi
 #[cfg(test)]
 mod tests {
     use super::*;
+    use half::f16;
     use svo::{PackOptions, Voxel};
     use svo_scene::{MaterialTable, Surface};
 
@@ -700,6 +722,20 @@ mod tests {
         // 1 + 2^-11 lies halfway between 1 and the next half up: to even, 1.
         assert_eq!(to_half(1.0 + 1.0 / 2048.0), 0x3c00);
         assert_eq!(to_half(1.0 + 3.0 / 2048.0), 0x3c02);
+        // Against the `half` crate, over values spread across the range and beyond it.
+        let mut state = 0x9e37_79b9u32;
+        for _ in 0..200_000 {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            let x = f32::from_bits(state & 0x7fff_ffff) % 70000.0;
+            if x.is_nan() || x < HALF_MIN_NORMAL {
+                continue;
+            }
+            let want = f16::from_f32(x.min(HALF_MAX));
+            assert_eq!(to_half(x), want.to_bits(), "{x}");
+            assert_eq!(round_half(x).to_bits(), want.to_f32().to_bits(), "{x}");
+        }
         assert_eq!(to_half(1e9), f16::MAX.to_bits());
         assert_eq!(to_half(f32::INFINITY), f16::MAX.to_bits());
         assert_eq!(to_half(f32::NAN), 0);
