@@ -69,9 +69,11 @@ impl GpuScene {
     /// bindings as they need, up to its radiance bindings ([`RADIANCE_BINDINGS`] on most);
     /// more is refused, naming both sizes.
     pub fn set_radiance(&self, gpu: &GpuDevice, sky: svo_core::Sky, words: &[u32]) -> Result<(), GpuError> {
-        let group = radiance_group(gpu, words, self.cells + 1)?;
-        *self.radiance.lock().unwrap_or_else(|e| e.into_inner()) =
-            Some(UploadedRadiance { sky, group: group.0, bindings: group.1 });
+        let mut held = self.radiance.lock().unwrap_or_else(|e| e.into_inner());
+        // The light of the old sky goes first, so the two are never on the device together.
+        *held = None;
+        let (group, bindings) = radiance_group(gpu, words, self.cells + 1)?;
+        *held = Some(UploadedRadiance { sky, group, bindings });
         Ok(())
     }
 
