@@ -258,6 +258,26 @@ fn cone_radiance_split_over_bindings_agrees() {
     assert_eq!(up.radiance_bindings(), None, "nothing uploaded");
 }
 
+/// A new sky (the viewer's sun keys) injects and uploads the light again, replacing the old:
+/// the frame after the change is the frame of a scene uploaded under the new sky, and differs
+/// from the old sky's.
+#[test]
+fn a_new_sky_replaces_the_cone_tracers_light() {
+    use svo_core::Backend;
+    let Some(g) = gpu() else { return };
+    let scene = std::sync::Arc::new(svo_scene::load(&SceneSpec::Terrain { size: 64, seed: 4 }).unwrap());
+    let cam = Camera::orbit(scene.extent, Orbit::default());
+    let morning = RenderOptions { width: 160, height: 100, mode: Mode::Vct, ..Default::default() };
+    let evening =
+        RenderOptions { sky: svo_core::Sky { sun_dir: glam::Vec3::new(-0.8, 0.3, 0.25), ..morning.sky }, ..morning };
+    let moved = Backend::upload(&g, scene.clone()).unwrap();
+    let first = moved.render(&cam, &morning).unwrap().frame.rgb;
+    let after = moved.render(&cam, &evening).unwrap().frame.rgb;
+    let fresh = Backend::upload(&g, scene.clone()).unwrap().render(&cam, &evening).unwrap().frame.rgb;
+    assert!(after == fresh, "the frame after the sky moved is not the new sky's");
+    assert!(differing(&first, &after, 8) > 0.05, "the sun moved and the image did not");
+}
+
 /// A scene of more than 300 MB of cells (perlin:640, about 340 MB: three of lavapipe's
 /// 128 MiB bindings) renders on the GPU with the CPU's mask, normals and depth.
 #[test]
