@@ -16,9 +16,9 @@
 //! **Upward filtering**: the values live beside the packed cells, one entry of six floats per
 //! cell (24 bytes on the CPU, `Radiance::bytes`: half floats' conversion made the CPU's frames
 //! 1.5x slower; 12 on the GPU, which stores them as halves, [`Radiance::gpu_entries`]; every
-//! value is rounded to half precision once filtered, so both read the same numbers): radiance
-//! (RGB) and the opacity to rays along x, y and z. An octant cell holds its voxel's radiance, opaque every way, nothing when empty, or
-//! for a branch the filtered entry of its child grid. A grid's entry is the opacity-weighted
+//! value is rounded to half precision after the last pass, so both read the same numbers):
+//! radiance (RGB) and the opacity to rays along x, y and z. An octant cell holds its voxel's
+//! radiance, opaque every way, nothing when empty, or for a branch the filtered entry of its child grid. A grid's entry is the opacity-weighted
 //! mean radiance of its eight octants and, per axis, the mean over the four columns of two
 //! octants along that axis of the pair's combined opacity `1 - (1 - a)(1 - b)`: a wall one voxel
 //! thick stays opaque, at every level, to cones that cross it (isotropic opacity, the mean of
