@@ -82,17 +82,8 @@ impl GpuScene {
     pub fn upload(gpu: &GpuDevice, scene: &Scene) -> Result<Self, GpuError> {
         let device = &gpu.device;
         let cells = scene.octree.cells();
-        let bytes = std::mem::size_of_val(cells) as u64;
-        // Cells per binding: the largest power of two that fits one (at most 2^30: four of them
-        // address every u32 cell index).
-        let per_binding = (gpu.max_binding() / 4).max(1);
-        let shift = (63 - per_binding.leading_zeros()).min(30);
+        let (shift, bindings) = split(gpu, cells.len(), 4, CELL_BINDINGS)?;
         let chunk = 1usize << shift;
-        let bindings = cells.len().div_ceil(chunk).max(1);
-        if bindings > CELL_BINDINGS as usize {
-            let limit = u64::from(CELL_BINDINGS) * (chunk as u64) * 4;
-            return Err(GpuError::TooLarge { bytes, limit, adapter: gpu.summary.name.clone() });
-        }
         let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let mut materials: Vec<[f32; 4]> = Vec::with_capacity(2 * MAX_MATERIALS as usize);
         for id in 0..MAX_MATERIALS {
@@ -100,13 +91,7 @@ impl GpuScene {
             materials.push(m.surface.record());
             materials.push([m.emission, 0.0, 0.0, 0.0]);
         }
-        let init = |label, contents: &[u8]| {
-            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some(label),
-                contents,
-                usage: wgpu::BufferUsages::STORAGE,
-            })
-        };
+        let init = |label, contents: &[u8]| storage(device, label, contents);
         let chunks: Vec<wgpu::Buffer> = if cells.is_empty() {
             vec![init("octree", &[0u8; 4])]
         } else {
@@ -137,39 +122,48 @@ impl GpuScene {
 /// largest binding per binding, and the first bound again at the places past the last.
 fn radiance_group(gpu: &GpuDevice, words: &[u32], entries: usize) -> Result<(wgpu::BindGroup, usize), GpuError> {
     const WORDS: usize = svo_light::RADIANCE_WORDS;
-    let bytes = std::mem::size_of_val(words) as u64;
-    let entry_bytes = (WORDS * 4) as u64;
     if words.len() != entries * WORDS {
         return Err(GpuError::Wgpu {
             adapter: gpu.summary.name.clone(),
             reason: format!("{} words of cone radiance for {entries} entries of {WORDS}", words.len()),
         });
     }
-    let per_binding = (gpu.max_binding() / entry_bytes).max(1);
-    let shift = (63 - per_binding.leading_zeros()).min(30);
+    let (shift, bindings) = split(gpu, entries, (WORDS * 4) as u64, gpu.radiance_bindings)?;
     let chunk = 1usize << shift;
-    let bindings = entries.div_ceil(chunk).max(1);
-    let most = gpu.radiance_bindings as usize;
-    if bindings > most {
-        let limit = most as u64 * chunk as u64 * entry_bytes;
-        return Err(GpuError::TooLarge { bytes, limit, adapter: gpu.summary.name.clone() });
-    }
     let device = &gpu.device;
     let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-    let init = |label, contents: &[u8]| {
-        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some(label),
-            contents,
-            usage: wgpu::BufferUsages::STORAGE,
-        })
-    };
-    let chunks = words.chunks(chunk * WORDS).map(|c| init("cone radiance", bytemuck::cast_slice(c))).collect();
+    let chunks =
+        words.chunks(chunk * WORDS).map(|c| storage(device, "cone radiance", bytemuck::cast_slice(c))).collect();
     let header = [shift, (entries - 1) as u32, 0, 0];
     let group = split_group(device, "cone radiance", &gpu.radiance_layout, header, chunks, gpu.radiance_bindings);
     if let Some(e) = pollster::block_on(oom.pop()) {
         return Err(GpuError::Wgpu { adapter: gpu.summary.name.clone(), reason: format!("out of memory: {e}") });
     }
     Ok((group, bindings))
+}
+
+/// How `items` items of `item_bytes` each split over the device's largest storage bindings: log2
+/// of the items per binding (the largest power of two that fits one, at most 2^30, so that four
+/// address every u32 index) and how many bindings they take; more than `places` is refused,
+/// naming the data's size and what `places` bindings hold.
+fn split(gpu: &GpuDevice, items: usize, item_bytes: u64, places: u32) -> Result<(u32, usize), GpuError> {
+    let per_binding = (gpu.max_binding() / item_bytes).max(1);
+    let shift = (63 - per_binding.leading_zeros()).min(30);
+    let bindings = items.div_ceil(1usize << shift).max(1);
+    if bindings > places as usize {
+        let (bytes, limit) = (items as u64 * item_bytes, u64::from(places) * (1u64 << shift) * item_bytes);
+        return Err(GpuError::TooLarge { bytes, limit, adapter: gpu.summary.name.clone() });
+    }
+    Ok((shift, bindings))
+}
+
+/// A storage buffer holding `contents`.
+fn storage(device: &wgpu::Device, label: &str, contents: &[u8]) -> wgpu::Buffer {
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents,
+        usage: wgpu::BufferUsages::STORAGE,
+    })
 }
 
 /// The bind group of data split into `chunks`, as `cells.wgsl` and `crate::radiance_wgsl` read
