@@ -305,17 +305,17 @@ impl PackedOctree {
 
     /// The voxel at `(x, y, z)`, found by descending from the root. `None` outside the cube.
     pub fn get(&self, x: u32, y: u32, z: u32) -> Option<Voxel> {
-        let grid = self.grid_at(x, y, z, self.depth - 1)?;
-        match decode(self.cell(grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, 0)))) {
-            Cell::Voxel(v) => Some(v),
-            _ => None,
-        }
+        self.voxel_in(self.grid_at(x, y, z, self.depth - 1)?, x, y, z)
     }
 
     /// [`PackedOctree::get`] resuming from `cursor`'s last descent ([`PackedOctree::grid_at_from`]):
     /// for queries near each other, as a voxel's neighbours.
     pub fn get_from(&self, cursor: &mut GridCursor, x: u32, y: u32, z: u32) -> Option<Voxel> {
-        let grid = self.grid_at_from(cursor, x, y, z, self.depth - 1)?;
+        self.voxel_in(self.grid_at_from(cursor, x, y, z, self.depth - 1)?, x, y, z)
+    }
+
+    /// The voxel `(x, y, z)` in leaf-level `grid`, if its octant holds one.
+    fn voxel_in(&self, grid: u32, x: u32, y: u32, z: u32) -> Option<Voxel> {
         match decode(self.cell(grid as usize * CELLS_PER_GRID + octant_cell(octant_of(x, y, z, 0)))) {
             Cell::Voxel(v) => Some(v),
             _ => None,
