@@ -141,6 +141,18 @@ pub const CONE_DIFFUSE_TAN: f32 = 0.577_350_3;
 /// Weight of the diffuse cone along the normal; each of the five side cones has
 /// `(1 - CONE_W_NORMAL) / 5`.
 pub const CONE_W_NORMAL: f32 = 0.25;
+/// The diffuse cones of a gather unless asked otherwise ([`crate::RenderOptions::cones`]): the
+/// six above.
+pub const DEFAULT_CONES: u32 = 6;
+/// The most diffuse cones a gather may march ([`crate::RenderOptions::cones`]).
+pub const MAX_CONES: u32 = 64;
+/// Other counts than [`DEFAULT_CONES`]: the share of the hemisphere's solid angle that the `N`
+/// cones cover together, each `2 pi CONE_COVERAGE / N` steradians (the six 60-degree cones
+/// cover 0.80). Measured at 16 cones (docs/CONE_TRACING.md, session 20): 0.5 against 0.3 and
+/// 0.8.
+pub const CONE_COVERAGE: f32 = 0.5;
+/// `pi (3 - sqrt 5)`: the angle between successive cones of a spiral layout.
+pub const CONE_GOLDEN_ANGLE: f32 = 2.399_963_3;
 
 /// The sRGB curve: below this encoded value it is linear...
 pub const SRGB_KNEE: f32 = 0.04045;
@@ -186,6 +198,7 @@ pub fn wgsl() -> String {
     out += &format!("const SKY_DEPTH: f32 = {:?};\n", crate::SKY_DEPTH);
     out += &format!("const VCT_MAX_INTERNAL: u32 = {VCT_MAX_INTERNAL}u;\n");
     out += &format!("const VCT_GLASS_LAYERS: u32 = {VCT_GLASS_LAYERS}u;\n");
+    out += &format!("const DEFAULT_CONES: u32 = {DEFAULT_CONES}u;\n");
     out += &format!("const ATROUS_OWN_VARIANCE_SPP: u32 = {ATROUS_OWN_VARIANCE_SPP}u;\n");
     out += &format!("const SKY_AMBIENT: f32 = {:?};\n", SKY_AMBIENT);
     out += &format!("const SHARE_RADIUS: f32 = {:?};\n", crate::SHARE_RADIUS);
@@ -196,6 +209,8 @@ pub fn wgsl() -> String {
         ("CONE_STEP", CONE_STEP),
         ("CONE_DIFFUSE_TAN", CONE_DIFFUSE_TAN),
         ("CONE_W_NORMAL", CONE_W_NORMAL),
+        ("CONE_COVERAGE", CONE_COVERAGE),
+        ("CONE_GOLDEN_ANGLE", CONE_GOLDEN_ANGLE),
     ] {
         out += &format!("const {name}: f32 = {v:?};\n");
     }

@@ -34,6 +34,15 @@ pub struct RenderOptions {
     pub gather_block: u32,
     /// The cone-traced modes: how a cone's samples read the pre-filtered radiance.
     pub cone_filter: ConeFilter,
+    /// The cone-traced modes: how many diffuse cones a gather marches, from 1 to
+    /// [`crate::contract::MAX_CONES`]. [`crate::contract::DEFAULT_CONES`] (6) is the classic
+    /// layout: one along the normal and five at 60 degrees, 60-degree cones weighted 1/4 and
+    /// 3/20. Any other count spreads that many equal cones by a spiral on the disk lifted to
+    /// the hemisphere (Malley's method, so cosine-weighted), together covering
+    /// [`crate::contract::CONE_COVERAGE`] of it: narrower cones over-occlude less where coarse
+    /// cells are partly full (docs/CONE_TRACING.md, session 20), for a longer frame. The
+    /// injected bounce keeps the six.
+    pub cones: u32,
     /// Adaptive anti-aliasing in the modes that show light ([`crate::antialias`]): pixels at an
     /// edge of the frame's one ray per pixel are traced again with this many rays spread over
     /// the pixel and show their mean. 1 is off; otherwise a square up to
@@ -97,6 +106,7 @@ impl Default for RenderOptions {
             float_traversal: false,
             gather_block: DEFAULT_GATHER_BLOCK,
             cone_filter: ConeFilter::Nearest,
+            cones: crate::contract::DEFAULT_CONES,
             aa: 1,
         }
     }
@@ -126,6 +136,14 @@ pub enum RenderError {
     BadAa {
         /// The count asked for.
         aa: u32,
+        /// The largest.
+        max: u32,
+    },
+    /// [`RenderOptions::cones`] out of its range.
+    #[error("{cones} diffuse cones: a gather marches from 1 to {max}")]
+    BadCones {
+        /// The count asked for.
+        cones: u32,
         /// The largest.
         max: u32,
     },
@@ -159,6 +177,9 @@ impl RenderOptions {
         check_size(self.width, self.height)?;
         if !crate::antialias::valid(self.aa) {
             return Err(RenderError::BadAa { aa: self.aa, max: crate::antialias::MAX_AA });
+        }
+        if !(1..=crate::contract::MAX_CONES).contains(&self.cones) {
+            return Err(RenderError::BadCones { cones: self.cones, max: crate::contract::MAX_CONES });
         }
         Ok(())
     }

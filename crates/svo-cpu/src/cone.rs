@@ -1,11 +1,11 @@
 //! The `vct` and `vct-indirect` pixels on the CPU: the primary hit's emission, the sun exact
-//! (a shadow ray), and the cone-traced indirect light of `svo_light` (six diffuse cones; a
+//! (a shadow ray), and the cone-traced indirect light of `svo_light` (its diffuse cones; a
 //! specular cone for metal, weighted by metalness). Glass: its transparent share is a
 //! reflection cone weighted by Fresnel and the refracted ray traced exactly through the glass
 //! (absorbed on the way, reflecting internally where it cannot leave) to what lies behind:
 //! another pane, passed through the same way (up to `VCT_GLASS_LAYERS` panes), or a surface
 //! shaded as any other; its opaque share is diffuse.
-//! The six diffuse cones depend only on the hit point and the face: [`Gathered`] keeps what
+//! The diffuse cones depend only on the hit point and the face: [`Gathered`] keeps what
 //! they gathered, for the renderer to share with neighbouring pixels on the same face
 //! ([`svo_core::RenderOptions::gather_block`]).
 
@@ -30,6 +30,8 @@ pub struct Cones<'a> {
     pub radiance: &'a Radiance,
     /// How the cones' samples read it.
     pub filter: ConeFilter,
+    /// Diffuse cones per gather ([`svo_core::RenderOptions::cones`]).
+    pub count: u32,
 }
 
 impl Cones<'_> {
@@ -39,7 +41,7 @@ impl Cones<'_> {
     }
 }
 
-/// The diffuse light gathered at a primary hit (the six cones of [`indirect`]), to be shared
+/// The diffuse light gathered at a primary hit (the diffuse cones of [`indirect`]), to be shared
 /// with neighbouring pixels on the same face ([`Gathered::serves`]).
 #[derive(Clone, Copy, Debug)]
 pub struct Gathered {
@@ -64,7 +66,7 @@ impl Gathered {
             return None;
         }
         let at = h.point(ray);
-        let light = indirect(cones.radiance, &scene.octree, at, h.normal.as_vec3(), cones.filter);
+        let light = indirect(cones.radiance, &scene.octree, at, h.normal.as_vec3(), cones.filter, cones.count);
         Some(Gathered { at, normal: h.normal, light })
     }
 
@@ -160,7 +162,7 @@ fn surface(
     let p = h.point(ray);
     let gathered = match shared {
         Some(g) => g.light,
-        None => indirect(cones.radiance, octree, p, n, cones.filter),
+        None => indirect(cones.radiance, octree, p, n, cones.filter, cones.count),
     };
     let diffuse = albedo * gathered;
     let (metal, roughness) = match material.surface {

@@ -113,7 +113,7 @@ pub fn render_with(
                 &injected
             }
         };
-        ctx = ctx.with_cones(cone::Cones { radiance: r, filter: opts.cone_filter });
+        ctx = ctx.with_cones(cone::Cones { radiance: r, filter: opts.cone_filter, count: opts.cones });
     }
     let tiles_x = opts.width.div_ceil(TILE);
     let tiles_y = opts.height.div_ceil(TILE);

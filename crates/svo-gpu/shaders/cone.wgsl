@@ -250,13 +250,28 @@ fn cone_march_from(origin: vec3<f32>, dir: vec3<f32>, tan_half: f32, depth: u32,
     return color + (1.0 - alpha) * background(dir);
 }
 
-// svo_light::indirect: six 60-degree cones around the normal.
+// svo_light::indirect: params.cones diffuse cones around the normal: the classic six (one along
+// the normal, five at 60 degrees) at DEFAULT_CONES, otherwise that many equal spiral cones
+// (svo_light::spiral_cone) covering CONE_COVERAGE of the hemisphere.
 fn cone_indirect(p: vec3<f32>, n: vec3<f32>, depth: u32) -> vec3<f32> {
     let s = select(-1.0, 1.0, n.z >= 0.0);
     let a = -1.0 / (s + n.z);
     let b = n.x * n.y * a;
     let tb = vec3<f32>(1.0 + s * n.x * n.x * a, s * b, -s * n.x);
     let ub = vec3<f32>(b, s + n.y * n.y * a, -n.y);
+    let count = params.cones;
+    if count != DEFAULT_CONES {
+        let c = 1.0 - CONE_COVERAGE / f32(count);
+        let tan_half = sqrt(1.0 - c * c) / c;
+        var spiral = vec3<f32>(0.0);
+        for (var i = 0u; i < count; i++) {
+            let r2 = (f32(i) + 0.5) / f32(count);
+            let phi = f32(i) * CONE_GOLDEN_ANGLE;
+            let d = n * sqrt(1.0 - r2) + (tb * cos(phi) + ub * sin(phi)) * sqrt(r2);
+            spiral += cone_from_face(p, n, d, tan_half, depth);
+        }
+        return spiral / f32(count);
+    }
     var sum = CONE_W_NORMAL * cone_from_face(p, n, n, CONE_DIFFUSE_TAN, depth);
     let w_side = (1.0 - CONE_W_NORMAL) / 5.0;
     for (var i = 0u; i < 5u; i++) {

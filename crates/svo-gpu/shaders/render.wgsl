@@ -7,6 +7,8 @@ struct Params {
     far: f32,
     steps_scale: f32,
     mode: u32,
+    // Diffuse cones per gather (svo_core::RenderOptions::cones).
+    cones: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;

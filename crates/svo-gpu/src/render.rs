@@ -11,7 +11,7 @@ use svo_core::{Frame, FrameStats, RenderOptions, depth_range, steps_scale};
 use svo_scene::{Camera, Scene};
 use wgpu::util::DeviceExt;
 
-/// The shader's `Params` uniform (std140: each vec3 padded by the scalar after it; 144 bytes).
+/// The shader's `Params` uniform (std140: each vec3 padded by the scalar after it; 160 bytes).
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 struct Params {
@@ -20,8 +20,11 @@ struct Params {
     far: f32,
     steps_scale: f32,
     mode: u32,
+    /// Diffuse cones per gather ([`RenderOptions::cones`]).
+    cones: u32,
+    pad: [u32; 3],
 }
-const _: () = assert!(std::mem::size_of::<Params>() == 144);
+const _: () = assert!(std::mem::size_of::<Params>() == 160);
 
 /// Where a GPU frame's time went.
 #[derive(Clone, Copy, Debug, Default)]
@@ -237,6 +240,8 @@ impl GpuRenderer {
             far,
             steps_scale: steps_scale(uploaded.depth),
             mode: opts.mode.index(),
+            cones: opts.cones,
+            pad: [0; 3],
         };
         let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("params"),

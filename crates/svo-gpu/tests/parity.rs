@@ -387,6 +387,29 @@ fn shared_gathers_agree() {
     }
 }
 
+/// Other diffuse cone counts than the six (`RenderOptions::cones`: spiral cones, `cone.wgsl`'s
+/// `cone_indirect`): the GPU's images agree with the CPU's as closely as with the six, and the
+/// count is not ignored (the images differ from the six's).
+#[test]
+fn spiral_cones_agree() {
+    use svo_core::Backend;
+    let Some(g) = gpu() else { return };
+    for (scene, cam) in with_room() {
+        let uploaded = Backend::upload(&g, scene.clone()).unwrap();
+        let opts = |cones| RenderOptions { width: 320, height: 200, mode: Mode::Vct, cones, ..Default::default() };
+        let six = uploaded.render(&cam, &opts(svo_core::contract::DEFAULT_CONES)).unwrap().frame.rgb;
+        for cones in [1, 16] {
+            let cpu = svo_cpu::render(&scene, &cam, &opts(cones)).unwrap().rgb;
+            let gpu = uploaded.render(&cam, &opts(cones)).unwrap().frame.rgb;
+            let what = format!("{} vct, {cones} cones", scene.name);
+            assert_cone_parity(&what, &cpu, &gpu);
+            let moved = differing(&six, &gpu, 0);
+            eprintln!("{what}: {:.2}% of pixels differ from the six cones'", 100.0 * moved);
+            assert!(moved > 0.01, "{what}: the count made no difference ({:.4}% of pixels)", 100.0 * moved);
+        }
+    }
+}
+
 /// The cone tracer through panes of glass one behind another (`VCT_GLASS_LAYERS` of them, and
 /// one more, shaded as diffuse): the GPU's images agree with the CPU's within 2 levels, and
 /// through every pane but the one past the limit the red wall behind shows in the middle.

@@ -25,7 +25,7 @@
 //! the eight, let the sky leak through thin walls; docs/CONE_TRACING.md has the numbers).
 //! Voxels with no exposed face are opaque but lend no colour. A coarse cell stands for
 //! everything below it. A second injection pass (`INJECTED_BOUNCES`) adds to each exposed
-//! voxel what its faces gather through their own cones from the first.
+//! voxel what its faces gather through their own six diffuse cones from the first.
 //!
 //! **Cones** ([`Radiance::cone`]): marched front to back from just off the surface, each step
 //! half the cone's diameter there; the sample is the entry of the cell containing the point at
@@ -45,7 +45,8 @@
 //!
 //! **A pixel** (`svo_cpu::cone::shade`, and `cone.wgsl` on the GPU): the primary hit's emission, the sun exact (a shadow ray, as the path
 //! tracer's next-event estimation), and the indirect light of six 60-degree cones over the
-//! hemisphere (one along the normal, five at 60 degrees; weights 1/4 and 3/20, cosine-weighted);
+//! hemisphere (one along the normal, five at 60 degrees; weights 1/4 and 3/20, cosine-weighted),
+//! or as many narrower cones as the frame asks for ([`indirect`], [`spiral_cone`]);
 //! metal blends in a specular cone along the mirror direction whose half-angle's tangent is its
 //! roughness (at least 0.05), in proportion to its metalness; glass reflects a cone and refracts
 //! a ray traced exactly to what lies behind. `vct-indirect` shows the indirect term alone. The CPU shares the diffuse cones'
@@ -64,8 +65,8 @@ use svo_core::{ConeFilter, RenderError, Sky};
 use svo_scene::Scene;
 
 use svo_core::contract::{
-    CONE_DIFFUSE_TAN as DIFFUSE_TAN, CONE_OPAQUE as OPAQUE, CONE_START as START, CONE_STEP as STEP,
-    CONE_W_NORMAL as W_NORMAL,
+    CONE_COVERAGE, CONE_DIFFUSE_TAN as DIFFUSE_TAN, CONE_GOLDEN_ANGLE, CONE_OPAQUE as OPAQUE, CONE_START as START,
+    CONE_STEP as STEP, CONE_W_NORMAL as W_NORMAL, DEFAULT_CONES,
 };
 
 /// Weight of each of the five side cones.
@@ -256,7 +257,7 @@ impl Radiance {
                     let gathered: Vec3 = l
                         .faces
                         .iter()
-                        .map(|&n| indirect(&pass, octree, l.at + 0.5 + n * 0.5, n, ConeFilter::Nearest))
+                        .map(|&n| indirect(&pass, octree, l.at + 0.5 + n * 0.5, n, ConeFilter::Nearest, DEFAULT_CONES))
                         .sum::<Vec3>()
                         / l.faces.len() as f32;
                     l.albedo * gathered
@@ -621,14 +622,17 @@ fn lit_voxel(
     Some(Lit { index, at: corner, albedo, direct, faces })
 }
 
-/// The six diffuse cones around unit normal `n`: directions and weights.
-fn diffuse_cones(n: Vec3) -> [(Vec3, f32); 6] {
-    // Duff et al.'s branchless orthonormal basis.
+/// Duff et al.'s branchless orthonormal basis: two unit tangents of unit normal `n`.
+fn tangents(n: Vec3) -> (Vec3, Vec3) {
     let s = 1.0f32.copysign(n.z);
     let a = -1.0 / (s + n.z);
     let b = n.x * n.y * a;
-    let t = Vec3::new(1.0 + s * n.x * n.x * a, s * b, -s * n.x);
-    let u = Vec3::new(b, s + n.y * n.y * a, -n.y);
+    (Vec3::new(1.0 + s * n.x * n.x * a, s * b, -s * n.x), Vec3::new(b, s + n.y * n.y * a, -n.y))
+}
+
+/// The six diffuse cones around unit normal `n`: directions and weights.
+fn diffuse_cones(n: Vec3) -> [(Vec3, f32); 6] {
+    let (t, u) = tangents(n);
     let mut out = [(n, W_NORMAL); 6];
     let (sin60, cos60) = (0.866_025_4, 0.5);
     for (i, slot) in out.iter_mut().enumerate().skip(1) {
@@ -639,10 +643,37 @@ fn diffuse_cones(n: Vec3) -> [(Vec3, f32); 6] {
     out
 }
 
+/// The half-angle tangent of each of `count` spiral cones ([`spiral_cone`]): together they
+/// cover [`CONE_COVERAGE`] of the hemisphere, `2 pi CONE_COVERAGE / count` steradians each.
+pub fn spiral_tan(count: u32) -> f32 {
+    let cos = 1.0 - CONE_COVERAGE / count as f32;
+    (1.0 - cos * cos).sqrt() / cos
+}
+
+/// Cone `i` of `count` around the unit normal `n` with tangents `(t, u)`: the `i`-th point of a
+/// Fibonacci spiral on the unit disk (radius `sqrt((i + 1/2) / count)`, turning by
+/// [`CONE_GOLDEN_ANGLE`]) lifted to the hemisphere. The points cover the disk evenly, so the
+/// directions are cosine-distributed (Malley's method) and the cones weigh `1 / count` each.
+pub fn spiral_cone(n: Vec3, (t, u): (Vec3, Vec3), i: u32, count: u32) -> Vec3 {
+    let r2 = (i as f32 + 0.5) / count as f32;
+    let phi = i as f32 * CONE_GOLDEN_ANGLE;
+    n * (1.0 - r2).sqrt() + (t * phi.cos() + u * phi.sin()) * r2.sqrt()
+}
+
 /// The indirect light a surface at `p` with normal `n` receives (radiance to multiply by its
-/// albedo): the six diffuse cones.
-pub fn indirect(radiance: &Radiance, octree: &PackedOctree, p: Vec3, n: Vec3, filter: ConeFilter) -> Vec3 {
-    diffuse_cones(n).iter().map(|&(d, w)| w * radiance.cone_from_face(octree, p, n, d, DIFFUSE_TAN, filter)).sum()
+/// albedo) through `cones` diffuse cones ([`svo_core::RenderOptions::cones`]): the six of the
+/// classic layout at [`DEFAULT_CONES`], otherwise that many spiral cones ([`spiral_cone`]).
+pub fn indirect(radiance: &Radiance, octree: &PackedOctree, p: Vec3, n: Vec3, filter: ConeFilter, cones: u32) -> Vec3 {
+    if cones == DEFAULT_CONES {
+        return diffuse_cones(n)
+            .iter()
+            .map(|&(d, w)| w * radiance.cone_from_face(octree, p, n, d, DIFFUSE_TAN, filter))
+            .sum();
+    }
+    let (basis, tan) = (tangents(n), spiral_tan(cones));
+    let sum: Vec3 =
+        (0..cones).map(|i| radiance.cone_from_face(octree, p, n, spiral_cone(n, basis, i, cones), tan, filter)).sum();
+    sum / cones as f32
 }
 
 #[cfg(test)]
@@ -798,12 +829,14 @@ mod tests {
     }
 
     /// On an open plane (a slab of any thickness across the whole cube, so at every alignment
-    /// to the levels' cells) a surface's six diffuse cones see the whole sky: no cell they
+    /// to the levels' cells) a surface's diffuse cones, six or 16, see the whole sky: no cell they
     /// sample holds the plane they leave. (Without the cap they saw 9% to 30% of it.)
     #[test]
     fn cones_leaving_an_open_plane_see_the_whole_sky() {
         let sky = Sky { sun: Vec3::ZERO, ..Sky::default() };
-        let open: Vec3 = diffuse_cones(Vec3::Z).iter().map(|&(d, w)| w * sky.background(d)).sum();
+        let six: Vec3 = diffuse_cones(Vec3::Z).iter().map(|&(d, w)| w * sky.background(d)).sum();
+        let basis = tangents(Vec3::Z);
+        let sixteen = (0..16).map(|i| sky.background(spiral_cone(Vec3::Z, basis, i, 16))).sum::<Vec3>() / 16.0;
         for h in [1u32, 2, 3, 5, 8, 13] {
             let v = (0..h)
                 .flat_map(|z| (0..64u32).flat_map(move |y| (0..64u32).map(move |x| [x, y, z])))
@@ -814,12 +847,93 @@ mod tests {
             for i in 0..16 {
                 let p = Vec3::new(24.0 + (i % 4) as f32 * 4.3 + 0.37, 24.0 + (i / 4) as f32 * 3.7 + 0.61, h as f32);
                 for filter in ConeFilter::ALL {
-                    let got = indirect(&r, &scene.octree, p, Vec3::Z, filter);
-                    let err = (got - open).abs().max_element();
-                    assert!(err < 1e-3 * open.max_element(), "slab {h} at {p}, {filter:?}: {got} of {open}");
+                    for (cones, open) in [(DEFAULT_CONES, six), (16, sixteen)] {
+                        let got = indirect(&r, &scene.octree, p, Vec3::Z, filter, cones);
+                        let err = (got - open).abs().max_element();
+                        assert!(
+                            err < 1e-3 * open.max_element(),
+                            "slab {h} at {p}, {filter:?}, {cones}: {got} of {open}"
+                        );
+                    }
                 }
             }
         }
+    }
+
+    /// Every spiral layout is cosine-weighted: its directions are unit, above the surface, and
+    /// average `cos = 2/3` with no lean to a side, as cosine-distributed directions do.
+    #[test]
+    fn spiral_cones_are_cosine_weighted() {
+        for n in [Vec3::Z, Vec3::NEG_X, Vec3::new(0.3, -0.5, 0.81).normalize()] {
+            let basis = tangents(n);
+            for count in [1u32, 7, 16, 32, 64] {
+                let dirs: Vec<Vec3> = (0..count).map(|i| spiral_cone(n, basis, i, count)).collect();
+                assert!(dirs.iter().all(|d| (d.length() - 1.0).abs() < 1e-5 && d.dot(n) > 0.0), "{count}: {dirs:?}");
+                if count >= 16 {
+                    let mean = dirs.iter().sum::<Vec3>() / count as f32;
+                    let cos = mean.dot(n);
+                    assert!((cos - 2.0 / 3.0).abs() < 0.01, "{count} cones around {n}: mean cos {cos}");
+                    assert!((mean - n * cos).length() < 0.04, "{count} cones around {n} lean: {mean}");
+                }
+            }
+            // Each cone's solid angle, 2 pi (1 - cos a), sums to CONE_COVERAGE of the hemisphere.
+            let tan = spiral_tan(16);
+            let cos = 1.0 / (1.0 + tan * tan).sqrt();
+            assert!((16.0 * (1.0 - cos) - CONE_COVERAGE).abs() < 1e-4);
+        }
+    }
+
+    /// Against exact rays: under a uniform sky, over black blocky hills, what the diffuse cones
+    /// gather is the cosine-weighted share of the sky a point sees, which rays traced through
+    /// the octree measure independently. Narrower cones come closer to it (their samples fall in
+    /// cells less often partly full): the mean error of 32 spiral cones is under half the six's.
+    /// (Measured over 28 points: six 0.102 of the sky, 16 cones 0.052, 32 0.037, 64 0.031.)
+    #[test]
+    fn more_cones_come_closer_to_the_sky_rays_see() {
+        let black = Voxel { color: [0, 0, 0], material: 0 };
+        let height = |x: u32, y: u32| 2 + ((x / 6) * 7 + (y / 5) * 13 + (x / 6) * (y / 5)) % 11;
+        let v = (0..64u32)
+            .flat_map(|y| (0..64u32).map(move |x| (x, y)))
+            .flat_map(|(x, y)| (0..height(x, y)).map(move |z| ([x, y, z], black)))
+            .collect();
+        let scene = scene_of(6, v);
+        let sky = Sky { sun: Vec3::ZERO, zenith: Vec3::ONE, horizon: Vec3::ONE, ..Sky::default() };
+        let r = Radiance::inject(&scene, &sky, 1).unwrap();
+        // Points on hill tops and on the sides facing -x and +y, away from the cube's faces.
+        let mut points = Vec::new();
+        for i in 0..24u32 {
+            let (x, y) = (14 + (i * 7) % 36, 14 + (i * 11) % 36);
+            let (fx, fy) = (x as f32 + 0.31 + (i % 3) as f32 * 0.17, y as f32 + 0.57 - (i % 2) as f32 * 0.2);
+            points.push((Vec3::new(fx, fy, height(x, y) as f32), Vec3::Z));
+            let z = height(x, y) as f32 - 0.5;
+            if height(x - 1, y) < height(x, y) {
+                points.push((Vec3::new(x as f32, fy, z.max(2.5)), Vec3::NEG_X));
+            }
+            if height(x, y + 1) < height(x, y) {
+                points.push((Vec3::new(fx, (y + 1) as f32, z.max(2.5)), Vec3::Y));
+            }
+        }
+        assert!(points.len() > 20, "{}", points.len());
+        let rays = 4096u32;
+        let seen = |p: Vec3, n: Vec3| {
+            let basis = tangents(n);
+            let open = (0..rays)
+                .filter(|&i| {
+                    let d = spiral_cone(n, basis, i, rays);
+                    !scene.octree.occluded(&Ray::new(p + n * RAY_EPS, d), Span::default())
+                })
+                .count();
+            open as f32 / rays as f32
+        };
+        let error = |cones| {
+            points
+                .iter()
+                .map(|&(p, n)| (indirect(&r, &scene.octree, p, n, ConeFilter::Nearest, cones).x - seen(p, n)).abs())
+                .sum::<f32>()
+                / points.len() as f32
+        };
+        let (six, sixteen, many) = (error(DEFAULT_CONES), error(16), error(32));
+        assert!(many < 0.5 * six && sixteen < 0.75 * six && many < 0.05, "six {six}, 16 {sixteen}, 32 {many}");
     }
 
     /// Along a wall the smooth filter's light changes in far smaller steps than the nearest
@@ -836,7 +950,7 @@ mod tests {
             let light: Vec<f32> = (0..32 * 16)
                 .map(|i| {
                     let p = Vec3::new(8.0 + i as f32 / 32.0, 31.0, 14.3);
-                    indirect(&r, &scene.octree, p, Vec3::NEG_Y, filter).element_sum()
+                    indirect(&r, &scene.octree, p, Vec3::NEG_Y, filter, DEFAULT_CONES).element_sum()
                 })
                 .collect();
             let mean = light.iter().sum::<f32>() / light.len() as f32;

@@ -58,6 +58,7 @@ struct Timed {
     float: bool,
     gather_block: u32,
     cone_filter: svo_core::ConeFilter,
+    cones: u32,
     aa: u32,
 }
 
@@ -69,6 +70,7 @@ impl Timed {
             float: false,
             gather_block: svo_core::DEFAULT_GATHER_BLOCK,
             cone_filter: svo_core::ConeFilter::Nearest,
+            cones: svo_core::contract::DEFAULT_CONES,
             aa: 1,
         }
     }
@@ -117,6 +119,7 @@ fn time_frames(
                     float_traversal: config.float,
                     gather_block: config.gather_block,
                     cone_filter: config.cone_filter,
+                    cones: config.cones,
                     aa: config.aa,
                     ..Default::default()
                 };
@@ -178,6 +181,7 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scene
         float: config.render.float_traversal,
         gather_block: config.render.gather_block,
         cone_filter: config.render.cone_filter,
+        cones: config.render.cones,
         aa: config.render.aa,
     };
     let t = time_frames(uploaded.as_ref(), cam, timed, config.size, args.frames)?;

@@ -117,6 +117,12 @@ pub struct RenderArgs {
     /// the frame).
     #[arg(long, default_value = "nearest", value_parser = parse_cone_filter)]
     pub cone_filter: svo_core::ConeFilter,
+    /// Cone-traced modes: diffuse cones per gather, 1 to 64. 6 (the default): one along the
+    /// normal and five at 60 degrees, 60-degree cones. Any other count: that many equal,
+    /// narrower cones spread over the hemisphere (16 and 32 measured: closer to the path tracer,
+    /// about 1.5-2.5x the frame at 16).
+    #[arg(long, default_value_t = svo_core::contract::DEFAULT_CONES, value_parser = clap::value_parser!(u32).range(1..=i64::from(svo_core::contract::MAX_CONES)))]
+    pub cones: u32,
     /// Adaptive anti-aliasing in the modes that show light (shaded, vct, vct-indirect): pixels
     /// at an edge of the image are traced again with N rays spread over the pixel (4: a rotated
     /// grid; 9, 16, ... 64: a square grid) and show their mean. 1: one ray per pixel.
@@ -182,6 +188,12 @@ pub struct BenchArgs {
     /// the frame).
     #[arg(long, default_value = "nearest", value_parser = parse_cone_filter)]
     pub cone_filter: svo_core::ConeFilter,
+    /// Cone-traced modes: diffuse cones per gather, 1 to 64. 6 (the default): one along the
+    /// normal and five at 60 degrees, 60-degree cones. Any other count: that many equal,
+    /// narrower cones spread over the hemisphere (16 and 32 measured: closer to the path tracer,
+    /// about 1.5-2.5x the frame at 16).
+    #[arg(long, default_value_t = svo_core::contract::DEFAULT_CONES, value_parser = clap::value_parser!(u32).range(1..=i64::from(svo_core::contract::MAX_CONES)))]
+    pub cones: u32,
     /// Adaptive anti-aliasing in the modes that show light (shaded, vct, vct-indirect): pixels
     /// at an edge of the image are traced again with N rays spread over the pixel (4: a rotated
     /// grid; 9, 16, ... 64: a square grid) and show their mean. 1: one ray per pixel.
@@ -251,6 +263,9 @@ pub struct ViewArgs {
     /// (key C switches).
     #[arg(long, default_value = "nearest", value_parser = parse_cone_filter)]
     pub cone_filter: svo_core::ConeFilter,
+    /// Cone-traced modes: diffuse cones per gather, as render's --cones.
+    #[arg(long, default_value_t = svo_core::contract::DEFAULT_CONES, value_parser = clap::value_parser!(u32).range(1..=i64::from(svo_core::contract::MAX_CONES)))]
+    pub cones: u32,
     /// Adaptive anti-aliasing in shaded, vct and vct-indirect, as render's --aa.
     #[arg(long, default_value_t = 1, value_parser = parse_aa)]
     pub aa: u32,

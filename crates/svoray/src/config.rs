@@ -183,6 +183,7 @@ impl Config {
                 linear,
                 gather_block: args.gather_block,
                 cone_filter: args.cone_filter,
+                cones: args.cones,
                 aa: args.aa,
                 ..RenderOptions::default()
             },
@@ -218,6 +219,7 @@ impl Config {
                 float_traversal: args.float,
                 gather_block: args.gather_block,
                 cone_filter: args.cone_filter,
+                cones: args.cones,
                 aa: args.aa,
                 ..RenderOptions::default()
             },
@@ -250,6 +252,7 @@ impl Config {
                 height,
                 mode: mode_of(args.mode),
                 cone_filter: args.cone_filter,
+                cones: args.cones,
                 aa: args.aa,
                 ..RenderOptions::default()
             },

@@ -120,6 +120,8 @@ struct Viewer<'b> {
     sun_turn: f32,
     /// How the cone-traced modes read the pre-filtered light (key C).
     cone_filter: svo_core::ConeFilter,
+    /// Diffuse cones per gather (`--cones`).
+    cones: u32,
     /// Rays per edge pixel of the modes that show light (`--aa`, key M; 1: off).
     aa: u32,
     /// The count key M turns on: `--aa`'s, or 4.
@@ -198,8 +200,14 @@ impl Viewer<'_> {
         let sky = self.sky();
         let shot = match self.mode {
             Technique::Direct(mode) => {
-                let opts =
-                    RenderOptions { mode, sky, cone_filter: self.cone_filter, aa: self.aa, ..Default::default() };
+                let opts = RenderOptions {
+                    mode,
+                    sky,
+                    cone_filter: self.cone_filter,
+                    cones: self.cones,
+                    aa: self.aa,
+                    ..Default::default()
+                };
                 match self.uploaded.draw(&cam, &opts, self.screen.as_mut(), screenshot) {
                     Ok(shot) => shot,
                     // A mode this backend lacks (vct on the GPU): say so and go back to shaded.
@@ -269,7 +277,7 @@ impl Viewer<'_> {
         let filter = match (gi, self.temporal, self.denoise) {
             (true, true, _) => " + svgf".to_string(),
             (true, false, true) => " + à-trous".to_string(),
-            _ if cones => format!(", {} cones", self.cone_filter.name()),
+            _ if cones => format!(", {} {} cones", self.cones, self.cone_filter.name()),
             _ => String::new(),
         };
         let aa = self.aa;
@@ -467,6 +475,7 @@ impl App<'_> {
             split: None,
             sun_turn: 0.0,
             cone_filter: self.config.render.cone_filter,
+            cones: self.config.render.cones,
             aa: self.config.render.aa,
             aa_on: self.config.render.aa.max(4),
             restart: false,

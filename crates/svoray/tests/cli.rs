@@ -51,6 +51,8 @@ fn bad_flags_exit_2_with_a_message_and_no_output() {
         (&["info", "terrain:abc"], "terrain:N"),
         (&["render", "perlin:16", "--aa", "5", "-o", out], "--aa"),
         (&["bench", "perlin:16", "--aa", "100"], "square from 4 to 64"),
+        (&["render", "perlin:16", "--mode", "vct", "--cones", "0", "-o", out], "--cones"),
+        (&["bench", "perlin:16", "--mode", "vct", "--cones", "65"], "1..=64"),
     ];
     for (args, needle) in cases {
         let o = svoray(args);

@@ -19,6 +19,7 @@ const ABSORPTION_LENGTH: f32 = 8.0;
 const SKY_DEPTH: f32 = 1000000.0;
 const VCT_MAX_INTERNAL: u32 = 8u;
 const VCT_GLASS_LAYERS: u32 = 4u;
+const DEFAULT_CONES: u32 = 6u;
 const ATROUS_OWN_VARIANCE_SPP: u32 = 4u;
 const SKY_AMBIENT: f32 = 0.55;
 const SHARE_RADIUS: f32 = 2.0;
@@ -28,6 +29,8 @@ const CONE_START: f32 = 1.0;
 const CONE_STEP: f32 = 0.5;
 const CONE_DIFFUSE_TAN: f32 = 0.5773503;
 const CONE_W_NORMAL: f32 = 0.25;
+const CONE_COVERAGE: f32 = 0.5;
+const CONE_GOLDEN_ANGLE: f32 = 2.3999634;
 const EDGE_LEVELS: u32 = 13u;
 fn edge_luma(rgb: vec3<u32>) -> u32 {
     return 54u * rgb.x + 183u * rgb.y + 19u * rgb.z;
