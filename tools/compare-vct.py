@@ -8,6 +8,7 @@ built with `--features oidn`). Prints mean FLIP (NVIDIA's FLIP on the tone-mappe
 (r^2 + 0.01), `svoray compare`) per image, and writes the images and FLIP error maps into OUT.
 
     python3 tools/compare-vct.py OUT [--spp 1024] [--size 320x180] [--bin target/release/svoray] [--smooth] [--aa N]
+        [--cones N] [--oidn] [--reuse] [--scenes a,b]
 
 Needs numpy and flip-evaluator. Scenes come from ../shared/vox (SVORAY_VOX_CORPUS).
 """
@@ -72,6 +73,8 @@ def main():
     p.add_argument("--smooth", action="store_true", help="also vct with --cone-filter smooth (timed on its own)")
     p.add_argument("--aa", type=int, default=1,
                    help="also vct with --aa N (timed on its own), and the path tracer given its time")
+    p.add_argument("--cones", type=int, default=6,
+                   help="also vct with --cones N (timed on its own), and the path tracer given its time")
     a = p.parse_args()
     os.makedirs(a.out, exist_ok=True)
     oidn = a.oidn
@@ -84,25 +87,23 @@ def main():
         stem = os.path.join(a.out, name)
         if not (a.reuse and os.path.exists(f"{stem}-reference.exr")):
             run(base + ["--mode", "gi", "--spp", str(a.spp), "-o", f"{stem}-reference.png", "-o", f"{stem}-reference.exr"])
-        bench = json.loads(run([a.bin, "bench", scene, "--size", a.size, "--device", "cpu", "--mode", "vct",
-                                "--frames", "3", "--json", *cam]).strip().splitlines()[-1])
-        ms = bench["median_ms"]
-        run(base + ["--mode", "vct", "-o", f"{stem}-vct.png", "-o", f"{stem}-vct.exr"])
-        images = [("vct", f"{stem}-vct", f"{ms:.0f} ms")]
+        def vct(flags, suffix, label):
+            """One vct image with `flags`, timed by `svoray bench`: its median ms."""
+            said = run([a.bin, "bench", scene, "--size", a.size, "--device", "cpu", "--mode", "vct",
+                        "--frames", "3", "--json", *flags, *cam])
+            ms = json.loads(said.strip().splitlines()[-1])["median_ms"]
+            run(base + ["--mode", "vct", *flags, "-o", f"{stem}-vct{suffix}.png", "-o", f"{stem}-vct{suffix}.exr"])
+            images.append((label, f"{stem}-vct{suffix}", f"{ms:.0f} ms"))
+            return ms
+
+        images = []
+        budgets = [("", vct([], "", "vct"))]
         if a.smooth:
-            smooth = ["--cone-filter", "smooth"]
-            sms = json.loads(run([a.bin, "bench", scene, "--size", a.size, "--device", "cpu", "--mode", "vct",
-                                  "--frames", "3", "--json", *smooth, *cam]).strip().splitlines()[-1])["median_ms"]
-            run(base + ["--mode", "vct", *smooth, "-o", f"{stem}-vct-smooth.png", "-o", f"{stem}-vct-smooth.exr"])
-            images.append(("vct, smooth", f"{stem}-vct-smooth", f"{sms:.0f} ms"))
-        budgets = [("", ms)]
+            vct(["--cone-filter", "smooth"], "-smooth", "vct, smooth")
         if a.aa > 1:
-            aa = ["--aa", str(a.aa)]
-            ams = json.loads(run([a.bin, "bench", scene, "--size", a.size, "--device", "cpu", "--mode", "vct",
-                                  "--frames", "3", "--json", *aa, *cam]).strip().splitlines()[-1])["median_ms"]
-            run(base + ["--mode", "vct", *aa, "-o", f"{stem}-vct-aa.png", "-o", f"{stem}-vct-aa.exr"])
-            images.append((f"vct --aa {a.aa}", f"{stem}-vct-aa", f"{ams:.0f} ms"))
-            budgets.append(("-aa", ams))
+            budgets.append(("-aa", vct(["--aa", str(a.aa)], "-aa", f"vct --aa {a.aa}")))
+        if a.cones != 6:
+            budgets.append(("-cones", vct(["--cones", str(a.cones)], "-cones", f"vct --cones {a.cones}")))
         denoisers = ["none", "atrous"] + (["oidn"] if oidn else [])
         for tag, budget in budgets:
             for d in denoisers:
@@ -115,7 +116,8 @@ def main():
                 t = f"{float(traced.group(2)) * 1e3:.0f} ms, {traced.group(1)} spp"
                 if denoised:
                     t += f", + {float(denoised.group(1)):.0f} ms {d}"
-                label = f"gi {d}, time of vct{' --aa ' + str(a.aa) if tag else ''}"
+                extra = {"": "", "-aa": f" --aa {a.aa}", "-cones": f" --cones {a.cones}"}[tag]
+                label = f"gi {d}, time of vct{extra}"
                 images.append((label, f"{stem}-gi-{d}{tag}", t))
         for label, path, t in images:
             err, mean, _ = flip.evaluate(f"{stem}-reference.png", f"{path}.png", "LDR")
