@@ -3,8 +3,10 @@
 //! and show the mean radiance of those rays (the first pass's one ray is not part of it). Each
 //! tile traces its edge pixels' rays as one batch from its beam bound (the beam's frustum holds
 //! every ray through the tile's pixels), or ray by ray with the float walk.
-//! In the cone-traced modes a ray takes the diffuse light of a gather of its block that serves
-//! it, as the first pass's pixels do, the first pass's gathers included, or gathers its own.
+//! In the cone-traced modes with shared gathers a ray takes the diffuse light of the first of
+//! the first pass's gathers in its block that serves it, as the first pass's pixels do, or
+//! gathers its own, which later rays do not share: the GPU's `refine` pass traces the edge rays
+//! in parallel by the same rule, so the two make the same images.
 
 use crate::cone::Gathered;
 use crate::shade::{Context, TileStart};
@@ -36,7 +38,7 @@ pub(crate) fn refine(ctx: &Context, opts: &RenderOptions, frame: &mut Frame, til
     let bs = opts.gather_block.min(svo_core::MAX_GATHER_BLOCK) as usize;
     let refined: Vec<(Vec<(usize, Vec3)>, FrameStats)> = tiles
         .into_par_iter()
-        .map(|mut tile| {
+        .map(|tile| {
             let [x0, y0, x1, y1] = tile.rect;
             let mut stats = FrameStats::default();
             let mut pixels = Vec::new();
@@ -57,10 +59,9 @@ pub(crate) fn refine(ctx: &Context, opts: &RenderOptions, frame: &mut Frame, til
             // The shadow rays of `shaded` as one batch, as the first pass's.
             let shadows = ctx.shadows(&rays, &hits);
             let blocks_x = ((x1 - x0) as usize).div_ceil(bs);
-            if share && tile.gathered.is_empty() {
-                // The first pass gathered at every pixel (the float walk traces ray by ray).
-                tile.gathered = vec![Vec::new(); blocks_x * ((y1 - y0) as usize).div_ceil(bs)];
-            }
+            // Empty where the first pass gathered at every pixel (the float walk traces ray by
+            // ray).
+            let share = share && !tile.gathered.is_empty();
             let mut out = Vec::with_capacity(pixels.len());
             for (p, &(x, y)) in pixels.iter().enumerate() {
                 let mut sum = Vec3::ZERO;
@@ -68,7 +69,7 @@ pub(crate) fn refine(ctx: &Context, opts: &RenderOptions, frame: &mut Frame, til
                     let (ray, hit) = (&rays[k], hits[k].as_ref());
                     let shared = if share {
                         let block = ((y - y0) as usize / bs) * blocks_x + (x - x0) as usize / bs;
-                        hit.and_then(|h| ctx.gather_shared(&mut tile.gathered[block], ray, h))
+                        hit.and_then(|h| tile.gathered[block].iter().find(|g| g.serves(ray, h)).copied())
                     } else {
                         None
                     };

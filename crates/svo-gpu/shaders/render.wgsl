@@ -9,6 +9,10 @@ struct Params {
     mode: u32,
     // Diffuse cones per gather (svo_core::RenderOptions::cones).
     cones: u32,
+    // 1: main_shared left its gathers behind the linear values for `refine` (KEEP_GATHERS;
+    // GATHER_FLOATS a pixel, at 3 * width * height), whose edge rays take those of their block
+    // that serve them.
+    keep_gathers: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -180,7 +184,68 @@ fn main_shared(
     if gathers {
         given = vec4<f32>(share_light[share_from[li]], 1.0);
     }
+    if KEEP_GATHERS {
+        keep_gather(gid.xy, gathers && share_from[li] == li, h.normal, share_p[li], given.xyz);
+    }
     shade_pixel(gid, o, dir, h, given);
+}
+
+// Whether main_shared leaves its gathers for `refine` (a pipeline of its own: behind a branch
+// on a uniform, the code that keeps them made lavapipe's frames without anti-aliasing 10-20%
+// slower).
+override KEEP_GATHERS: bool = false;
+
+// Pixel `gid`'s gather for `refine`: where it `made` one, its face, point and light.
+fn keep_gather(gid: vec2<u32>, made: bool, n: vec3<f32>, p: vec3<f32>, light: vec3<f32>) {
+    let g = gather_slot(gid);
+    if !made {
+        linear_out[g] = 0.0;
+        return;
+    }
+    linear_out[g] = face_code(n);
+    linear_out[g + 1u] = p.x;
+    linear_out[g + 2u] = p.y;
+    linear_out[g + 3u] = p.z;
+    linear_out[g + 4u] = light.x;
+    linear_out[g + 5u] = light.y;
+    linear_out[g + 6u] = light.z;
+}
+
+// A pixel's gather as main_shared leaves it for `refine`: a face code (0: none), the point,
+// the light.
+const GATHER_FLOATS: u32 = 7u;
+
+fn gather_slot(gid: vec2<u32>) -> u32 {
+    return 3u * params.frame.width * params.frame.height + GATHER_FLOATS * (gid.y * params.frame.width + gid.x);
+}
+
+// A face direction as a positive whole number (1 to 27).
+fn face_code(n: vec3<f32>) -> f32 {
+    return 1.0 + dot(n + 1.0, vec3<f32>(1.0, 3.0, 9.0));
+}
+
+// The light of the first gather that main_shared made in the block of pixel `gid` (the
+// blocks of share_gathers) and that serves hit point `p` with normal `n`
+// (svo_cpu::cone::Gathered::serves); w = 0 where none does.
+fn kept_gather(gid: vec2<u32>, p: vec3<f32>, n: vec3<f32>) -> vec4<f32> {
+    let bs = params.frame.gather_block;
+    let group = vec2<u32>(gid.x - gid.x % WORKGROUP_X, gid.y - gid.y % WORKGROUP_Y);
+    let start = group + (gid - group) / bs * bs;
+    let end = min(min(start + bs, group + vec2<u32>(WORKGROUP_X, WORKGROUP_Y)), vec2<u32>(params.frame.width, params.frame.height));
+    let code = face_code(n);
+    for (var y = start.y; y < end.y; y++) {
+        for (var x = start.x; x < end.x; x++) {
+            let g = gather_slot(vec2<u32>(x, y));
+            if linear_out[g] != code {
+                continue;
+            }
+            let d = p - vec3<f32>(linear_out[g + 1u], linear_out[g + 2u], linear_out[g + 3u]);
+            if abs(dot(d, n)) < SHARE_PLANE && dot(d, d) <= SHARE_RADIUS * SHARE_RADIUS {
+                return vec4<f32>(linear_out[g + 4u], linear_out[g + 5u], linear_out[g + 6u], 1.0);
+            }
+        }
+    }
+    return vec4<f32>(0.0);
 }
 
 // A pixel's colour and linear value from its primary ray's hit; `given` as `vct_radiance`'s.
@@ -244,7 +309,9 @@ fn shade_pixel(gid: vec3<u32>, o: vec3<f32>, dir: vec3<f32>, h: Hit, given: vec4
 // in a mode that shows light: a pixel whose displayed luminance differs from one of its eight
 // neighbours' by more than EDGE_LEVELS is traced again with `aa` rays spread over it, and its
 // linear value becomes their mean radiance. It reads only `pixels` (main's), so no pixel sees
-// another's new value; `encode` then writes the colours.
+// another's new value; `encode` then writes the colours. With gathers shared in blocks
+// (`keep_gathers`), an edge ray takes the first of main_shared's gathers in its block that
+// serves it, or gathers its own (svo_cpu::antialias::refine's rule).
 @compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y)
 fn refine(@builtin(global_invocation_id) gid: vec3<u32>) {
     let w = params.frame.width;
@@ -272,7 +339,12 @@ fn refine(@builtin(global_invocation_id) gid: vec3<u32>) {
     for (var k = 0u; k < n; k++) {
         let at = aa_offset(n, k);
         let dir = frame_ray_dir(params.frame, f32(gid.x) + at.x, f32(gid.y) + at.y);
-        sum += light(o, dir, trace(o, dir, 0.0, BIG, params.frame.depth), vec4<f32>(0.0));
+        let hit = trace(o, dir, 0.0, BIG, params.frame.depth);
+        var given = vec4<f32>(0.0);
+        if params.keep_gathers != 0u && hit.hit && vct_gathers_at(hit) {
+            given = kept_gather(gid.xy, hit_point(o, dir, hit), hit.normal);
+        }
+        sum += light(o, dir, hit, given);
     }
     let mean = sum / f32(n);
     linear_out[3u * i] = mean.x;

@@ -183,9 +183,13 @@ pub(crate) fn radiance_wgsl(bindings: u32) -> String {
 
 /// The pipeline constants of the render pass for a scene whose cells, and whose cone tracer's
 /// entries, are split over several bindings, or not.
-pub(crate) fn render_constants(cells_split: bool, radiance_split: bool) -> [(&'static str, f64); 2] {
+pub(crate) fn render_constants(
+    cells_split: bool,
+    radiance_split: bool,
+    keep_gathers: bool,
+) -> [(&'static str, f64); 3] {
     let flag = |b: bool| if b { 1.0 } else { 0.0 };
-    [("CELLS_SPLIT", flag(cells_split)), ("RADIANCE_SPLIT", flag(radiance_split))]
+    [("CELLS_SPLIT", flag(cells_split)), ("RADIANCE_SPLIT", flag(radiance_split)), ("KEEP_GATHERS", flag(keep_gathers))]
 }
 
 /// The render shader after the constants: shared helpers, modes, traversal, and the cone

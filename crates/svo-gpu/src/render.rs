@@ -22,8 +22,14 @@ struct Params {
     mode: u32,
     /// Diffuse cones per gather ([`RenderOptions::cones`]).
     cones: u32,
-    pad: [u32; 3],
+    /// 1: `main_shared` kept its gathers for `refine`'s edge rays ([`GATHER_BYTES`]).
+    keep_gathers: u32,
+    pad: [u32; 2],
 }
+
+/// Bytes per pixel of the gathers `main_shared` keeps for `refine` (`render.wgsl`'s
+/// `GATHER_FLOATS`), after the linear values in their buffer.
+const GATHER_BYTES: u64 = 7 * 4;
 const _: () = assert!(std::mem::size_of::<Params>() == 160);
 
 /// Where a GPU frame's time went.
@@ -53,13 +59,16 @@ pub struct GpuRenderer {
     /// whose cone tracer's entries, are in one binding or split over several (`cells.wgsl`'s
     /// `CELLS_SPLIT`, `RADIANCE_SPLIT`), each made when first needed.
     module: wgpu::ShaderModule,
-    pipelines: Box<[[[std::sync::OnceLock<wgpu::ComputePipeline>; 2]; 2]; 4]>,
+    pipelines: Box<[[[std::sync::OnceLock<wgpu::ComputePipeline>; 2]; 2]; 5]>,
 }
 
 /// The render shader's entry points: every pixel's one ray, then, with adaptive
 /// anti-aliasing, the edge pixels' rays and every pixel's colour from its radiance.
-/// (`main_shared` stands for `main` where the cone tracer shares its gathers in blocks.)
+/// (`main_shared` stands for `main` where the cone tracer shares its gathers in blocks; with
+/// `KEEP_GATHERS` it also keeps them for the edge rays.)
 const ENTRIES: [&str; 4] = ["main", "refine", "encode", "main_shared"];
+/// The pipeline index past [`ENTRIES`]: `main_shared` keeping its gathers (`KEEP_GATHERS`).
+const SHARED_KEEP: usize = 4;
 
 impl GpuRenderer {
     /// Compiles the shader and builds the pipeline; shader errors come back as [`GpuError`].
@@ -78,13 +87,14 @@ impl GpuRenderer {
         Ok(renderer)
     }
 
-    /// The pipeline of entry point `ENTRIES[entry]` for scenes whose cells are split over
-    /// several bindings, or not, and likewise their cone tracer's entries.
+    /// The pipeline of entry point `ENTRIES[entry]` (or [`SHARED_KEEP`]) for scenes whose cells
+    /// are split over several bindings, or not, and likewise their cone tracer's entries.
     fn pipeline(&self, entry: usize, cells_split: bool, radiance_split: bool) -> &wgpu::ComputePipeline {
         self.pipelines[entry][usize::from(cells_split)][usize::from(radiance_split)].get_or_init(|| {
             let layouts = [&self.layout, &self.gpu.cells_layout, &self.gpu.radiance_layout];
-            let constants = crate::render_constants(cells_split, radiance_split);
-            compute_pipeline_of(&self.gpu.device, "svoray render", &self.module, &layouts, ENTRIES[entry], &constants)
+            let constants = crate::render_constants(cells_split, radiance_split, entry == SHARED_KEEP);
+            let name = if entry == SHARED_KEEP { "main_shared" } else { ENTRIES[entry] };
+            compute_pipeline_of(&self.gpu.device, "svoray render", &self.module, &layouts, name, &constants)
         })
     }
 
@@ -227,6 +237,11 @@ impl GpuRenderer {
                 pixels * 12
             )));
         }
+        // Edge rays of the anti-aliasing pass take the first pass's shared gathers where the
+        // buffer for them fits a binding; otherwise they gather their own.
+        let shares = opts.mode.cone_traced() && opts.gather_block > 1;
+        let keep_gathers =
+            shares && svo_core::antialias::active(opts.mode, opts.aa) && pixels * (12 + GATHER_BYTES) <= limit;
         let t0 = Instant::now();
         let (near, far) = depth_range(uploaded.extent, basis.eye());
         let params = Params {
@@ -241,7 +256,8 @@ impl GpuRenderer {
             steps_scale: steps_scale(uploaded.depth),
             mode: opts.mode.index(),
             cones: opts.cones,
-            pad: [0; 3],
+            keep_gathers: u32::from(keep_gathers),
+            pad: [0; 2],
         };
         let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("params"),
@@ -257,7 +273,7 @@ impl GpuRenderer {
             })
         };
         let pixel_buf = out("pixels", pixels * 4);
-        let linear_buf = out("linear", pixels * 12);
+        let linear_buf = out("linear", pixels * 12 + if keep_gathers { pixels * GATHER_BYTES } else { 0 });
         let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("svoray render"),
             layout: &self.layout,
@@ -300,7 +316,13 @@ impl GpuRenderer {
             // With anti-aliasing the edge pixels are traced again, then every pixel encoded
             // (each dispatch sees the one before it finished).
             let aa = svo_core::antialias::active(opts.mode, opts.aa);
-            let first = if opts.mode.cone_traced() && opts.gather_block > 1 { 3 } else { 0 };
+            let first = if keep_gathers {
+                SHARED_KEEP
+            } else if shares {
+                3
+            } else {
+                0
+            };
             for entry in [first, 1, 2].into_iter().take(if aa { 3 } else { 1 }) {
                 pass.set_pipeline(self.pipeline(entry, uploaded.cell_bindings() > 1, radiance.1));
                 pass.dispatch_workgroups(w.div_ceil(WORKGROUP.0), h.div_ceil(WORKGROUP.1), 1);

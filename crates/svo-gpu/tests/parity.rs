@@ -454,6 +454,26 @@ fn cone_tracing_through_panes_agrees() {
     }
 }
 
+/// Anti-aliasing the cone-traced modes with gathers shared in blocks: on both renderers an edge
+/// ray takes the first gather of the first pass's block that serves it, or gathers its own
+/// (`render.wgsl`'s `kept_gather`, `svo_cpu::antialias::refine`), so the images agree as the
+/// first pass's do. (Before, the GPU's edge rays gathered at every ray: monu1's 320x200 `vct
+/// --aa 4` then differed from the CPU's on 2.8% of the pixels, 0.5% by more than 2.)
+#[test]
+fn anti_aliased_edges_take_the_shared_gathers() {
+    use svo_core::Backend;
+    let Some(g) = gpu() else { return };
+    for (scene, cam) in with_room() {
+        let uploaded = Backend::upload(&g, scene.clone()).unwrap();
+        for (mode, gather_block) in [(Mode::Vct, 4), (Mode::VctIndirect, 2), (Mode::Vct, 8)] {
+            let opts = RenderOptions { width: 240, height: 150, mode, gather_block, aa: 4, ..Default::default() };
+            let cpu = svo_cpu::render(&scene, &cam, &opts).unwrap().rgb;
+            let gpu = uploaded.render(&cam, &opts).unwrap().frame.rgb;
+            assert_cone_parity(&format!("{} {} --aa 4, blocks of {gather_block}", scene.name, mode.name()), &cpu, &gpu);
+        }
+    }
+}
+
 /// Adaptive anti-aliasing on the GPU (its `refine` and `encode` passes) against the CPU's: the
 /// same edge test on the same bytes and the same rays, so the images agree as the modes' own
 /// frames do (`shaded` within 2 levels on 99.5% of pixels; the cone tracer, gathering at every
