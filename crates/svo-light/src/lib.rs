@@ -885,9 +885,10 @@ mod tests {
 
     /// Against exact rays: under a uniform sky, over black blocky hills, what the diffuse cones
     /// gather is the cosine-weighted share of the sky a point sees, which rays traced through
-    /// the octree measure independently. Narrower cones come closer to it (their samples fall in
+    /// the octree measure independently (4096 of them on a grid, cosine-distributed by their own
+    /// mapping). Narrower cones come closer to it (their samples fall in
     /// cells less often partly full): the mean error of 32 spiral cones is under half the six's.
-    /// (Measured over 28 points: six 0.102 of the sky, 16 cones 0.052, 32 0.037, 64 0.031.)
+    /// (Measured over 28 points: six 0.102 of the sky, 16 cones 0.053, 32 0.038, 64 0.031.)
     #[test]
     fn more_cones_come_closer_to_the_sky_rays_see() {
         let black = Voxel { color: [0, 0, 0], material: 0 };
@@ -914,16 +915,20 @@ mod tests {
             }
         }
         assert!(points.len() > 20, "{}", points.len());
-        let rays = 4096u32;
+        // Cosine-distributed rays of their own: a 64x64 grid on the unit square, mapped to the
+        // disk by radius sqrt(u) and angle 2 pi v, lifted to the hemisphere.
+        let side = 64u32;
         let seen = |p: Vec3, n: Vec3| {
-            let basis = tangents(n);
-            let open = (0..rays)
+            let (t, u) = tangents(n);
+            let open = (0..side * side)
                 .filter(|&i| {
-                    let d = spiral_cone(n, basis, i, rays);
+                    let (r2, phi) =
+                        (((i % side) as f32 + 0.5) / side as f32, ((i / side) as f32 + 0.5) / side as f32 * 2.0 * PI);
+                    let d = n * (1.0 - r2).sqrt() + (t * phi.cos() + u * phi.sin()) * r2.sqrt();
                     !scene.octree.occluded(&Ray::new(p + n * RAY_EPS, d), Span::default())
                 })
                 .count();
-            open as f32 / rays as f32
+            open as f32 / (side * side) as f32
         };
         let error = |cones| {
             points
