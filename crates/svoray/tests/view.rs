@@ -35,15 +35,17 @@ fn screenshots_match_headless_renders() {
     for device in devices {
         // gi shows the spatiotemporal filter by default: a still camera's 3 frames are the
         // filter on 3 samples, as `render --spp 3 --denoise svgf`. vct with the smooth cone
-        // filter, and shaded anti-aliased: the viewer passes `--cone-filter` and `--aa` on to
-        // the renderer.
+        // filter and with 16 cones, and shaded anti-aliased: the viewer passes `--cone-filter`,
+        // `--cones` and `--aa` on to the renderer.
         let smooth = ["--cone-filter", "smooth"];
+        let cones = ["--cones", "16"];
         let aa = ["--aa", "4"];
         for (i, (mode, extra, view_extra)) in [
             ("shaded", vec![], vec![]),
             ("steps", vec![], vec![]),
             ("gi", vec!["--spp", "3", "--denoise", "svgf"], vec![]),
             ("vct", smooth.to_vec(), smooth.to_vec()),
+            ("vct", cones.to_vec(), cones.to_vec()),
             ("shaded", aa.to_vec(), aa.to_vec()),
         ]
         .into_iter()
