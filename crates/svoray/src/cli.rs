@@ -107,6 +107,21 @@ pub struct RenderArgs {
     /// Degrees of yaw from one frame of --orbit-frames to the next.
     #[arg(long, default_value_t = 1.0, allow_hyphen_values = true, value_parser = parse_orbit_step)]
     pub orbit_step: f32,
+    /// How the modes that show light make a frame: cones and anti-aliasing.
+    #[command(flatten)]
+    pub frame: FrameArgs,
+    /// Direction towards the sun, X,Y,Z (shaded mode).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub sun: Option<Vec3>,
+    /// Sky colour at the zenith, linear R,G,B (shaded mode; the horizon is lightened from it).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub sky: Option<Vec3>,
+}
+
+/// The flags of a single-hit frame that `render`, `bench` and `view` share: how the cone tracer
+/// gathers and reads its light, and anti-aliasing.
+#[derive(Clone, Debug, Args)]
+pub struct FrameArgs {
     /// Cone-traced modes: gather the diffuse cones once per NxN pixels and share them with the
     /// block's pixels on the same face within 2 voxels (1: at every pixel; on the GPU, blocks
     /// lie within 8x8 workgroups, so 2, 4 and 8 are the CPU's blocks).
@@ -120,7 +135,7 @@ pub struct RenderArgs {
     /// Cone-traced modes: diffuse cones per gather, 1 to 64. 6 (the default): one along the
     /// normal and five at 60 degrees, 60-degree cones. Any other count: that many equal,
     /// narrower cones spread over the hemisphere (16 and 32 measured: closer to the path tracer,
-    /// about 1.5-2.5x the frame at 16).
+    /// 1.5-2.3x the frame at 16).
     #[arg(long, default_value_t = svo_core::contract::DEFAULT_CONES, value_parser = clap::value_parser!(u32).range(1..=i64::from(svo_core::contract::MAX_CONES)))]
     pub cones: u32,
     /// Adaptive anti-aliasing in the modes that show light (shaded, vct, vct-indirect): pixels
@@ -128,12 +143,19 @@ pub struct RenderArgs {
     /// grid; 9, 16, ... 64: a square grid) and show their mean. 1: one ray per pixel.
     #[arg(long, default_value_t = 1, value_parser = parse_aa)]
     pub aa: u32,
-    /// Direction towards the sun, X,Y,Z (shaded mode).
-    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-    pub sun: Option<Vec3>,
-    /// Sky colour at the zenith, linear R,G,B (shaded mode; the horizon is lightened from it).
-    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-    pub sky: Option<Vec3>,
+}
+
+impl FrameArgs {
+    /// `opts` with these flags.
+    pub fn apply(&self, opts: svo_core::RenderOptions) -> svo_core::RenderOptions {
+        svo_core::RenderOptions {
+            gather_block: self.gather_block,
+            cone_filter: self.cone_filter,
+            cones: self.cones,
+            aa: self.aa,
+            ..opts
+        }
+    }
 }
 
 /// Where frames run: the same flags and rule for `render` and `bench` (see `backend.rs`).
@@ -178,27 +200,9 @@ pub struct BenchArgs {
     /// Where to run (the GPU adapter for the table's GPU column).
     #[command(flatten)]
     pub device: DeviceArgs,
-    /// Cone-traced modes: gather the diffuse cones once per NxN pixels and share them with the
-    /// block's pixels on the same face within 2 voxels (1: at every pixel; on the GPU, blocks
-    /// lie within 8x8 workgroups, so 2, 4 and 8 are the CPU's blocks).
-    #[arg(long, default_value_t = svo_core::DEFAULT_GATHER_BLOCK, value_parser = clap::value_parser!(u32).range(1..=svo_core::MAX_GATHER_BLOCK as i64))]
-    pub gather_block: u32,
-    /// Cone-traced modes: how cones read the pre-filtered light: nearest (the cell holding each
-    /// sample) or smooth (trilinear between the cells around it: continuous light, about twice
-    /// the frame).
-    #[arg(long, default_value = "nearest", value_parser = parse_cone_filter)]
-    pub cone_filter: svo_core::ConeFilter,
-    /// Cone-traced modes: diffuse cones per gather, 1 to 64. 6 (the default): one along the
-    /// normal and five at 60 degrees, 60-degree cones. Any other count: that many equal,
-    /// narrower cones spread over the hemisphere (16 and 32 measured: closer to the path tracer,
-    /// about 1.5-2.5x the frame at 16).
-    #[arg(long, default_value_t = svo_core::contract::DEFAULT_CONES, value_parser = clap::value_parser!(u32).range(1..=i64::from(svo_core::contract::MAX_CONES)))]
-    pub cones: u32,
-    /// Adaptive anti-aliasing in the modes that show light (shaded, vct, vct-indirect): pixels
-    /// at an edge of the image are traced again with N rays spread over the pixel (4: a rotated
-    /// grid; 9, 16, ... 64: a square grid) and show their mean. 1: one ray per pixel.
-    #[arg(long, default_value_t = 1, value_parser = parse_aa)]
-    pub aa: u32,
+    /// How the modes that show light make a frame: cones and anti-aliasing.
+    #[command(flatten)]
+    pub frame: FrameArgs,
     /// Trace primary rays with the float-coordinate walk instead of fixed point.
     #[arg(long)]
     pub float: bool,
@@ -259,16 +263,10 @@ pub struct ViewArgs {
     /// With --frames: save the last frame, as presented, to this PNG.
     #[arg(long, requires = "frames")]
     pub screenshot: Option<PathBuf>,
-    /// Cone-traced modes: how cones read the pre-filtered light, as render's --cone-filter
-    /// (key C switches).
-    #[arg(long, default_value = "nearest", value_parser = parse_cone_filter)]
-    pub cone_filter: svo_core::ConeFilter,
-    /// Cone-traced modes: diffuse cones per gather, as render's --cones.
-    #[arg(long, default_value_t = svo_core::contract::DEFAULT_CONES, value_parser = clap::value_parser!(u32).range(1..=i64::from(svo_core::contract::MAX_CONES)))]
-    pub cones: u32,
-    /// Adaptive anti-aliasing in shaded, vct and vct-indirect, as render's --aa.
-    #[arg(long, default_value_t = 1, value_parser = parse_aa)]
-    pub aa: u32,
+    /// How the modes that show light make a frame, as render's (key C switches the cone
+    /// filter, key M anti-aliasing).
+    #[command(flatten)]
+    pub frame: FrameArgs,
 }
 
 /// `svoray build`.

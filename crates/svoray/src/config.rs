@@ -175,18 +175,14 @@ impl Config {
             technique: args.mode,
             orbit,
             camera,
-            render: RenderOptions {
+            render: args.frame.apply(RenderOptions {
                 width,
                 height,
                 mode: mode_of(args.mode),
                 sky,
                 linear,
-                gather_block: args.gather_block,
-                cone_filter: args.cone_filter,
-                cones: args.cones,
-                aa: args.aa,
                 ..RenderOptions::default()
-            },
+            }),
             gi: GiSettings { max_bounces: g.bounces, seed: g.seed, sky, ..GiSettings::default() },
             denoiser: g.denoise,
             device: args.device.clone(),
@@ -212,17 +208,13 @@ impl Config {
             technique: args.mode,
             orbit,
             camera,
-            render: RenderOptions {
+            render: args.frame.apply(RenderOptions {
                 width,
                 height,
                 mode: mode_of(args.mode),
                 float_traversal: args.float,
-                gather_block: args.gather_block,
-                cone_filter: args.cone_filter,
-                cones: args.cones,
-                aa: args.aa,
                 ..RenderOptions::default()
-            },
+            }),
             gi: GiSettings::default(),
             denoiser: args.denoise,
             device: args.device.clone(),
@@ -247,15 +239,12 @@ impl Config {
             technique: args.mode,
             orbit,
             camera,
-            render: RenderOptions {
+            render: args.frame.apply(RenderOptions {
                 width,
                 height,
                 mode: mode_of(args.mode),
-                cone_filter: args.cone_filter,
-                cones: args.cones,
-                aa: args.aa,
                 ..RenderOptions::default()
-            },
+            }),
             gi: GiSettings::default(),
             denoiser: if args.denoise { Denoiser::Atrous } else { Denoiser::None },
             device: args.device.clone(),

@@ -122,6 +122,8 @@ struct Viewer<'b> {
     cone_filter: svo_core::ConeFilter,
     /// Diffuse cones per gather (`--cones`).
     cones: u32,
+    /// Pixels along a side of the blocks that share the cones' gathers (`--gather-block`).
+    gather_block: u32,
     /// Rays per edge pixel of the modes that show light (`--aa`, key M; 1: off).
     aa: u32,
     /// The count key M turns on: `--aa`'s, or 4.
@@ -205,6 +207,7 @@ impl Viewer<'_> {
                     sky,
                     cone_filter: self.cone_filter,
                     cones: self.cones,
+                    gather_block: self.gather_block,
                     aa: self.aa,
                     ..Default::default()
                 };
@@ -476,6 +479,7 @@ impl App<'_> {
             sun_turn: 0.0,
             cone_filter: self.config.render.cone_filter,
             cones: self.config.render.cones,
+            gather_block: self.config.render.gather_block,
             aa: self.config.render.aa,
             aa_on: self.config.render.aa.max(4),
             restart: false,
