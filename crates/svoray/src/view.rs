@@ -120,7 +120,7 @@ struct Viewer<'b> {
     sun_turn: f32,
     /// How the cone-traced modes read the pre-filtered light (key C).
     cone_filter: svo_core::ConeFilter,
-    /// Diffuse cones per gather (`--cones`).
+    /// Diffuse cones per gather (`--cones`, key K).
     cones: u32,
     /// Pixels along a side of the blocks that share the cones' gathers (`--gather-block`).
     gather_block: u32,
@@ -337,6 +337,14 @@ impl Viewer<'_> {
                 let all = svo_core::ConeFilter::ALL;
                 let at = all.iter().position(|&f| f == self.cone_filter).unwrap_or(0);
                 self.cone_filter = all[(at + 1) % all.len()];
+            }
+            // The diffuse cones of a gather: six, 16, 32 (docs/CONE_TRACING.md, session 20).
+            KeyCode::KeyK => {
+                self.cones = match self.cones {
+                    svo_core::contract::DEFAULT_CONES => 16,
+                    16 => 32,
+                    _ => svo_core::contract::DEFAULT_CONES,
+                };
             }
             KeyCode::KeyH => self.overlay = !self.overlay,
             // Anti-aliasing off, or on with --aa's count (4 when it was not given).
