@@ -69,7 +69,7 @@ pub(crate) fn refine(ctx: &Context, opts: &RenderOptions, frame: &mut Frame, til
                     let (ray, hit) = (&rays[k], hits[k].as_ref());
                     let shared = if share {
                         let block = ((y - y0) as usize / bs) * blocks_x + (x - x0) as usize / bs;
-                        hit.and_then(|h| tile.gathered[block].iter().find(|g| g.serves(ray, h)).copied())
+                        hit.and_then(|h| Gathered::first_serving(&tile.gathered[block], ray, h))
                     } else {
                         None
                     };

@@ -70,6 +70,11 @@ impl Gathered {
         Some(Gathered { at, normal: h.normal, light })
     }
 
+    /// The first gather of `list` that serves hit `h` of ray `ray` ([`Gathered::serves`]).
+    pub fn first_serving(list: &[Gathered], ray: &Ray, h: &Hit) -> Option<Gathered> {
+        list.iter().find(|g| g.serves(ray, h)).copied()
+    }
+
     /// Whether this gather stands for one at hit `h` of ray `ray`: the same face direction, the
     /// same plane, within [`svo_core::SHARE_RADIUS`].
     pub fn serves(&self, ray: &Ray, h: &Hit) -> bool {

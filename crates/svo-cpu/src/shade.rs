@@ -284,7 +284,7 @@ impl<'a> Context<'a> {
     /// earlier gather that serves it ([`cone::Gathered::serves`]), or one made at `h` and added
     /// to the list. `None` where the cones gather nothing there ([`cone::Gathered::at`]).
     pub(crate) fn gather_shared(&self, list: &mut Vec<cone::Gathered>, ray: &Ray, h: &Hit) -> Option<cone::Gathered> {
-        let earlier = list.iter().find(|g| g.serves(ray, h)).copied();
+        let earlier = cone::Gathered::first_serving(list, ray, h);
         earlier.or_else(|| cone::Gathered::at(self.cones.as_ref()?, self.scene, ray, h).inspect(|&g| list.push(g)))
     }
 

@@ -97,7 +97,12 @@ fn share_serves(g: u32, q: u32) -> bool {
     if any(share_n[q] != n) {
         return false;
     }
-    let d = share_p[q] - share_p[g];
+    return share_reaches(share_p[q] - share_p[g], n);
+}
+
+// Whether a gather with normal `n` reaches a hit `d` away on its face: on its plane, within
+// SHARE_RADIUS (svo_cpu::cone::Gathered::serves).
+fn share_reaches(d: vec3<f32>, n: vec3<f32>) -> bool {
     return abs(dot(d, n)) < SHARE_PLANE && dot(d, d) <= SHARE_RADIUS * SHARE_RADIUS;
 }
 
@@ -239,8 +244,7 @@ fn kept_gather(gid: vec2<u32>, p: vec3<f32>, n: vec3<f32>) -> vec4<f32> {
             if linear_out[g] != code {
                 continue;
             }
-            let d = p - vec3<f32>(linear_out[g + 1u], linear_out[g + 2u], linear_out[g + 3u]);
-            if abs(dot(d, n)) < SHARE_PLANE && dot(d, d) <= SHARE_RADIUS * SHARE_RADIUS {
+            if share_reaches(p - vec3<f32>(linear_out[g + 1u], linear_out[g + 2u], linear_out[g + 3u]), n) {
                 return vec4<f32>(linear_out[g + 4u], linear_out[g + 5u], linear_out[g + 6u], 1.0);
             }
         }

@@ -49,30 +49,19 @@ fn summarize(mut ms: Vec<f64>, rays: f64, mut gpu: Vec<f64>, mut filter: Vec<f64
     }
 }
 
-/// What one configuration times: a technique, the denoiser after each path-traced frame, the
-/// walk of primary rays, how often the cone-traced modes gather and the anti-aliasing.
+/// What one configuration times: a technique, the denoiser after each path-traced frame, and
+/// for the single-hit modes the rest of a frame's options (the walk of primary rays, how the
+/// cone-traced modes gather, the anti-aliasing; size and mode are the run's).
 #[derive(Clone, Copy)]
 struct Timed {
     technique: Technique,
     denoiser: Denoiser,
-    float: bool,
-    gather_block: u32,
-    cone_filter: svo_core::ConeFilter,
-    cones: u32,
-    aa: u32,
+    frame: RenderOptions,
 }
 
 impl Timed {
     fn direct(mode: Mode) -> Self {
-        Timed {
-            technique: Technique::Direct(mode),
-            denoiser: Denoiser::None,
-            float: false,
-            gather_block: svo_core::DEFAULT_GATHER_BLOCK,
-            cone_filter: svo_core::ConeFilter::Nearest,
-            cones: svo_core::contract::DEFAULT_CONES,
-            aa: 1,
-        }
+        Timed { technique: Technique::Direct(mode), denoiser: Denoiser::None, frame: RenderOptions::default() }
     }
 
     fn gi(denoiser: Denoiser) -> Self {
@@ -112,17 +101,7 @@ fn time_frames(
         let start = Instant::now();
         let frame_rays = match config.technique {
             Technique::Direct(mode) => {
-                let opts = RenderOptions {
-                    width: w,
-                    height: h,
-                    mode,
-                    float_traversal: config.float,
-                    gather_block: config.gather_block,
-                    cone_filter: config.cone_filter,
-                    cones: config.cones,
-                    aa: config.aa,
-                    ..Default::default()
-                };
+                let opts = RenderOptions { width: w, height: h, mode, ..config.frame };
                 let out = uploaded.render(cam, &opts).map_err(boxed)?;
                 detail = out.detail;
                 if i > 0
@@ -175,15 +154,7 @@ pub fn run(args: BenchArgs, budget: &svo_scene::Budget, mesh: &crate::cli::Scene
     }
     let backend = config.backend()?;
     let uploaded = backend.upload(scene.clone()).map_err(anyhow::Error::from_boxed)?;
-    let timed = Timed {
-        technique: config.technique,
-        denoiser: config.denoiser,
-        float: config.render.float_traversal,
-        gather_block: config.render.gather_block,
-        cone_filter: config.render.cone_filter,
-        cones: config.render.cones,
-        aa: config.render.aa,
-    };
+    let timed = Timed { technique: config.technique, denoiser: config.denoiser, frame: config.render };
     let t = time_frames(uploaded.as_ref(), cam, timed, config.size, args.frames)?;
     // An octree file's cells were taken on trust (its frames ran as its pages came in): they
     // are checked, outside the timings, before any figure is reported.
@@ -303,7 +274,8 @@ fn table(args: &BenchArgs, scene: &Arc<Scene>, cam: &Camera, build_ms: f64) -> R
         }
         rows.push(row);
         let fixed = time_frames(cpu, cam, Timed::direct(Mode::Primary), s, n)?;
-        let float = time_frames(cpu, cam, Timed { float: true, ..Timed::direct(Mode::Primary) }, s, n)?;
+        let frame = RenderOptions { float_traversal: true, ..RenderOptions::default() };
+        let float = time_frames(cpu, cam, Timed { frame, ..Timed::direct(Mode::Primary) }, s, n)?;
         int_float.push((fixed.median_ms, float.median_ms));
     }
     println!(

@@ -118,14 +118,9 @@ struct Viewer<'b> {
     split: Option<(f64, f64, f64)>,
     /// The sun's azimuth from the default sun's, in degrees (`[` and `]` turn it).
     sun_turn: f32,
-    /// How the cone-traced modes read the pre-filtered light (key C).
-    cone_filter: svo_core::ConeFilter,
-    /// Diffuse cones per gather (`--cones`, key K).
-    cones: u32,
-    /// Pixels along a side of the blocks that share the cones' gathers (`--gather-block`).
-    gather_block: u32,
-    /// Rays per edge pixel of the modes that show light (`--aa`, key M; 1: off).
-    aa: u32,
+    /// The single-hit modes' frame options (`cli::FrameArgs`) as the keys leave them: the cone
+    /// filter (key C), the diffuse cones (key K), the rays per edge pixel (key M; 1: off).
+    frame: RenderOptions,
     /// The count key M turns on: `--aa`'s, or 4.
     aa_on: u32,
     /// The view changed since gi last accumulated.
@@ -202,15 +197,7 @@ impl Viewer<'_> {
         let sky = self.sky();
         let shot = match self.mode {
             Technique::Direct(mode) => {
-                let opts = RenderOptions {
-                    mode,
-                    sky,
-                    cone_filter: self.cone_filter,
-                    cones: self.cones,
-                    gather_block: self.gather_block,
-                    aa: self.aa,
-                    ..Default::default()
-                };
+                let opts = RenderOptions { mode, sky, ..self.frame };
                 match self.uploaded.draw(&cam, &opts, self.screen.as_mut(), screenshot) {
                     Ok(shot) => shot,
                     // A mode this backend lacks (vct on the GPU): say so and go back to shaded.
@@ -280,10 +267,10 @@ impl Viewer<'_> {
         let filter = match (gi, self.temporal, self.denoise) {
             (true, true, _) => " + svgf".to_string(),
             (true, false, true) => " + à-trous".to_string(),
-            _ if cones => format!(", {} {} cones", self.cones, self.cone_filter.name()),
+            _ if cones => format!(", {} {} cones", self.frame.cones, self.frame.cone_filter.name()),
             _ => String::new(),
         };
-        let aa = self.aa;
+        let aa = self.frame.aa;
         let filter = match self.mode {
             Technique::Direct(m) if svo_core::antialias::active(m, aa) => format!("{filter}, --aa {aa}"),
             _ => filter,
@@ -335,12 +322,12 @@ impl Viewer<'_> {
             KeyCode::KeyT => self.temporal = !self.temporal,
             KeyCode::KeyC => {
                 let all = svo_core::ConeFilter::ALL;
-                let at = all.iter().position(|&f| f == self.cone_filter).unwrap_or(0);
-                self.cone_filter = all[(at + 1) % all.len()];
+                let at = all.iter().position(|&f| f == self.frame.cone_filter).unwrap_or(0);
+                self.frame.cone_filter = all[(at + 1) % all.len()];
             }
             // The diffuse cones of a gather: six, 16, 32 (docs/CONE_TRACING.md, session 20).
             KeyCode::KeyK => {
-                self.cones = match self.cones {
+                self.frame.cones = match self.frame.cones {
                     svo_core::contract::DEFAULT_CONES => 16,
                     16 => 32,
                     _ => svo_core::contract::DEFAULT_CONES,
@@ -349,7 +336,7 @@ impl Viewer<'_> {
             KeyCode::KeyH => self.overlay = !self.overlay,
             // Anti-aliasing off, or on with --aa's count (4 when it was not given).
             KeyCode::KeyM => {
-                self.aa = if self.aa > 1 { 1 } else { self.aa_on };
+                self.frame.aa = if self.frame.aa > 1 { 1 } else { self.aa_on };
             }
             KeyCode::Minus => self.exposure -= 0.5,
             KeyCode::Equal => self.exposure += 0.5,
@@ -485,10 +472,7 @@ impl App<'_> {
             spin: self.spin,
             split: None,
             sun_turn: 0.0,
-            cone_filter: self.config.render.cone_filter,
-            cones: self.config.render.cones,
-            gather_block: self.config.render.gather_block,
-            aa: self.config.render.aa,
+            frame: self.config.render,
             aa_on: self.config.render.aa.max(4),
             restart: false,
             keys: Default::default(),
